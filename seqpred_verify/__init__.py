@@ -1,0 +1,57 @@
+"""seqpred_verify: verification of sequential-predictor controllers for nonlinear retarded systems.
+
+The method is that of Yu & Lin, *Compensation of Input/Output Delays for Retarded Systems by
+Sequential Predictors: a Lyapunov-Halanay Method*. The pipeline is
+
+system (:mod:`.system`, :mod:`.history`) -> checks (:mod:`.certificates`) -> design (:mod:`.design`,
+:mod:`.theorems`) -> closed loop (:mod:`.closedloop`) -> simulation (:mod:`.integrate`) -> analysis
+-> report.
+
+Every verdict is ``holds`` / ``violated`` / ``inconclusive`` with its evidence (:mod:`.verdict`).
+"""
+
+from .closedloop import (
+    ClosedLoopResult,
+    simulate,
+    simulate_no_predictor,
+    simulate_output_feedback,
+    simulate_state_feedback,
+)
+from .design import (
+    Controller,
+    Observer,
+    OutputFeedbackDesign,
+    StateFeedbackDesign,
+    linear_controller,
+    luenberger,
+    output_feedback,
+    state_feedback,
+)
+from .errors import GuaranteeError, InputError, NotCommensurateError, SeqpredError
+from .examples import EXAMPLES, get_example
+from .history import (
+    CallableHistory,
+    ConstantHistory,
+    FourierHistory,
+    History,
+    PiecewiseLinearHistory,
+    PolynomialHistory,
+    concat_histories,
+    stack_histories,
+)
+from .integrate import DDEResult, Lag, solve_dde
+from .system import SAT, SIN, TANH, LureStructure, Nonlinearity, RetardedSystem, lure_system
+from .theorems import MBound, output_bounds, state_bounds
+from .verdict import Check
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CallableHistory", "Check", "ClosedLoopResult", "ConstantHistory", "Controller", "DDEResult", "EXAMPLES",
+    "FourierHistory", "GuaranteeError", "History", "InputError", "Lag", "LureStructure", "MBound",
+    "NotCommensurateError", "Nonlinearity", "Observer", "OutputFeedbackDesign", "PiecewiseLinearHistory",
+    "PolynomialHistory", "RetardedSystem", "SAT", "SIN", "SeqpredError", "StateFeedbackDesign", "TANH",
+    "concat_histories", "get_example", "linear_controller", "lure_system", "luenberger", "output_bounds",
+    "output_feedback", "simulate", "simulate_no_predictor", "simulate_output_feedback", "simulate_state_feedback",
+    "solve_dde", "stack_histories", "state_bounds", "state_feedback", "__version__",
+]

@@ -1,0 +1,277 @@
+"""Tightest exponential upper envelopes of decaying norms.
+
+The proofs of Yu & Lin conclude exponential bounds :math:`\\|e(t)\\| \\le C e^{-r t}` for every stage
+error (Halanay's inequality, Lemma 1, applied to (dv1)/(dvi') and their output-feedback analogues).
+:func:`fit_envelope` measures the tightest such envelope on simulated data, to be held against the
+rates the proofs guarantee.
+
+Method. On the window :math:`[t_s, t_e]` the envelope is the line :math:`\\ell(t) = c - r t` in
+:math:`(t, \\log\\|e\\|)` that lies above every sample and minimises the area between itself and the
+(piecewise-linear) data. The area is :math:`(t_e - t_s)\\,\\ell((t_s + t_e)/2)` minus a constant, so
+the linear program reduces to: the supporting line of the upper convex hull of the samples at the
+window's midpoint. It is found by bisection on the slope of the convex function
+:math:`g(r) = \\max_i (y_i + r (t_i - \\bar t))` (vectorised over the batch), and then taken exactly
+through the two hull vertices that bracket the midpoint, so an exactly exponential signal gives its
+:math:`C` and :math:`r` to rounding.
+
+The same fit in :math:`(\\log t, \\log\\|e\\|)` gives a power-law envelope :math:`C_p t^{-p}`. When it
+is markedly tighter (mean log gap less than half that of the exponential fit) the decay is reported
+as ``"power"``: a power law has no exponential rate, and the exponential fit of one depends on the
+window only.
+
+Window. It starts at the first sample with ``t >= t_min`` above the floor and ends before the first
+later sample at or below the floor (round-off floor). The floor is ``floor`` when given, else
+``1e-13`` times the peak of the norm on ``t >= t_min`` (and never below ``1e-300``); exact zeros are
+always at the floor. Non-finite data (a blown-up trajectory) on ``t >= t_min`` make the member
+``"insufficient"``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import as_array, nonnegative
+from ..errors import InputError
+
+__all__ = ["EnvelopeFit", "fit_envelope", "MIN_POINTS", "RELATIVE_FLOOR", "ABSOLUTE_FLOOR"]
+
+MIN_POINTS = 4
+"""Fewest samples in a window for a fit to be valid."""
+RELATIVE_FLOOR = 1e-13
+"""Default round-off floor, relative to the peak of the norm."""
+ABSOLUTE_FLOOR = 1e-300
+"""Smallest floor (below it logarithms lose precision to subnormals)."""
+_FLAT_DECAY = float(np.log(2.0))  # an envelope changing by less than a factor 2 over its window is "flat"
+_POWER_RATIO = 0.5  # the power fit must halve the mean log gap to be preferred
+_BISECTIONS = 200
+
+
+@dataclass(frozen=True, eq=False)
+class EnvelopeFit:
+    """Exponential upper envelopes ``||e(t)|| <= C exp(-rate t)``, one per batch member.
+
+    Every array has the batch shape of the data (``norm.shape[:-1]``); ``()`` for a single signal.
+
+    Attributes
+    ----------
+    C, rate : ndarray
+        The envelope ``C exp(-rate t)`` (``t`` absolute, not relative to ``t_start``); it lies above
+        every sample of the window. NaN where ``kind == "insufficient"``.
+    t_start, t_end : ndarray
+        The window (NaN where no window exists).
+    n_points : ndarray of int
+        Samples in the window.
+    tightness : ndarray
+        Mean gap ``log(envelope) - log(norm)`` over the window's samples (natural log; 0 is exact).
+    max_gap : ndarray
+        Largest such gap (dips of an oscillating norm make it large; the mean is the robust figure).
+    kind : ndarray of str
+        ``"exponential"``, ``"power"`` (log-norm linear in ``log t`` fits markedly better; ``rate``
+        then depends on the window and ``power_exponent`` is the figure to read), ``"flat"`` (the
+        envelope changes by less than a factor 2 over the window: no rate is resolved) or
+        ``"insufficient"`` (non-finite data, fewer than :data:`MIN_POINTS` samples above the floor).
+    power_exponent, power_C : ndarray
+        The power-law envelope ``power_C t**(-power_exponent)`` on the window's samples with ``t > 0``
+        (NaN where it could not be fitted).
+    power_tightness : ndarray
+        Mean log gap of the power-law envelope.
+    message : ndarray of str
+        One sentence per member.
+    valid : ndarray of bool
+        Finite data and at least :data:`MIN_POINTS` samples in the window.
+    floor : ndarray
+        The floor that ended (or would have ended) the window.
+    """
+
+    C: np.ndarray
+    rate: np.ndarray
+    t_start: np.ndarray
+    t_end: np.ndarray
+    n_points: np.ndarray
+    tightness: np.ndarray
+    max_gap: np.ndarray
+    kind: np.ndarray
+    power_exponent: np.ndarray
+    power_C: np.ndarray
+    power_tightness: np.ndarray
+    message: np.ndarray
+    valid: np.ndarray
+    floor: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _Line:
+    """Supporting lines ``c - r x`` of the upper hull, for a flat batch."""
+
+    c: np.ndarray
+    r: np.ndarray
+    mean_gap: np.ndarray
+    max_gap: np.ndarray
+
+
+def _upper_line(x: np.ndarray, y: np.ndarray, window: np.ndarray) -> _Line:
+    """Area-minimising line above the masked points ``(x, y)``, per row of a (B, S) batch.
+
+    Rows need at least two masked points; ``x`` (S,) is strictly increasing.
+    """
+    yw = np.where(window, y, -np.inf)
+    first = np.argmax(window, axis=1)
+    last = window.shape[1] - 1 - np.argmax(window[:, ::-1], axis=1)
+    xbar = 0.5 * (x[first] + x[last])
+    span = np.where(window, yw, np.nan)
+    y_range = np.nanmax(span, axis=1) - np.nanmin(span, axis=1)
+    bound = y_range / np.min(np.diff(x)) + 1.0
+    lo, hi = -bound, bound.copy()
+    rows = np.arange(y.shape[0])
+    centred = x[None, :] - xbar[:, None]
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        arg = np.argmax(yw + mid[:, None] * centred, axis=1)
+        right = centred[rows, arg] > 0
+        hi = np.where(right, mid, hi)
+        lo = np.where(right, lo, mid)
+        if np.all(hi - lo <= 4.0 * np.finfo(float).eps * np.maximum(np.abs(mid), 1.0)):
+            break
+    i = np.argmax(yw + lo[:, None] * centred, axis=1)
+    j = np.argmax(yw + hi[:, None] * centred, axis=1)
+    pair = i != j
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slope = (yw[rows, j] - yw[rows, i]) / (x[j] - x[i])
+    r = np.where(pair, -slope, 0.5 * (lo + hi))
+    c = np.max(yw + r[:, None] * x[None, :], axis=1)
+    gap = np.where(window, c[:, None] - r[:, None] * x[None, :] - yw, np.nan)
+    return _Line(c=c, r=r, mean_gap=np.nanmean(gap, axis=1), max_gap=np.nanmax(gap, axis=1))
+
+
+def _windows(norm: np.ndarray, after: np.ndarray, floor: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Window masks (B, S) and the floor per row, for finite non-negative rows of ``norm``."""
+    peak = np.max(np.where(after, norm, 0.0), axis=1)
+    level = np.full(peak.shape, floor) if floor is not None else RELATIVE_FLOOR * peak
+    level = np.maximum(level, ABSOLUTE_FLOOR)
+    above = after & (norm > level[:, None])
+    started = np.cumsum(above, axis=1) > 0
+    ended = np.cumsum(started & ~above, axis=1) > 0
+    return started & ~ended, level
+
+
+def _describe(kind: str, fit: dict[str, float], floor_hit: bool) -> str:
+    """One sentence per member."""
+    head = (f"||e|| <= {fit['C']:.4g} exp({0.0 - fit['rate']:.6g} t) on [{fit['t_start']:.4g}, {fit['t_end']:.4g}] "
+            f"({int(fit['n'])} samples, mean log gap {fit['gap']:.3g}, max {fit['max_gap']:.3g})")
+    tail = "; window ends before the round-off floor" if floor_hit else ""
+    if kind == "power":
+        return (f"power-law decay: ||e|| <= {fit['pC']:.4g} t^-{fit['p']:.6g} (mean log gap {fit['pgap']:.3g}) "
+                f"fits better than the exponential {head}; the exponential rate depends on the window{tail}")
+    if kind == "flat":
+        return f"flat: no decay resolved, {head}{tail}"
+    verb = "grows" if fit["rate"] < 0 else "decays"
+    return f"exponential: {verb} at rate {fit['rate']:.6g}, {head}{tail}"
+
+
+def fit_envelope(t: object, norm: object, *, floor: float | None = None, t_min: float = 0.0) -> EnvelopeFit:
+    """Fit the tightest exponential upper envelope ``||e(t)|| <= C exp(-r t)`` to each norm series.
+
+    Parameters
+    ----------
+    t : array_like (S,)
+        Strictly increasing sample times.
+    norm : array_like (..., S)
+        Non-negative norms, batch axes first (NaN/inf allowed: that member becomes
+        ``"insufficient"``).
+    floor : float, optional
+        Absolute round-off floor; the window ends before the first sample at or below it. Default:
+        ``1e-13`` times the member's peak on ``t >= t_min`` (at least ``1e-300``).
+    t_min : float
+        Samples before ``t_min`` are ignored (e.g. to skip a transient or the history).
+
+    Returns
+    -------
+    EnvelopeFit
+        Arrays of the batch shape ``norm.shape[:-1]``.
+
+    Raises
+    ------
+    InputError
+        For ``t`` not 1-D, finite and strictly increasing, ``norm`` not of shape ``(..., S)``, a
+        negative norm, or a negative ``floor``.
+    """
+    tv = as_array("t", t, ndim=1)
+    if tv.size < 2 or np.any(np.diff(tv) <= 0):
+        raise InputError("t", t, "must hold at least 2 strictly increasing times", "pass the sample times in order")
+    try:
+        nv = np.asarray(norm, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("norm", norm, "must be a real numeric array", "pass norms of shape (..., S)") from None
+    if nv.ndim < 1 or nv.shape[-1] != tv.size:
+        raise InputError("norm", nv, f"must have shape (..., {tv.size}) (last axis = time)",
+                         "pass norms with the time axis last, batch axes first")
+    if np.any(nv < 0):
+        raise InputError("norm", nv, "must be >= 0", "pass norms (absolute values), not signed errors")
+    floor_v = None if floor is None else nonnegative("floor", floor)
+    t_min_v = float(as_array("t_min", t_min, ndim=0))
+    batch = nv.shape[:-1]
+    flat = nv.reshape(-1, tv.size)
+    after = np.broadcast_to(tv >= t_min_v, flat.shape)
+    finite = np.all(np.isfinite(flat) | ~after, axis=1)
+    clean = np.where(np.isfinite(flat), flat, 0.0)
+    window, level = _windows(clean, after, floor_v)
+    window &= finite[:, None]
+    n_points = window.sum(axis=1)
+    valid = finite & (n_points >= MIN_POINTS)
+    logs = np.log(np.where(window, clean, 1.0))
+
+    rows = flat.shape[0]
+    nan = np.full(rows, np.nan)
+    C, rate, gap, max_gap, t_start, t_end = (nan.copy() for _ in range(6))
+    p_exp, p_C, p_gap = nan.copy(), nan.copy(), nan.copy()
+    if np.any(valid):
+        v = np.flatnonzero(valid)
+        line = _upper_line(tv, logs[v], window[v])
+        C[v], rate[v], gap[v], max_gap[v] = np.exp(line.c), line.r, line.mean_gap, line.max_gap
+        t_start[v] = tv[np.argmax(window[v], axis=1)]
+        t_end[v] = tv[tv.size - 1 - np.argmax(window[v][:, ::-1], axis=1)]
+        positive_t = tv > 0
+        pw = window[v] & positive_t[None, :]
+        fits = pw.sum(axis=1) >= MIN_POINTS
+        if np.any(fits):
+            sel = v[fits]
+            keep = np.flatnonzero(positive_t)
+            pline = _upper_line(np.log(tv[keep]), logs[sel][:, keep], pw[fits][:, keep])
+            p_exp[sel], p_C[sel], p_gap[sel] = pline.r, np.exp(pline.c), pline.mean_gap
+
+    floor_hit = valid & ~window[:, -1]
+    kinds, messages = [], []
+    for k in range(rows):
+        if not finite[k]:
+            bad = np.flatnonzero(~np.isfinite(flat[k]) & after[k])[0]
+            kinds.append("insufficient")
+            messages.append(f"insufficient: non-finite norm from t = {tv[bad]:.6g} (blown-up trajectory?); no rate")
+            continue
+        if not valid[k]:
+            kinds.append("insufficient")
+            messages.append(f"insufficient: {int(n_points[k])} sample(s) above the floor {level[k]:.3g} on "
+                            f"t >= {t_min_v:.6g} (need {MIN_POINTS}); no rate")
+            continue
+        if np.isfinite(p_gap[k]) and p_gap[k] < _POWER_RATIO * gap[k]:
+            kind = "power"
+        elif abs(rate[k]) * (t_end[k] - t_start[k]) < _FLAT_DECAY:
+            kind = "flat"
+        else:
+            kind = "exponential"
+        fit = {"C": C[k], "rate": rate[k], "t_start": t_start[k], "t_end": t_end[k], "n": n_points[k],
+               "gap": gap[k], "max_gap": max_gap[k], "p": p_exp[k], "pC": p_C[k], "pgap": p_gap[k]}
+        kinds.append(kind)
+        messages.append(_describe(kind, fit, bool(floor_hit[k])))
+
+    def shaped(a: np.ndarray) -> np.ndarray:
+        return a.reshape(batch)
+
+    return EnvelopeFit(
+        C=shaped(C), rate=shaped(rate), t_start=shaped(t_start), t_end=shaped(t_end),
+        n_points=shaped(n_points), tightness=shaped(gap), max_gap=shaped(max_gap),
+        kind=shaped(np.array(kinds, dtype=object)), power_exponent=shaped(p_exp), power_C=shaped(p_C),
+        power_tightness=shaped(p_gap), message=shaped(np.array(messages, dtype=object)), valid=shaped(valid),
+        floor=shaped(level),
+    )

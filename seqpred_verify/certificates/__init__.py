@@ -1,0 +1,1 @@
+"""Certificates: Halanay rates, spectral abscissae, Lipschitz bounds, stability certificates."""
