@@ -10,6 +10,7 @@ system (:mod:`.system`, :mod:`.history`) -> checks (:mod:`.certificates`) -> des
 Every verdict is ``holds`` / ``violated`` / ``inconclusive`` with its evidence (:mod:`.verdict`).
 """
 
+from .checks import check_assumptions, checks_to_json, summarize
 from .closedloop import (
     ClosedLoopResult,
     simulate,
@@ -47,11 +48,12 @@ from .verdict import Check
 __version__ = "0.1.0"
 
 __all__ = [
-    "CallableHistory", "Check", "ClosedLoopResult", "ConstantHistory", "Controller", "DDEResult", "EXAMPLES",
-    "FourierHistory", "GuaranteeError", "History", "InputError", "Lag", "LureStructure", "MBound",
-    "NotCommensurateError", "Nonlinearity", "Observer", "OutputFeedbackDesign", "PiecewiseLinearHistory",
-    "PolynomialHistory", "RetardedSystem", "SAT", "SIN", "SeqpredError", "StateFeedbackDesign", "TANH",
-    "concat_histories", "get_example", "linear_controller", "lure_system", "luenberger", "output_bounds",
-    "output_feedback", "simulate", "simulate_no_predictor", "simulate_output_feedback", "simulate_state_feedback",
-    "solve_dde", "stack_histories", "state_bounds", "state_feedback", "__version__",
+    "__version__", "CallableHistory", "Check", "check_assumptions", "checks_to_json", "ClosedLoopResult",
+    "concat_histories", "ConstantHistory", "Controller", "DDEResult", "EXAMPLES", "FourierHistory", "get_example",
+    "GuaranteeError", "History", "InputError", "Lag", "linear_controller", "luenberger", "lure_system",
+    "LureStructure", "MBound", "Nonlinearity", "NotCommensurateError", "Observer", "output_bounds",
+    "output_feedback", "OutputFeedbackDesign", "PiecewiseLinearHistory", "PolynomialHistory", "RetardedSystem",
+    "SAT", "SeqpredError", "simulate", "simulate_no_predictor", "simulate_output_feedback",
+    "simulate_state_feedback", "SIN", "solve_dde", "stack_histories", "state_bounds", "state_feedback",
+    "StateFeedbackDesign", "summarize", "TANH",
 ]

@@ -18,6 +18,8 @@ def as_array(name: str, value: object, *, ndim: int | None = None,
     ``shape`` may contain ``None`` for a free axis. Raises :class:`InputError` for values that are
     not numeric, not finite, or of the wrong rank or shape.
     """
+    if np.iscomplexobj(value):
+        raise InputError(name, value, "must be real, not complex", fix or "pass real numbers")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:

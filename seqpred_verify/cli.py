@@ -1,20 +1,29 @@
 """The ``seqpred-verify`` command line.
 
+Subcommands: ``examples``; ``check NAME|package.module:factory`` (every assumption and certificate of a
+design); ``simulate NAME [--T seconds]``; ``report NAME [--out DIR]``; ``reproduce`` (the paper's reports
+into ``reports/<name>/``); ``proofs`` (``proofs.run.main``). ``--json`` prints one JSON document.
+
 Exit codes: 0 success (every verdict holds, every simulation converged), 1 a check was violated or a
-simulation failed, 2 bad usage or input, 3 inconclusive checks only (nothing violated).
+simulation failed, 2 bad usage or input, 3 inconclusive checks only (nothing violated). ``report`` and
+``reproduce`` exit 0 when every report was written and the paper's data converged (their verdicts are
+in the reports; ``check`` turns them into an exit code).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from .errors import SeqpredError
-from .examples import EXAMPLES, get_example
+from .design import OutputFeedbackDesign, StateFeedbackDesign
+from .errors import InputError, SeqpredError
+from .examples import EXAMPLES, Example, get_example
 from .verdict import jsonable
 
 __all__ = ["main"]
@@ -34,7 +43,9 @@ def _cmd_examples(args: argparse.Namespace) -> int:
 
 
 def _simulate_record(name: str, T: float | None, h_max: float) -> dict[str, object]:
+    from .analysis.table import stage_table
     from .closedloop import simulate
+    from .report.build import stage_records
 
     ex = get_example(name)
     T = ex.T if T is None else T
@@ -52,6 +63,7 @@ def _simulate_record(name: str, T: float | None, h_max: float) -> dict[str, obje
         "final_state_norm": float(norm[-1]) if ok else float("nan"),
         "max_state_norm": float(np.nanmax(norm)),
         "final_prediction_error": float(np.linalg.norm(r.prediction_error[0, -1])) if ok else float("nan"),
+        "stages": stage_records(stage_table(name, T=T, h_max=h_max)) if ok else [],
         "evidence": "simulation (supports, does not certify)",
     }
 
@@ -62,8 +74,99 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(json.dumps(jsonable(rec), indent=2))
     else:
         for k, v in rec.items():
-            print(f"{k:>24}: {v}")
+            if k != "stages":
+                print(f"{k:>24}: {v}")
+        for st in rec["stages"]:
+            print(f"{st['name']:>24}: fitted rate {st['rate']:.4g} ({st['kind']}), exact {st['exact_rate']:.4g}")
     return 0 if rec["status"] == "converged" else 1
+
+
+def load_design(spec: str) -> StateFeedbackDesign | OutputFeedbackDesign:
+    """The design named by ``spec``: an example name, or ``package.module:factory`` (a callable returning a
+    design or an :class:`~seqpred_verify.examples.Example`, called without arguments)."""
+    if spec in EXAMPLES:
+        return get_example(spec).design
+    module_name, sep, attr = spec.partition(":")
+    if not sep or not module_name or not attr:
+        raise InputError("design", spec, f"must be an example name ({', '.join(sorted(EXAMPLES))}) or "
+                         "package.module:factory", "pass e.g. pendulum-s1 or mypkg.designs:make_design")
+    try:
+        factory = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise InputError("design", spec, f"could not be imported ({type(exc).__name__}: {exc})",
+                         "check the module path (it must be importable) and the factory name") from None
+    made: Any = factory()
+    made = made.design if isinstance(made, Example) else made
+    if not isinstance(made, (StateFeedbackDesign, OutputFeedbackDesign)):
+        raise InputError("design", spec, f"factory returned {type(made).__name__}, not a design",
+                         "return state_feedback(...) or output_feedback(...) from the factory")
+    return made
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from .report.build import check_record, design_checks, exit_code
+
+    checks = design_checks(load_design(args.design), seed=args.seed)
+    code = exit_code(checks)
+    if args.json:
+        print(json.dumps({"design": args.design, "exit_code": code, "checks": [check_record(c) for c in checks]},
+                         indent=2, allow_nan=False))
+    else:
+        from .checks import summarize
+
+        print(summarize(checks))
+    return code
+
+
+def _report_options(args: argparse.Namespace) -> dict[str, Any]:
+    return {"T": args.T, "n_random": args.random, "m_search": not args.no_m_search, "seed": args.seed}
+
+
+def _print_reports(reports: dict[str, Any], paths: dict[str, dict[str, str]], as_json: bool) -> int:
+    ok = all(r.ok for r in reports.values())
+    if as_json:
+        print(json.dumps({"ok": ok, "reports": {name: {"status": r.data["simulation"]["status"],
+                                                      "verdicts": r.data["verdicts"], "files": paths[name]}
+                                               for name, r in reports.items()}}, indent=2))
+    else:
+        for name, r in reports.items():
+            v = r.data["verdicts"]
+            print(f"{name:<14} {r.data['simulation']['status']:<14} {v['holds']} holds, {v['violated']} violated, "
+                  f"{v['inconclusive']} inconclusive -> {paths[name]['html']}")
+    return 0 if ok else 1
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    import os
+
+    from .report.build import Progress, build_report
+
+    out = args.out or os.path.join("reports", args.name)
+    bar = Progress(5 + (0 if args.no_m_search else 2 * get_example(args.name).design.m), args.name)
+    report, paths = build_report(args.name, out, progress=bar, **_report_options(args))
+    bar.close()
+    return _print_reports({args.name: report}, {args.name: paths}, args.json)
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import os
+
+    from .report.build import PAPER_CASES, reproduce
+
+    names = args.only or list(PAPER_CASES)
+    reports = reproduce(args.out, names, **_report_options(args))
+    paths = {name: {"html": os.path.join(args.out, name, "report.html"),
+                    "data": os.path.join(args.out, name, "data.json")} for name in names}
+    return _print_reports(reports, paths, args.json)
+
+
+def _cmd_proofs(args: argparse.Namespace) -> int:
+    try:
+        run = importlib.import_module("proofs.run")
+    except ImportError as exc:
+        print(f"error: proofs.run is not available ({exc}); run from the repository root", file=sys.stderr)
+        return 1
+    return int(run.main(args.args))
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -78,12 +181,39 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--h-max", type=float, default=0.01, help="largest integration step (default 0.01)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=_cmd_simulate)
+    c = sub.add_parser("check", help="check every assumption and certificate of a design")
+    c.add_argument("design", help="an example name or package.module:factory (returns a design)")
+    c.add_argument("--seed", type=int, default=0, help="seed of the sampled bounds (default 0)")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=_cmd_check)
+    for name, helptext, func in (("report", "write a stability report for an example", _cmd_report),
+                                 ("reproduce", "write the paper's reports into reports/<name>/", _cmd_reproduce)):
+        r = sub.add_parser(name, help=helptext)
+        if name == "report":
+            r.add_argument("name", choices=sorted(EXAMPLES))
+            r.add_argument("--out", default=None, help="output folder (default reports/NAME)")
+        else:
+            r.add_argument("--out", default="reports", help="root folder (default reports)")
+            r.add_argument("--only", nargs="+", choices=sorted(EXAMPLES), help="only these examples")
+        r.add_argument("--T", type=float, default=None, help="horizon in seconds (default twice the example's)")
+        r.add_argument("--random", type=int, default=12, help="random histories of the property runs (default 12)")
+        r.add_argument("--no-m-search", action="store_true", help="skip the scan for the empirical minimum m")
+        r.add_argument("--seed", type=int, default=0, help="seed of the random histories (default 0)")
+        r.add_argument("--json", action="store_true")
+        r.set_defaults(func=func)
+    pr = sub.add_parser("proofs", help="run the proof obligations (proofs.run.main; writes proofs/REPORT.md); "
+                        "further arguments go to proofs.run.main")
+    pr.set_defaults(func=_cmd_proofs)
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra and args.command != "proofs":
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    args.args = extra
     try:
         return int(args.func(args))
     except SeqpredError as exc:

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import positive
-from .design import Controller, OutputFeedbackDesign, StateFeedbackDesign
+from .design import Controller, OutputFeedbackDesign, StateFeedbackDesign, _check_controller
 from .errors import InputError
 from .history import History, as_history, concat_histories
 from .integrate import DDEResult, Lag, solve_dde
@@ -192,6 +192,7 @@ def simulate_no_predictor(
     blowup_threshold: float = 1e8,
 ) -> ClosedLoopResult:
     """Baseline: ``u(t) = alpha(x(t))`` applied through the input delay, no predictors."""
+    _check_controller(system, controller)
     return _simulate_state(system, controller, positive("d", d), 0, 0.0, x_history, None, T=T, h_max=h_max,
                            h=None, save_dt=save_dt, save_derivative=False, blowup_threshold=blowup_threshold)
 
@@ -227,23 +228,33 @@ def _simulate_state(system: RetardedSystem, controller: Controller, d: float, m:
     res = solve_dde(rhs, hist, T, lags, h=h, h_max=h_max,
                     save_every=_save_stride(h or _auto_h(lags, h_max), save_dt, [hp, d]),
                     save_derivative=save_derivative, blowup_threshold=blowup_threshold)
-    B, S = res.y.shape[:2]
-    Y = res.y.reshape(B, S, m + 1, n)
-    x, z = Y[:, :, 0], Y[:, :, 1:]
-    zm = Y[:, :, m]
-    u = np.where(np.isfinite(zm).all(-1, keepdims=True), controller(np.nan_to_num(zm)), np.nan)
-    return _package("state", res, x, z, zm, u, None, d, 0.0, hp, m, save_derivative)
+    return finish("state", res, system, controller, x_history, d, 0.0, hp, m, save_derivative)
 
 
 def _auto_h(lags: list[Lag], h_max: float) -> float:
     return aligned_step([dl for g in lags for dl in g.delays], positive("h_max", h_max))[0]
 
 
-def _package(kind: str, res: DDEResult, x: np.ndarray, z: np.ndarray, zm: np.ndarray, u: np.ndarray,
-             y: np.ndarray | None, d: float, tau: float, spacing: float, m: int, keep_dy: bool) -> ClosedLoopResult:
-    dt = res.t[1] - res.t[0] if res.t.size > 1 else res.h
+def finish(kind: str, res: DDEResult, system: RetardedSystem, controller: Controller, x_history: object, d: float,
+           tau: float, spacing: float, m: int, keep_dy: bool) -> ClosedLoopResult:
+    """Build the :class:`ClosedLoopResult` from the integrated state ``[x, z...]`` (used by every backend).
+
+    Splits the state into blocks, derives ``u = alpha(z_m)`` and, for output feedback, ``y = h(x(t - tau))``
+    (from the plant history for ``t < tau``), and pairs ``z_m(t)`` with ``x(t + d)``.
+    """
+    B, S = res.y.shape[:2]
+    n = system.n
+    Y = res.y.reshape(B, S, -1, n)
+    x, z, zm = Y[:, :, 0], Y[:, :, 1:], Y[:, :, -1]
+    u = np.where(np.isfinite(zm).all(-1, keepdims=True), controller(np.nan_to_num(zm)), np.nan)
+    dt = res.t[1] - res.t[0] if S > 1 else res.h
+    y = None
+    if kind == "output":
+        assert system.h is not None
+        st = min(int(round(tau / dt)), S)
+        past = np.broadcast_to(as_history("x_history", x_history, n)(res.t[:st] - tau), (B, st, n))
+        y = system.h(np.concatenate([past, x[:, :S - st]], axis=1))
     shift = int(round(d / dt))
-    S = res.t.size
     S_d = max(S - shift, 0)
     for arr in (x, z, u) + ((y,) if y is not None else ()):
         arr.setflags(write=False)
@@ -305,25 +316,29 @@ def simulate_output_feedback(
     res = solve_dde(rhs, hist, T, lags, h=h, h_max=h_max,
                     save_every=_save_stride(h or _auto_h(lags, h_max), save_dt, [H, d, tau]),
                     save_derivative=save_derivative, blowup_threshold=blowup_threshold)
-    B, S = res.y.shape[:2]
-    Y = res.y.reshape(B, S, m + 2, n)
-    x, z, zm = Y[:, :, 0], Y[:, :, 1:], Y[:, :, m + 1]
-    finite = np.isfinite(zm).all(-1, keepdims=True)
-    u = np.where(finite, controller(np.nan_to_num(zm)), np.nan)
-    dt = res.t[1] - res.t[0] if S > 1 else res.h
-    st = int(round(tau / dt))
-    past = np.broadcast_to(as_history("x_history", x_history, n)(res.t[:st] - tau), (B, st, n))
-    y = hmap(np.concatenate([past, x[:, :S - st]], axis=1))
-    return _package("output", res, x, z, zm, u, y, d, tau, H, m, save_derivative)
+    return finish("output", res, system, controller, x_history, d, tau, H, m, save_derivative)
 
 
-def simulate(design: StateFeedbackDesign | OutputFeedbackDesign, x_history: object, z_history: object = 0.0,
-             **kwargs: object) -> ClosedLoopResult:
-    """Simulate a state- or output-feedback design (dispatches on its type)."""
+def simulate(design: StateFeedbackDesign | OutputFeedbackDesign, x_history: object, z_history: object = 0.0, *,
+             engine: str = "numpy", **kwargs: object) -> ClosedLoopResult:
+    """Simulate a state- or output-feedback design (dispatches on its type).
+
+    ``engine="numpy"`` is the reference path; ``"fast"`` the compiled path of :mod:`seqpred_verify.fast`
+    (structured systems with linear gains; needs numba); ``"auto"`` takes the fast path when it supports the
+    design and numba is installed, else the reference. Other keywords go to :func:`simulate_state_feedback` /
+    :func:`simulate_output_feedback`.
+    """
+    if engine not in ("numpy", "fast", "auto"):
+        raise InputError("engine", engine, "must be 'numpy', 'fast' or 'auto'", "pick one")
+    if engine != "numpy" and not kwargs.get("save_derivative"):
+        from . import fast
+
+        ok, why = fast.supports(design)
+        if engine == "fast" or (ok and fast.numba_available()):
+            return fast.simulate_fast(design, x_history, z_history, **kwargs)  # type: ignore[arg-type]
     if isinstance(design, StateFeedbackDesign):
         return simulate_state_feedback(design, x_history, z_history, **kwargs)  # type: ignore[arg-type]
     if isinstance(design, OutputFeedbackDesign):
         return simulate_output_feedback(design, x_history, z_history, **kwargs)  # type: ignore[arg-type]
     raise InputError("design", design, "must be a StateFeedbackDesign or OutputFeedbackDesign",
                      "build it with state_feedback(...) or output_feedback(...)")
-

@@ -78,6 +78,9 @@ def luenberger(system: RetardedSystem, L: object) -> Observer:
     ``L = [1, 1.5]^T`` that matrix is unstable. The sign here is the one that makes (err) read
     ``(A - L C) e + G_0`` as the paper's text states (proofs/ERRATA.md, entry "pob-sign").
     """
+    if not isinstance(system, RetardedSystem):
+        raise InputError("system", system, "must be a RetardedSystem",
+                         "build it with RetardedSystem(...) or lure_system(...)")
     if system.h is None:
         raise InputError("system", system.name, "must have an output map h for an observer",
                          "build the system with h (or H for a Lur'e system)")
@@ -95,6 +98,9 @@ def luenberger(system: RetardedSystem, L: object) -> Observer:
 
 
 def _check_controller(system: RetardedSystem, controller: Controller) -> None:
+    if not isinstance(system, RetardedSystem):
+        raise InputError("system", system, "must be a RetardedSystem",
+                         "build it with RetardedSystem(...) or lure_system(...)")
     if not isinstance(controller, Controller):
         raise InputError("controller", controller, "must be a Controller",
                          "wrap alpha with Controller(alpha) or use linear_controller(K)")
@@ -108,6 +114,11 @@ def _check_controller(system: RetardedSystem, controller: Controller) -> None:
         raise InputError("controller", controller.name, f"must map (..., n={system.n}) to (..., p={system.p}); "
                          f"returned shape {out.shape} for input {probe.shape}",
                          "vectorise alpha over leading axes")
+
+
+def _basis(basis: object) -> None:
+    if basis not in ("stated", "corrected"):
+        raise InputError("basis", basis, "must be 'stated' or 'corrected'", "pick the bound that sets the default m")
 
 
 def _require(bounds: tuple[MBound, ...], require: Require, m: int) -> None:
@@ -206,6 +217,7 @@ def state_feedback(
         Which bound sets the default m.
     """
     _check_controller(system, controller)
+    _basis(basis)
     d, L_f = positive("d", d), nonnegative("L_f", L_f)
     eps = _resolve_eps(eps, gain, L_f, "L_f")
     m_probe = 1 if m is None else positive_int("m", m)
@@ -236,6 +248,7 @@ def output_feedback(
     The gain is ``K = L_F + L_F L_h + eps``; other parameters as in :func:`state_feedback`.
     """
     _check_controller(system, controller)
+    _basis(basis)
     if system.h is None:
         raise InputError("system", system.name, "must have an output map h for output feedback",
                          "build the system with an output")

@@ -172,6 +172,6 @@ EXAMPLES: dict[str, Callable[[], Example]] = {
 
 def get_example(name: str) -> Example:
     """Return the example called ``name`` (see the module docstring)."""
-    if name not in EXAMPLES:
+    if not isinstance(name, str) or name not in EXAMPLES:
         raise InputError("name", name, f"must be one of {sorted(EXAMPLES)}", "pick a listed example")
     return EXAMPLES[name]()

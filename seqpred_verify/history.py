@@ -16,8 +16,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
-from ._validate import as_array, positive
+from ._validate import as_array, positive, positive_int
 from .errors import InputError
 
 __all__ = [
@@ -73,7 +74,7 @@ def _batch_values(name: str, value: object) -> np.ndarray:
 class ConstantHistory(History):
     """phi(s) = value for every s; ``value`` has shape ``(n,)`` or ``(batch, n)``."""
 
-    value: np.ndarray
+    value: npt.ArrayLike
 
     def __post_init__(self) -> None:
         v = _batch_values("value", self.value)
@@ -83,7 +84,8 @@ class ConstantHistory(History):
         object.__setattr__(self, "n", v.shape[1])
 
     def _evaluate(self, s: np.ndarray) -> np.ndarray:
-        return np.broadcast_to(self.value[:, None, :], (self.batch, s.size, self.n))
+        v = np.asarray(self.value)
+        return np.broadcast_to(v[:, None, :], (self.batch, s.size, self.n))
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,6 +197,12 @@ class CallableHistory(History):
     batch: int
     n: int
 
+    def __post_init__(self) -> None:
+        if not callable(self.func):
+            raise InputError("func", self.func, "must be callable as func(s)", "pass a vectorised function of s")
+        object.__setattr__(self, "batch", positive_int("batch", self.batch))
+        object.__setattr__(self, "n", positive_int("n", self.n))
+
     def _evaluate(self, s: np.ndarray) -> np.ndarray:
         out = np.asarray(self.func(s), dtype=float)
         try:
@@ -253,15 +261,26 @@ def constant(value: object) -> ConstantHistory:
     return ConstantHistory(np.asarray(value, dtype=float) if not isinstance(value, np.ndarray) else value)
 
 
+def _histories_arg(histories: object) -> tuple[History, ...]:
+    try:
+        parts = tuple(histories)  # type: ignore[call-overload]
+    except TypeError:
+        parts = ()
+    if not parts or not all(isinstance(h, History) for h in parts):
+        raise InputError("histories", histories, "must be a non-empty sequence of History objects",
+                         "build them with seqpred_verify.history (e.g. ConstantHistory)")
+    return parts
+
+
 def stack_histories(histories: Sequence[History]) -> History:
     """Join histories along the batch axis."""
-    histories = tuple(histories)
+    histories = _histories_arg(histories)
     return histories[0] if len(histories) == 1 else StackedHistory(histories)
 
 
 def concat_histories(histories: Sequence[History]) -> History:
     """Join histories along the component axis."""
-    histories = tuple(histories)
+    histories = _histories_arg(histories)
     return histories[0] if len(histories) == 1 else ConcatHistory(histories)
 
 

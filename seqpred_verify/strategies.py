@@ -58,10 +58,14 @@ __all__ = [
     "histories",
     "lipschitz_linear_systems",
     "predictor_histories",
+    "scaled_linear_field",
     "structured_systems",
 ]
 
 HISTORY_KINDS = ("constant", "piecewise_linear", "fourier")
+DELAY_GRID = 0.01
+"""Delays, input/output delays and predictor spacings are drawn as multiples of this, so that the
+default step ``h_max = 0.01`` of :func:`seqpred_verify.simulate` aligns every delay."""
 _NONLINEARITIES = (SIN, TANH, SAT)
 
 
@@ -281,17 +285,30 @@ def _spectrum_block(n: int, complex_spectrum: bool) -> st.SearchStrategy[np.ndar
     """Block-diagonal ``Lambda`` (n, n): real eigenvalues, or a leading rotation block [[a, b], [-b, a]], b != 0."""
     @st.composite
     def draw(data: st.DrawFn) -> np.ndarray:
-        lam = np.diag(np.array(data(st.lists(st.floats(-1.0, 1.0), min_size=n, max_size=n)), dtype=float))
+        lam = np.diag(np.array(data(st.lists(_grid(-1.0, 1.0), min_size=n, max_size=n)), dtype=float))
         if complex_spectrum:
-            b = data(st.floats(0.1, 1.0))
+            b = data(_grid(0.1, 1.0))
             lam[0, 1], lam[1, 0] = b, -b
             lam[1, 1] = lam[0, 0]
         return lam
     return draw()
 
 
+def _grid(low: float, high: float, step: float = 1e-3) -> st.SearchStrategy[float]:
+    """Multiples of ``step`` in [low, high] (no subnormal magnitudes; shrinks toward the value nearest 0)."""
+    lo, hi = math.ceil(low / step - 1e-9), math.floor(high / step + 1e-9)
+    if lo > hi:
+        raise InputError("range", (low, high), f"must contain a multiple of {step:g}", "widen the range")
+    return st.integers(lo, hi).map(lambda i: round(i * step, 12))
+
+
+def _delays(k: int, lo: float, hi: float) -> st.SearchStrategy[list[float]]:
+    """``k`` distinct sorted delays on the ``DELAY_GRID`` in [lo, hi]."""
+    return st.lists(_grid(lo, hi, DELAY_GRID), min_size=k, max_size=k, unique=True).map(sorted)
+
+
 def _unit_matrix(n: int) -> st.SearchStrategy[np.ndarray]:
-    return st.lists(st.floats(-1.0, 1.0), min_size=n * n, max_size=n * n).map(
+    return st.lists(_grid(-1.0, 1.0), min_size=n * n, max_size=n * n).map(
         lambda v: np.array(v, dtype=float).reshape(n, n))
 
 
@@ -348,23 +365,32 @@ def lipschitz_linear_systems(
         lam = data(_spectrum_block(dim, cplx))
         q1, _ = np.linalg.qr(data(_unit_matrix(dim)) + 3.0 * np.eye(dim))
         q2, _ = np.linalg.qr(data(_unit_matrix(dim)) + 3.0 * np.eye(dim))
-        sv = np.array(data(st.lists(st.floats(1.0, cond), min_size=dim, max_size=dim)), dtype=float)
+        sv = np.array(data(st.lists(_grid(1.0, cond), min_size=dim, max_size=dim)), dtype=float)
         P = q1 @ np.diag(sv) @ q2
         A0 = P @ lam @ np.linalg.inv(P)
         k = data(st.sampled_from(ks))
-        deltas = sorted(set(data(st.lists(st.floats(lo, hi), min_size=k, max_size=k, unique=True))))
+        deltas = data(_delays(k, lo, hi))
         mats = [data(_unit_matrix(dim)) for _ in deltas]
-        blocks = np.stack([A0] + mats)
-        if not np.any(blocks):  # the zero field (Lambda = 0, no delay terms): use the identity
-            blocks[0] = np.eye(dim)
-        bound = lipschitz_exact_linear(blocks)
-        scale = L / bound.upper
-        blocks = blocks * scale
-        for b in blocks:
-            b.setflags(write=False)
-        return LinearField(blocks[0], tuple(zip(deltas, blocks[1:], strict=True)), L, bound.lower * scale,
-                           bool(np.any(np.abs(np.linalg.eigvals(blocks[0]).imag) > 1e-9)))
+        return scaled_linear_field(A0, list(zip(deltas, mats, strict=True)), L)
     return draw()
+
+
+def scaled_linear_field(A0: np.ndarray, delayed: Sequence[tuple[float, np.ndarray]], L: float) -> LinearField:
+    """Scale ``x' = A0 x + sum_j A_j x(t - delta_j)`` so that its certified (Lf) state constant is ``L``.
+
+    The certified upper bound of :func:`~seqpred_verify.certificates.lipschitz.lipschitz_exact_linear`
+    becomes ``L`` (the field is then ``L``-Lipschitz); the zero field is replaced by the identity.
+    """
+    blocks = np.stack([np.asarray(A0, dtype=float)] + [np.asarray(A, dtype=float) for _, A in delayed])
+    if not np.any(blocks):
+        blocks[0] = np.eye(blocks.shape[1])
+    bound = lipschitz_exact_linear(blocks)
+    scale = positive("L", L) / bound.upper
+    blocks = blocks * scale
+    for b in blocks:
+        b.setflags(write=False)
+    return LinearField(blocks[0], tuple((float(dl), b) for (dl, _), b in zip(delayed, blocks[1:], strict=True)),
+                       L, bound.lower * scale, bool(np.any(np.abs(np.linalg.eigvals(blocks[0]).imag) > 1e-9)))
 
 
 def structured_systems(
@@ -410,7 +436,7 @@ def structured_systems(
     @st.composite
     def draw(data: st.DrawFn) -> RetardedSystem:
         dim, inputs, nl, k, outputs = (data(st.sampled_from(v)) for v in (ns, ps, rs, ks, qs))
-        deltas = sorted(set(data(st.lists(st.floats(lo, hi), min_size=k, max_size=k, unique=True))))
+        deltas = data(_delays(k, lo, hi))
         kwargs: dict[str, object] = {}
         if nl:
             kwargs = {"E": data(mat(dim, nl)), "C0": data(mat(nl, dim)),
@@ -459,7 +485,9 @@ def designs(
     systems : strategy of RetardedSystem, optional
         Lur'e systems (default :func:`structured_systems` with an output for ``kind="output"``).
     d_range, tau_range, eps_range : (float, float)
-        Ranges of the input delay, the output delay and ``eps`` (``eps_range`` within (0, 1]).
+        Ranges of the input delay, the output delay and ``eps`` (``eps_range`` within (0, 1]). ``tau``
+        and the spacing ``(d + tau) / m`` are multiples of :data:`DELAY_GRID`, so ``d_range`` must be at
+        least ``max(m) * DELAY_GRID`` wide.
     m : int or sequence of int
         Numbers of predictors to draw from.
     """
@@ -476,6 +504,10 @@ def designs(
     if e_hi > 1:
         raise InputError("eps_range", eps_range, "must lie in (0, 1]", "pass e.g. (0.05, 1.0)")
     ms = _int_choices("m", m, 1)
+    if d_hi - d_lo < max(ms) * DELAY_GRID:
+        raise InputError("d_range", d_range, f"must be at least max(m) * {DELAY_GRID:g} = {max(ms) * DELAY_GRID:g} "
+                         "wide (the spacing is drawn on a grid)", "widen d_range")
+    _grid(t_lo, t_hi, DELAY_GRID)  # raises InputError when tau_range holds no grid point
 
     @st.composite
     def draw(data: st.DrawFn) -> StateFeedbackDesign | OutputFeedbackDesign:
@@ -485,7 +517,10 @@ def designs(
                              "build them with lure_system or structured_systems")
         gains = st.lists(st.floats(-1.0, 1.0), min_size=system.p * system.n, max_size=system.p * system.n)
         controller = linear_controller(np.array(data(gains), dtype=float).reshape(system.p, system.n))
-        d, eps, count = data(st.floats(d_lo, d_hi)), data(st.floats(e_lo, e_hi)), data(st.sampled_from(ms))
+        eps, count = data(st.floats(e_lo, e_hi)), data(st.sampled_from(ms))
+        tau = data(_grid(t_lo, t_hi, DELAY_GRID)) if kind == "output" else 0.0
+        spacing = data(_grid((d_lo + tau) / count, (d_hi + tau) / count, DELAY_GRID))  # (d + tau) / m
+        d = round(count * spacing - tau, 12)
         s = system.structure
         if kind == "state":
             return state_feedback(system, controller, d=d, L_f=_lipschitz_upper(system, s.A[0], s.B), m=count,
@@ -495,7 +530,7 @@ def designs(
                              "pass structured_systems(q=1)")
         Lg = np.array(data(st.lists(st.floats(-1.0, 1.0), min_size=system.n * system.q,
                                     max_size=system.n * system.q)), dtype=float).reshape(system.n, system.q)
-        return output_feedback(system, controller, luenberger(system, Lg), d=d, tau=data(st.floats(t_lo, t_hi)),
+        return output_feedback(system, controller, luenberger(system, Lg), d=d, tau=tau,
                                L_F=_lipschitz_upper(system, s.A[0] - Lg @ s.H, Lg),
                                L_h=float(np.linalg.norm(s.H, 2)), m=count, eps=eps)
     return draw()

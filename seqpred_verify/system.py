@@ -52,6 +52,12 @@ class Nonlinearity:
     slope_max: float
 
     def __post_init__(self) -> None:
+        if not callable(self.func):
+            raise InputError("func", self.func, "must be callable (an elementwise phi)", "pass e.g. np.tanh")
+        for name in ("slope_min", "slope_max"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise InputError(name, v, "must be a real number", "declare the slope bounds as floats")
         if not (np.isfinite(self.slope_min) and np.isfinite(self.slope_max) and self.slope_min <= self.slope_max):
             raise InputError("slope bounds", (self.slope_min, self.slope_max),
                              "must be finite with slope_min <= slope_max", "declare the sector of phi' ")
@@ -257,6 +263,10 @@ def lure_system(
         B = B[:, None]
     if B.ndim != 2 or B.shape[0] != n:
         raise InputError("B", B, f"must have shape ({n}, p)", "pass an (n, p) input matrix")
+    delayed = list(delayed)
+    if not all(isinstance(pair, (tuple, list)) and len(pair) == 2 for pair in delayed):
+        raise InputError("delayed", delayed, "must be a sequence of (delta_j, A_j) pairs",
+                         "pass e.g. delayed=[(1.0, A1)]")
     delays = delays_tuple("delayed delays", [d for d, _ in delayed]) if delayed else ()
     A = np.stack([A0] + [as_array(f"A_{j + 1}", M, shape=(n, n)) for j, (_, M) in enumerate(delayed)])
     phis = (phi,) if isinstance(phi, Nonlinearity) else tuple(phi)

@@ -29,7 +29,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from ._validate import nonnegative, positive
+from ._validate import nonnegative, positive, positive_int
 from .errors import InputError
 
 __all__ = ["BoundKind", "MBound", "StageConstants", "output_bounds", "output_stage_constants", "state_bounds",
@@ -80,6 +80,9 @@ class MBound:
 
 
 def _bound(theorem: str, label: str, kind: BoundKind, formula: str, value: float, m: int) -> MBound:
+    if not math.isfinite(value) or value > 1e15:
+        raise InputError("constants", value, f"give a bound {label} of {value:.3g}, beyond any usable m (> 1e15)",
+                         "check the Lipschitz constants and delays (they overflow the bound)")
     return MBound(theorem, label, kind, formula, value, math.floor(value) + 1, m, m > value, m - value)
 
 
@@ -98,7 +101,7 @@ def state_bounds(L_f: float, eps: float, d: float, m: int) -> tuple[MBound, ...]
     ``eps = 1`` is Theorem 1 ((m)); ``eps`` in (0, 1) is Theorem 2 / Corollary 1 ((m'), (m'')), which
     Theorem 5 reuses. Returns the stated bound and the corrected one.
     """
-    L_f, d = nonnegative("L_f", L_f), positive("d", d)
+    L_f, d, m = nonnegative("L_f", L_f), positive("d", d), positive_int("m", m)
     eps = _eps(eps)
     k = L_f + eps
     if eps == 1.0:
@@ -118,7 +121,7 @@ def output_bounds(L_F: float, L_h: float, eps: float, d: float, tau: float, m: i
     which Theorem 6 reuses. Returns the stated bound and the corrected one.
     """
     L_F, L_h = nonnegative("L_F", L_F), nonnegative("L_h", L_h)
-    d, tau = positive("d", d), positive("tau", tau)
+    d, tau, m = positive("d", d), positive("tau", tau), positive_int("m", m)
     eps = _eps(eps)
     s = L_F + L_F * L_h
     K = s + eps

@@ -14,6 +14,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["VerdictValue", "Check", "jsonable"]
 
 VerdictValue = Literal["holds", "violated", "inconclusive"]
@@ -76,7 +78,8 @@ class Check:
 
     def __post_init__(self) -> None:
         if self.verdict not in _VERDICTS:
-            raise ValueError(f"verdict={self.verdict!r}: must be one of {_VERDICTS}")
+            raise InputError("verdict", self.verdict, f"must be one of {_VERDICTS}",
+                             "use holds, violated or inconclusive")
         if self.margin is not None and not math.isfinite(self.margin):
             object.__setattr__(self, "margin", None)
 

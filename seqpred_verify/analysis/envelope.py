@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_array, nonnegative
+from .._validate import as_array
 from ..errors import InputError
 
 __all__ = ["EnvelopeFit", "fit_envelope", "MIN_POINTS", "RELATIVE_FLOOR", "ABSOLUTE_FLOOR"]
@@ -81,8 +81,8 @@ class EnvelopeFit:
         One sentence per member.
     valid : ndarray of bool
         Finite data and at least :data:`MIN_POINTS` samples in the window.
-    floor : ndarray
-        The floor that ended (or would have ended) the window.
+    floor : ndarray (..., S)
+        The floor per sample (``norm``'s shape) that ends the window.
     """
 
     C: np.ndarray
@@ -145,12 +145,12 @@ def _upper_line(x: np.ndarray, y: np.ndarray, window: np.ndarray) -> _Line:
     return _Line(c=c, r=r, mean_gap=np.nanmean(gap, axis=1), max_gap=np.nanmax(gap, axis=1))
 
 
-def _windows(norm: np.ndarray, after: np.ndarray, floor: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """Window masks (B, S) and the floor per row, for finite non-negative rows of ``norm``."""
+def _windows(norm: np.ndarray, after: np.ndarray, floor: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Window masks (B, S) and the floor (B, S), for finite non-negative rows of ``norm``."""
     peak = np.max(np.where(after, norm, 0.0), axis=1)
-    level = np.full(peak.shape, floor) if floor is not None else RELATIVE_FLOOR * peak
+    level = floor if floor is not None else np.broadcast_to(RELATIVE_FLOOR * peak[:, None], norm.shape)
     level = np.maximum(level, ABSOLUTE_FLOOR)
-    above = after & (norm > level[:, None])
+    above = after & (norm > level)
     started = np.cumsum(above, axis=1) > 0
     ended = np.cumsum(started & ~above, axis=1) > 0
     return started & ~ended, level
@@ -160,7 +160,7 @@ def _describe(kind: str, fit: dict[str, float], floor_hit: bool) -> str:
     """One sentence per member."""
     head = (f"||e|| <= {fit['C']:.4g} exp({0.0 - fit['rate']:.6g} t) on [{fit['t_start']:.4g}, {fit['t_end']:.4g}] "
             f"({int(fit['n'])} samples, mean log gap {fit['gap']:.3g}, max {fit['max_gap']:.3g})")
-    tail = "; window ends before the round-off floor" if floor_hit else ""
+    tail = "; the window ends before the floor" if floor_hit else ""
     if kind == "power":
         return (f"power-law decay: ||e|| <= {fit['pC']:.4g} t^-{fit['p']:.6g} (mean log gap {fit['pgap']:.3g}) "
                 f"fits better than the exponential {head}; the exponential rate depends on the window{tail}")
@@ -170,7 +170,7 @@ def _describe(kind: str, fit: dict[str, float], floor_hit: bool) -> str:
     return f"exponential: {verb} at rate {fit['rate']:.6g}, {head}{tail}"
 
 
-def fit_envelope(t: object, norm: object, *, floor: float | None = None, t_min: float = 0.0) -> EnvelopeFit:
+def fit_envelope(t: object, norm: object, *, floor: object = None, t_min: float = 0.0) -> EnvelopeFit:
     """Fit the tightest exponential upper envelope ``||e(t)|| <= C exp(-r t)`` to each norm series.
 
     Parameters
@@ -180,9 +180,10 @@ def fit_envelope(t: object, norm: object, *, floor: float | None = None, t_min: 
     norm : array_like (..., S)
         Non-negative norms, batch axes first (NaN/inf allowed: that member becomes
         ``"insufficient"``).
-    floor : float, optional
-        Absolute round-off floor; the window ends before the first sample at or below it. Default:
-        ``1e-13`` times the member's peak on ``t >= t_min`` (at least ``1e-300``).
+    floor : float or array_like, optional
+        Absolute floor: a scalar, or an array broadcastable to ``norm`` (per member and sample, e.g. an
+        estimate of the numerical error of the data). The window ends before the first sample at or
+        below it. Default: ``1e-13`` times the member's peak on ``t >= t_min`` (at least ``1e-300``).
     t_min : float
         Samples before ``t_min`` are ignored (e.g. to skip a transient or the history).
 
@@ -195,7 +196,7 @@ def fit_envelope(t: object, norm: object, *, floor: float | None = None, t_min: 
     ------
     InputError
         For ``t`` not 1-D, finite and strictly increasing, ``norm`` not of shape ``(..., S)``, a
-        negative norm, or a negative ``floor``.
+        negative norm, or a negative, non-finite or non-broadcastable ``floor``.
     """
     tv = as_array("t", t, ndim=1)
     if tv.size < 2 or np.any(np.diff(tv) <= 0):
@@ -209,10 +210,19 @@ def fit_envelope(t: object, norm: object, *, floor: float | None = None, t_min: 
                          "pass norms with the time axis last, batch axes first")
     if np.any(nv < 0):
         raise InputError("norm", nv, "must be >= 0", "pass norms (absolute values), not signed errors")
-    floor_v = None if floor is None else nonnegative("floor", floor)
     t_min_v = float(as_array("t_min", t_min, ndim=0))
     batch = nv.shape[:-1]
     flat = nv.reshape(-1, tv.size)
+    floor_v = None
+    if floor is not None:
+        fv = as_array("floor", floor)
+        if np.any(fv < 0):
+            raise InputError("floor", floor, "must be >= 0", "pass an absolute floor (a norm level)")
+        try:
+            floor_v = np.broadcast_to(fv, nv.shape).reshape(flat.shape)
+        except ValueError:
+            raise InputError("floor", floor, f"must broadcast to the shape of norm {nv.shape}",
+                             "pass a scalar, one value per sample (S,) or an array of norm's shape") from None
     after = np.broadcast_to(tv >= t_min_v, flat.shape)
     finite = np.all(np.isfinite(flat) | ~after, axis=1)
     clean = np.where(np.isfinite(flat), flat, 0.0)
@@ -251,7 +261,7 @@ def fit_envelope(t: object, norm: object, *, floor: float | None = None, t_min: 
             continue
         if not valid[k]:
             kinds.append("insufficient")
-            messages.append(f"insufficient: {int(n_points[k])} sample(s) above the floor {level[k]:.3g} on "
+            messages.append(f"insufficient: {int(n_points[k])} sample(s) above the floor (min {level[k].min():.3g}) on "
                             f"t >= {t_min_v:.6g} (need {MIN_POINTS}); no rate")
             continue
         if np.isfinite(p_gap[k]) and p_gap[k] < _POWER_RATIO * gap[k]:
@@ -273,5 +283,5 @@ def fit_envelope(t: object, norm: object, *, floor: float | None = None, t_min: 
         n_points=shaped(n_points), tightness=shaped(gap), max_gap=shaped(max_gap),
         kind=shaped(np.array(kinds, dtype=object)), power_exponent=shaped(p_exp), power_C=shaped(p_C),
         power_tightness=shaped(p_gap), message=shaped(np.array(messages, dtype=object)), valid=shaped(valid),
-        floor=shaped(level),
+        floor=level.reshape(nv.shape),
     )

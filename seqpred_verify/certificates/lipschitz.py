@@ -508,7 +508,17 @@ def _lure(A: object, C: object, E: object, B: object, alpha: object, beta: objec
     if np.any(lo > hi):
         raise InputError("alpha", lo, f"must satisfy alpha <= beta elementwise (beta={hi.tolist()})",
                          "swap the offending slope bounds")
+    for name, arr in (("A", a), ("C", c), ("E", e), ("B", b), ("alpha", lo), ("beta", hi)):
+        _magnitude(name, arr)
     return _Lure(a, c, e, b, lo, hi)
+
+
+def _magnitude(name: str, arr: np.ndarray) -> None:
+    """Reject entries so large that squaring them (in the LMIs) overflows float64."""
+    if arr.size and float(np.abs(arr).max()) > 1e150:
+        raise InputError(name, f"max |entry| = {float(np.abs(arr).max()):.3g}", "must have entries <= 1e150 in "
+                         "magnitude (the matrix inequalities square them)", "rescale the system (the bounds scale "
+                         "linearly with f)")
 
 
 def structured_map(A: object, C: object, E: object, B: object, alpha: object, beta: object, *,
@@ -525,6 +535,9 @@ def structured_map(A: object, C: object, E: object, B: object, alpha: object, be
     variant = _choice("variant", variant, _SDP_VARIANTS)
     data = _lure(A, C, E, B, alpha, beta)
     mid, rad = (data.alpha + data.beta) / 2, (data.beta - data.alpha) / 2
+    if phi is not None and not callable(phi):
+        raise InputError("phi", phi, "must be callable (elementwise, slopes in [alpha, beta])",
+                         "pass a vectorised function, or None for the default")
     nonlin = phi if phi is not None else (lambda v: mid * v + rad * np.sin(v))
 
     def core(x: np.ndarray, xd: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -773,6 +786,7 @@ def lipschitz_exact_linear(M_blocks: object, extra_blocks: Sequence[object] = ()
         SDP solver for the fallback upper bound.
     """
     m = as_array("M_blocks", M_blocks, ndim=3, fix="pass the state blocks as an array of shape (k + 1, m, n)")
+    _magnitude("M_blocks", m)
     if min(m.shape) < 1:
         raise InputError("M_blocks", M_blocks, f"must have non-empty shape (k + 1, m, n), got {m.shape}",
                          "pass at least one block with m, n >= 1")

@@ -94,8 +94,8 @@ def _square(name: str, value: object, n: int | None) -> np.ndarray:
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     size = arr.shape[0] if n is None and arr.ndim == 2 else n
-    if arr.ndim != 2 or arr.shape != (size, size):
-        want = "a square matrix" if n is None else f"shape ({n}, {n}) like A0"
+    if arr.ndim != 2 or arr.shape != (size, size) or arr.size == 0:
+        want = "a non-empty square matrix" if n is None else f"shape ({n}, {n}) like A0"
         raise InputError(name, value, f"must be {want}, got shape {arr.shape}",
                          "pass an (n, n) array (a scalar only for n = 1)")
     return arr

@@ -55,6 +55,9 @@ def aligned_step(delays: Sequence[float], h_max: float) -> tuple[float, np.ndarr
         raise InputError("delays", delays, "must contain at least one delay", "pass the delays to align")
     dmin = float(d.min())
     n0 = max(1, int(np.ceil(dmin / h_max * (1 - 1e-12))))
+    if n0 > 10**7:
+        raise InputError("h_max", h_max, f"is too small for the delays: min(delays)/h_max = {n0:.3g} > 1e7 "
+                         "steps per delay", "pass a larger h_max")
     n = np.arange(n0, _MAX_REFINE * n0 + 1, dtype=float)
     ratio = d[:, None] * n[None, :] / dmin  # delay_j / h for h = dmin / n
     ok = np.all(np.abs(ratio - np.rint(ratio)) <= ALIGN_RTOL * ratio, axis=0)

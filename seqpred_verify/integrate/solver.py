@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import positive, positive_int
+from .._validate import delays_tuple, positive, positive_int
 from ..errors import InputError
 from ..history import History
 from .grid import aligned_step, alignment
@@ -46,6 +46,9 @@ __all__ = ["Lag", "solve_dde", "RHS"]
 RHS = Callable[[float, np.ndarray, tuple[np.ndarray, ...], tuple[np.ndarray, ...]], np.ndarray]
 
 _NODES = (0.0, 0.5, 1.0)
+#: Largest number of steps and of saved values (batch x saved points x states) one call may take.
+MAX_STEPS = 10**8
+MAX_SAVED = 2 * 10**8
 
 
 @dataclass(frozen=True)
@@ -64,10 +67,9 @@ class Lag:
     components: slice | None = None
 
     def __post_init__(self) -> None:
-        d = tuple(float(v) for v in np.atleast_1d(np.asarray(self.delays, dtype=float)))
-        if not d or not all(math.isfinite(v) and v > 0 for v in d):
-            raise InputError("Lag.delays", self.delays, "must be a non-empty sequence of finite delays > 0",
-                             "pass positive delays")
+        d = delays_tuple("Lag.delays", self.delays, "pass a non-empty 1-D sequence of finite delays > 0")
+        if not d:
+            raise InputError("Lag.delays", self.delays, "must contain at least one delay", "pass e.g. Lag((1.0,))")
         if self.components is None:
             object.__setattr__(self, "components", slice(None))
         if not isinstance(self.components, slice):
@@ -80,7 +82,7 @@ class _Reader:
     """Precomputed delayed reads of one :class:`Lag` at the nodes c = 0, 1/2, 1 of a step."""
 
     def __init__(self, lag: Lag, h: float, n_state: int) -> None:
-        self.sl = slice(*lag.components.indices(n_state))
+        self.sl = slice(*(lag.components or slice(None)).indices(n_state))
         tau = np.asarray(lag.delays) / h  # delays in steps
         K, aligned = alignment(lag.delays, h)
         self.G = tau.size
@@ -141,13 +143,17 @@ def solve_dde(
     -------
     DDEResult
     """
+    if not callable(rhs):
+        raise InputError("rhs", rhs, "must be callable as rhs(t, y, lagged, started)", "pass a function")
+    if not isinstance(tableau, Tableau):
+        raise InputError("tableau", tableau, "must be a Tableau", "use seqpred_verify.integrate.RK4")
     if not isinstance(history, History):
         raise InputError("history", history, "must be a seqpred_verify History",
                          "build one with seqpred_verify.history (e.g. ConstantHistory)")
     t_end = positive("t_end", t_end)
     save_every = positive_int("save_every", save_every)
     blowup_threshold = positive("blowup_threshold", blowup_threshold)
-    lags = tuple(lags)
+    lags = tuple(lags) if isinstance(lags, (list, tuple)) else (lags,)
     if not all(isinstance(g, Lag) for g in lags):
         raise InputError("lags", lags, "must be a sequence of Lag objects", "wrap delays as Lag((tau,), slice)")
     all_delays = [d for g in lags for d in g.delays]
@@ -165,6 +171,11 @@ def solve_dde(
     back = max((r.back for r in readers), default=0)
     L = 2 * back + 3
     nsteps = int(math.ceil(t_end / (h * save_every) - 1e-9)) * save_every
+    if nsteps > MAX_STEPS or (nsteps // save_every + 1) * B * N > MAX_SAVED:
+        saved = (nsteps // save_every + 1) * B * N
+        raise InputError("t_end", t_end, f"needs {nsteps:.3g} steps of h = {h:.3g} and {saved:.3g} saved values; "
+                         f"the limits are {MAX_STEPS:.0e} steps and {MAX_SAVED:.0e} values",
+                         "shorten the horizon, raise h (h_max) or save_every, or split the batch")
     hist_s = np.arange(-2 * back, 1) * (h / 2)
     ring = np.empty((L, B, N))
     ring[np.arange(-2 * back, 1) % L] = np.swapaxes(history(hist_s), 0, 1)
@@ -190,7 +201,7 @@ def solve_dde(
             out[:, g] = ((h00 + 4 * h11) * ring[(2 * jj) % L, :, r.sl]
                          + (h01 + 4 * h11) * ring[(2 * jj + 2) % L, :, r.sl]
                          - 8 * h11 * ring[(2 * jj + 1) % L, :, r.sl]
-                         + h * (h10 + h11) * slopes[jj % (back + 1), :, r.sl])
+                         + h * (h10 + h11) * slopes[jj % (back + 1), :, r.sl])  # type: ignore[index]
         return out, started
 
     def reads(n: int, node: int) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:

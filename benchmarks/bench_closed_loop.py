@@ -1,0 +1,218 @@
+"""Closed loops of Section VI at matched accuracy: the compiled fast path against JiTCDDE.
+
+Cases S1, S2 (state feedback, Figs. 1-4) and O1 (output feedback, Figs. 5-6), T = 30, the paper's
+initial data. Accuracy = max absolute error over all states at t = 0, 0.1, ..., 30 against a
+converged reference: our own RK4 at h = 1/2560 (checked against h = 1/1280: the table prints the
+difference). For each method and each target (1e-6, 1e-8) the cheapest setting that reaches it is
+found on a ladder: our step h = 0.1/j, JiTCDDE's rtol = 1e-4 .. 1e-12 (atol = rtol/100, its
+``exact`` discontinuity handling: benchmarks/peers/JITCDDE_NOTES.md). Times:
+
+* ours, single trajectory: the whole ``simulate_fast`` call (history, kernel, packaging), best of 5;
+* ours, B = 1000: one ``simulate_fast`` call on 1000 random constant histories, divided by 1000 (one
+  run: it lasts seconds);
+* JiTCDDE: the integration only (module loaded, past set, discontinuities, steps), best of 3. It
+  integrates one trajectory per call, so its time per trajectory is the same for B = 1 and B = 1000.
+
+Run:  OPENBLAS_NUM_THREADS=1 PYTHONPATH=. python benchmarks/bench_closed_loop.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+from bench_integrator import batch_histories, best_time, markdown_table
+
+from seqpred_verify import ConstantHistory, get_example, linear_controller, simulate, state_feedback
+from seqpred_verify.examples import PENDULUM_ALPHA, pendulum
+from seqpred_verify.fast import simulate_fast
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers"))
+
+T, GRID = 30.0, 0.1
+CASES = {"S1": "pendulum-s1", "S2": "pendulum-s2", "O1": "pendulum-o1"}
+TARGETS = (1e-6, 1e-8)
+H_LADDER = tuple(GRID / j for j in (1, 2, 4, 5, 8, 10, 16, 20, 25, 32, 40, 50, 64, 80, 100, 128))
+RTOL_LADDER = tuple(10.0**-e for e in range(4, 13))
+JITCDDE_DIR = os.path.join(tempfile.gettempdir(), "seqpred_verify_jitcdde_modules")
+
+
+def states(res) -> np.ndarray:
+    """All states of a single-trajectory result at its saved times, shape (S, N)."""
+    return res.raw.y[0]
+
+
+def reference(name: str) -> tuple[np.ndarray, float]:
+    """Our RK4 at h = 1/2560 on the comparison grid, and its difference to h = 1/1280."""
+    ex = get_example(name)
+    fine, coarse = (states(simulate_fast(ex.design, ex.x_history, ex.z_history, T=T, h=h, save_dt=GRID))
+                    for h in (GRID / 256, GRID / 128))
+    return fine, float(np.abs(fine - coarse).max())
+
+
+def ours_ladder(name: str, ref: np.ndarray) -> list[tuple[float, float]]:
+    """(h, max error) down the h ladder until the finest target is met."""
+    ex = get_example(name)
+    out = []
+    for h in H_LADDER:
+        if h > ex.design.spacing:
+            continue
+        err = float(np.abs(states(simulate_fast(ex.design, ex.x_history, ex.z_history, T=T, h=h, save_dt=GRID))
+                           - ref).max())
+        out.append((h, err))
+        if err <= min(TARGETS):
+            break
+    return out
+
+
+def jitcdde_ladder(name: str, ref: np.ndarray, J, quick: bool) -> list[tuple[float, float, float]]:
+    """(rtol, max error, wall) down the rtol ladder until the finest target is met."""
+    out = []
+    for rtol in RTOL_LADDER[2:-1] if quick else RTOL_LADDER:
+        _, Y, wall = J.run(name, rtol=rtol, atol=rtol * 1e-2, T=T, dt_out=GRID, module_dir=JITCDDE_DIR)
+        out.append((rtol, float(np.abs(Y - ref).max()), wall))
+        if out[-1][1] <= min(TARGETS):
+            break
+    return out
+
+
+def cheapest(ladder: Sequence[tuple], target: float) -> tuple | None:
+    """The first (coarsest) ladder entry whose error (entry[1]) is <= target."""
+    return next((row for row in ladder if row[1] <= target), None)
+
+
+def time_ours(name: str, h: float, B: int, repeat: int) -> float:
+    """Seconds per trajectory of simulate_fast at step h for a batch of B."""
+    ex = get_example(name)
+    xh = ex.x_history if B == 1 else batch_histories(B, seed=1)
+    return best_time(lambda: simulate_fast(ex.design, xh, ex.z_history, T=T, h=h, save_dt=GRID), repeat,
+                     min_total=0.2) / B
+
+
+def time_numpy(name: str, h: float) -> float:
+    """Seconds of one numpy-path trajectory at step h (one run: it is the slow reference)."""
+    ex = get_example(name)
+    return best_time(lambda: simulate(ex.design, ex.x_history, ex.z_history, T=T, h=h, save_dt=GRID), 1)
+
+
+def time_jitcdde(name: str, rtol: float, J, repeat: int) -> float:
+    """Best integration wall time of JiTCDDE at rtol."""
+    return min(J.run(name, rtol=rtol, atol=rtol * 1e-2, T=T, dt_out=GRID, module_dir=JITCDDE_DIR)[2]
+               for _ in range(repeat))
+
+
+def sin_cost_ns() -> float:
+    """Nanoseconds of one compiled ``math.sin`` (numba, no SVML), on 10^6 arguments of size about 1."""
+    import math
+
+    import numba
+
+    @numba.njit
+    def sines(x: np.ndarray, out: np.ndarray) -> None:
+        for i in range(x.size):
+            out[i] = math.sin(x[i])
+
+    x = np.random.default_rng(0).standard_normal(1_000_000)
+    out = np.empty_like(x)
+    return best_time(lambda: sines(x, out), 5) / x.size * 1e9
+
+
+def scaling(quick: bool) -> str:
+    """Cost in m: the S1 loop with m predictors, h = 0.01, T = 30 (fast path) / T = 10 (numpy path)."""
+    rows = []
+    for m in (4, 10, 25, 50, 100, 200):
+        design = state_feedback(pendulum(1.0), linear_controller(PENDULUM_ALPHA), d=2.0, L_f=1.0, gain=1.3, m=m)
+        xh = ConstantHistory([1.0, 0.0])
+        f1 = best_time(lambda d=design, x=xh: simulate_fast(d, x, [0.2, 0.1], T=T, h=0.01), 3, 0.2)
+        Bb = 20
+        xb = batch_histories(Bb)
+        fb = best_time(lambda d=design, x=xb: simulate_fast(d, x, [0.2, 0.1], T=T, h=0.01), 1) / Bb
+        npy = best_time(lambda d=design, x=xh: simulate(d, x, [0.2, 0.1], T=10.0, h=0.01), 1) * 3
+        stages = 4 * 3000 * (m + 1)
+        rows.append((m, 2 * (m + 1), f"{f1 * 1e3:.2f}", f"{fb * 1e3:.2f}", f"{fb / stages * 1e9:.1f}",
+                     f"{npy * 1e3:.0f}", f"{npy / stages * 1e9:.0f}"))
+        print(f"  m={m}: fast {f1 * 1e3:.2f} ms (B=1), {fb * 1e3:.2f} ms/traj (B={Bb}); numpy {npy * 1e3:.0f} ms",
+              flush=True)
+    return ("Scaling in m (S1 loop: d = 2, delta = 1, gain 1.3; h = 0.01, 3000 steps of T = 30; numpy path timed on "
+            f"T = 10 and scaled by 3; batch B = {Bb}). 'per block-stage' = time per trajectory / (4 stages x "
+            "3000 steps x (m + 1) blocks): constant means cost linear in m. For scale: one compiled math.sin "
+            f"costs {sin_cost_ns():.1f} ns here, and each block-stage of the pendulum evaluates one.\n\n"
+            + markdown_table(["m", "N", "fast B=1 [ms]", f"fast B={Bb} [ms/traj]", "fast per block-stage [ns]",
+                              "numpy B=1 [ms]", "numpy per block-stage [ns]"], rows))
+
+
+def run(quick: bool = False) -> tuple[str, list[tuple[str, float, float, float]]]:
+    """All tables as markdown, and per (case, target) the speed-ups (JiTCDDE / ours) for B = 1 and the batch."""
+    import jitcdde_loops as J
+
+    warnings.filterwarnings("ignore", message="The target time is smaller than the current time")
+
+    simulate_fast(get_example("pendulum-s1").design, [1.0, 0.0], T=0.5)  # compile / load the kernel
+    B = 200 if quick else 1000
+    sections, summary, details, goals = [], [], [], []
+    for case, name in CASES.items():
+        t0 = time.perf_counter()
+        ref, conv = reference(name)
+        t_ref = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        J.build(case, JITCDDE_DIR)
+        info = J.BUILD_INFO[(case, False)]
+        build = (f"compiled in {info['compile_s']:.1f} s" if "compile_s" in info else "loaded from "
+                 f"{JITCDDE_DIR}") + f" ({time.perf_counter() - t0:.1f} s)"
+        ours = ours_ladder(name, ref)
+        jit = jitcdde_ladder(case, ref, J, quick)
+        print(f"{case}: reference diff {conv:.2e}; ours {[(f'{h:.4g}', f'{e:.1e}') for h, e in ours]}; "
+              f"jitcdde {[(f'{r:.0e}', f'{e:.1e}') for r, e, _ in jit]}", flush=True)
+        details.append(f"**{case}** ({name}): reference h = 1/2560 vs 1/1280 differ by {conv:.2e} (so the reference "
+                       f"is within about {conv / 15:.1e}); {t_ref:.1f} s. JiTCDDE module {build}.\n\n"
+                       + markdown_table(["our h", "max error"], [(f"{h:.5g}", f"{e:.2e}") for h, e in ours])
+                       + "\n\n"
+                       + markdown_table(["JiTCDDE rtol", "max error", "time [ms]"],
+                                        [(f"{r:.0e}", f"{e:.2e}", f"{w * 1e3:.1f}") for r, e, w in jit]))
+        for target in TARGETS:
+            o, j = cheapest(ours, target), cheapest(jit, target)
+            if o is None:
+                summary.append((case, f"{target:.0e}", "not reached", "", "", "", "", "", "", "", "", ""))
+                continue
+            h = o[0]
+            t1 = time_ours(name, h, 1, 5)
+            tb = time_ours(name, h, B, 1)
+            tn = time_numpy(name, h)
+            if j is None:
+                jt, jcol = float("nan"), ("not reached", f"best {min(e for _, e, _ in jit):.1e}", "")
+            else:
+                jt = time_jitcdde(case, j[0], J, 1 if quick or j[2] > 1.0 else 3)
+                jcol = (f"{j[0]:.0e}", f"{j[1]:.1e}", f"{jt * 1e3:.1f}")
+            goals.append((case, target, jt / t1, jt / tb))
+            summary.append((case, f"{target:.0e}", f"{h:.4g} ({round(T / h)} steps)", f"{o[1]:.1e}",
+                            f"{t1 * 1e3:.2f}", f"{tb * 1e6:.0f}", f"{tn * 1e3:.0f}", *jcol,
+                            f"{jt / t1:.0f}x" if np.isfinite(jt) else "-",
+                            f"{jt / tb:.0f}x" if np.isfinite(jt) else "-"))
+            print(f"  target {target:.0e}: ours h={h:.4g} {t1 * 1e3:.2f} ms single, {tb * 1e6:.0f} us/traj B={B}; "
+                  f"jitcdde {jcol}", flush=True)
+    sections.append(
+        f"Matched accuracy, T = 30, per-trajectory times; B = {B} for the batch column. Speed-up = JiTCDDE time / "
+        "our time (ratio ours/JiTCDDE = 1/speed-up).\n\n"
+        + markdown_table(["case", "target", "our h", "our error", "ours B=1 [ms]", f"ours B={B} [us/traj]",
+                          "numpy path B=1 [ms]", "JiTCDDE rtol", "JiTCDDE error", "JiTCDDE [ms/traj]",
+                          "speed-up B=1", f"speed-up B={B}"], summary))
+    sections.append("Ladders (error against the reference, max over all states at t = 0, 0.1, ..., 30):\n\n"
+                    + "\n\n".join(details))
+    sections.append(scaling(quick))
+    return "\n\n".join(sections), goals
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter rtol ladder, B = 200, fewer repetitions")
+    print(run(ap.parse_args(argv).quick)[0])
+
+
+if __name__ == "__main__":
+    main()

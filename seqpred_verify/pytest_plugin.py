@@ -1,0 +1,94 @@
+"""pytest plugin of seqpred_verify: Hypothesis settings profiles, a ``--seqpred-thorough`` option, fixtures.
+
+Profiles (registered on import):
+
+* ``"seqpred-fast"`` (the default under this plugin, for CI): few examples per property
+  (:data:`FAST_EXAMPLES`), no deadline (a closed-loop simulation takes about a second), derandomised
+  so that CI runs are reproducible, no example database.
+* ``"seqpred-thorough"``: :data:`THOROUGH_EXAMPLES` examples per property, random seeds, the example
+  database on (failures are replayed), a generous deadline.
+
+Select one with ``pytest --seqpred-thorough`` or Hypothesis's own ``pytest --hypothesis-profile
+seqpred-thorough``; an explicit ``--hypothesis-profile`` is always respected. The plugin is enabled by
+the ``pytest11`` entry point ``seqpred_verify`` or ``pytest -p seqpred_verify.pytest_plugin`` (or
+``pytest_plugins = ["seqpred_verify.pytest_plugin"]`` in a conftest).
+
+Settings a test fixes itself with ``@settings(...)`` override the profile for that test only.
+
+Fixtures: ``seqpred_profile`` (the active profile name), ``seqpred_thorough`` (bool) and
+``seqpred_example`` (a cached :func:`seqpred_verify.get_example`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from datetime import timedelta
+from functools import cache
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+from .examples import Example, get_example
+
+__all__ = ["FAST", "THOROUGH", "FAST_EXAMPLES", "THOROUGH_EXAMPLES", "active_profile", "pytest_addoption",
+           "pytest_configure", "seqpred_example", "seqpred_profile", "seqpred_thorough"]
+
+FAST, THOROUGH = "seqpred-fast", "seqpred-thorough"
+FAST_EXAMPLES = 3
+"""Examples per property in the fast profile (each draws a batch of histories: one simulation)."""
+THOROUGH_EXAMPLES = 60
+"""Examples per property in the thorough profile."""
+
+settings.register_profile(FAST, max_examples=FAST_EXAMPLES, deadline=None, derandomize=True, database=None,
+                          print_blob=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+settings.register_profile(THOROUGH, max_examples=THOROUGH_EXAMPLES, deadline=timedelta(seconds=60),
+                          print_blob=True, suppress_health_check=[HealthCheck.too_slow])
+
+_active: list[str] = [FAST]
+
+
+def active_profile() -> str:
+    """Name of the profile this plugin loaded (or the one given with ``--hypothesis-profile``)."""
+    return _active[0]
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    """Add ``--seqpred-thorough``."""
+    group = parser.getgroup("seqpred_verify")
+    group.addoption("--seqpred-thorough", action="store_true", default=False,
+                    help=f"run the property suites with the Hypothesis profile {THOROUGH!r} "
+                         f"({THOROUGH_EXAMPLES} examples each) instead of {FAST!r} ({FAST_EXAMPLES})")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Load the thorough profile on ``--seqpred-thorough``, else the fast one unless a profile was given."""
+    chosen = config.getoption("hypothesis_profile", default=None)
+    if config.getoption("--seqpred-thorough", default=False):
+        chosen = THOROUGH
+    elif chosen is None:
+        chosen = FAST
+    settings.load_profile(chosen)
+    _active[0] = chosen
+
+
+@pytest.fixture(scope="session")
+def seqpred_profile() -> str:
+    """The active Hypothesis profile name."""
+    return active_profile()
+
+
+@pytest.fixture(scope="session")
+def seqpred_thorough(seqpred_profile: str) -> bool:
+    """True under the thorough profile."""
+    return seqpred_profile == THOROUGH
+
+
+@cache
+def _example(name: str) -> Example:
+    return get_example(name)
+
+
+@pytest.fixture(scope="session")
+def seqpred_example() -> Callable[[str], Example]:
+    """A cached :func:`seqpred_verify.get_example` (examples are immutable, so sharing them is safe)."""
+    return _example

@@ -1,0 +1,690 @@
+"""Stability reports: collect the evidence for one design and write ``data.json``, figures, ``report.md``/``.html``.
+
+A report gathers, for an example of :mod:`seqpred_verify.examples` (or any design with initial data):
+
+* the closed loop from the paper's initial data (Figs. 1-6 reproduced: transients and ``z_m(t)`` beside
+  ``x(t + d)``), simulated with :func:`seqpred_verify.simulate`;
+* the stage errors (e1)/(ei) or (e0)/(ei') (:mod:`seqpred_verify.analysis.stages`), their fitted envelopes
+  (:func:`~seqpred_verify.analysis.fit_envelope`), the exact rates of their linearisation (spectral
+  abscissa) and the rates Halanay's inequality (Lemma 1) guarantees with the printed and the corrected
+  constants (:mod:`seqpred_verify.theorems`), and the proofs' differential inequalities checked on the
+  trajectory;
+* every assumption's verdict (:func:`seqpred_verify.checks.check_assumptions`), with the Lipschitz
+  brackets and the stability certificates;
+* the bounds on m as stated and corrected (``design.bounds``) and the empirical minimum m: the smallest
+  m (scanned upwards from 1) for which the paper's data and a few random histories show GAS evidence;
+* property runs: a seeded batch of random histories, with nonzero predictor and observer histories.
+
+Everything written to ``data.json`` is deterministic: fixed seeds, floats rounded to 12 significant
+digits, sorted keys, no timestamps; its layout is the versioned schema ``schema.json`` (key
+``schema_version``), checked by :func:`validate`. Simulations support, they do not certify: every
+simulation-based verdict has ``certified=False``.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import json
+import math
+import os
+import re
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, TextIO
+
+import numpy as np
+
+from .. import __version__
+from .._validate import positive, positive_int
+from ..analysis import fit_envelope
+from ..analysis.stages import exact_stage_rates
+from ..analysis.table import StageTable, stage_table
+from ..certificates.spectral import SpectralResult, spectral_abscissa
+from ..checks import check_assumptions
+from ..closedloop import ClosedLoopResult
+from ..design import OutputFeedbackDesign, StateFeedbackDesign, output_feedback, state_feedback
+from ..errors import InputError
+from ..examples import Example, get_example
+from ..history import ConstantHistory, FourierHistory, History, concat_histories, stack_histories
+from ..testing import GasEvidence, describe_member, gas_evidence
+from ..verdict import Check, jsonable
+from . import figures as fg
+
+__all__ = ["SCHEMA_VERSION", "PAPER_CASES", "Progress", "ReportFigure", "Report", "collect", "write_report",
+           "build_report", "reproduce", "design_checks", "check_record", "exit_code", "canonical_json",
+           "load_schema", "validate", "with_m", "stage_records", "schema_errors", "random_histories", "canonical"]
+
+SCHEMA_VERSION = "1.0.0"
+PAPER_CASES = ("pendulum-s1", "pendulum-s2", "pendulum-o1", "scalar-cubic")
+"""The paper's cases, in the order :func:`reproduce` builds them (the pendulum of Section VI first)."""
+SIGNIFICANT = 12
+VOLATILE_KEYS = frozenset({"seconds"})
+"""Evidence keys holding wall-clock times, left out of ``data.json`` (it must be byte-identical across runs)."""
+FIGURE_KEYS = ("lower", "upper", "claimed", "rate", "exact_rate_linearised", "value_certified", "m_min_certified")
+"""Evidence entries copied to the top level of a check record (:func:`check_record`)."""
+_HORIZON_FACTOR = 2.0  # reports simulate twice the example's horizon, so that slow modes are resolved
+_JACOBIAN_STEP = 1e-6
+_CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
+_FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
+
+
+class Progress:
+    """A one-line progress bar on stderr, silent when stderr is not a terminal.
+
+    Parameters
+    ----------
+    total : int
+        Number of steps.
+    label : str
+        Shown before the bar.
+    stream : file, optional
+        Default ``sys.stderr``.
+    enabled : bool, optional
+        Default: ``stream.isatty()``.
+    """
+
+    def __init__(self, total: int, label: str, stream: TextIO | None = None, enabled: bool | None = None) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.enabled = bool(self.stream.isatty()) if enabled is None else enabled
+        self.total, self.label, self.count = max(int(total), 1), label, 0
+
+    def step(self, what: str) -> None:
+        """Advance by one step and show ``what``."""
+        self.count = min(self.count + 1, self.total)
+        if self.enabled:
+            filled = int(24 * self.count / self.total)
+            self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (24 - filled)}] {self.count}/{self.total} "
+                              f"{what[:40]:<40}")
+            self.stream.flush()
+
+    def close(self) -> None:
+        """End the line."""
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+@dataclass(frozen=True)
+class ReportFigure:
+    """One figure: its file name, title, caption and PNG bytes."""
+
+    id: str
+    file: str
+    title: str
+    caption: str
+    paper_figure: int | None
+    png: bytes = field(repr=False)
+
+
+@dataclass(frozen=True, eq=False)
+class Report:
+    """A collected report: the canonical data (what ``data.json`` holds) and the figures.
+
+    Attributes
+    ----------
+    name : str
+    data : dict
+        JSON-ready, rounded (:func:`canonical`); validated against ``schema.json``.
+    figures : tuple of ReportFigure
+    """
+
+    name: str
+    data: dict[str, Any]
+    figures: tuple[ReportFigure, ...]
+
+    @property
+    def ok(self) -> bool:
+        """True when the paper's initial data show GAS evidence (the simulation converged)."""
+        return self.data["simulation"]["status"] == "converged"
+
+
+# ------------------------------------------------------------------------------------------------ JSON
+
+
+def _round(value: float) -> float | None:
+    if not math.isfinite(value):
+        return None
+    return float(f"{value:.{SIGNIFICANT}g}") if value else 0.0
+
+
+def canonical(value: Any) -> Any:
+    """JSON-ready data with floats rounded to 12 significant digits and non-finite floats as None.
+
+    Strings produced by :func:`~seqpred_verify.verdict.jsonable` for non-finite numbers (``"inf"``)
+    are kept: they appear in check evidence (an uncertified upper bound is ``"inf"``). Wall-clock
+    entries (keys in :data:`VOLATILE_KEYS`, e.g. a solver's ``seconds``) are dropped: they differ
+    from run to run.
+    """
+    value = jsonable(value)
+    if isinstance(value, dict):
+        return {k: canonical(v) for k, v in value.items() if k not in VOLATILE_KEYS}
+    if isinstance(value, list):
+        return [canonical(v) for v in value]
+    if isinstance(value, float):
+        return _round(value)
+    return value
+
+
+def canonical_json(data: Any) -> str:
+    """The canonical text of ``data``: rounded floats, sorted keys, two-space indent, final newline."""
+    return json.dumps(canonical(data), indent=2, sort_keys=True, allow_nan=False, ensure_ascii=False) + "\n"
+
+
+def load_schema() -> dict[str, Any]:
+    """The JSON schema of ``data.json`` (package data ``seqpred_verify/report/schema.json``)."""
+    text = importlib.resources.files("seqpred_verify.report").joinpath("schema.json").read_text(encoding="utf-8")
+    return json.loads(text)
+
+
+_TYPES: dict[str, Callable[[Any], bool]] = {
+    "object": lambda v: isinstance(v, dict),
+    "array": lambda v: isinstance(v, list),
+    "string": lambda v: isinstance(v, str),
+    "boolean": lambda v: isinstance(v, bool),
+    "null": lambda v: v is None,
+    "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "number": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+}
+
+
+def schema_errors(value: Any, schema: Mapping[str, Any], path: str = "$",
+                  root: Mapping[str, Any] | None = None) -> list[str]:
+    """The built-in validator: errors of ``value`` against the subset of JSON Schema (2020-12) that
+    ``schema.json`` uses: ``$ref`` to ``#/$defs``, ``type``, ``enum``, ``const``, ``minimum``, ``minLength``,
+    ``pattern``, ``required``, ``properties``, ``additionalProperties`` and ``items``."""
+    root = schema if root is None else root
+    if "$ref" in schema:
+        return schema_errors(value, root["$defs"][schema["$ref"].removeprefix("#/$defs/")], path, root)
+    types = schema.get("type")
+    if types is not None:
+        allowed = [types] if isinstance(types, str) else list(types)
+        if not any(_TYPES[t](value) for t in allowed):
+            return [f"{path}: {type(value).__name__} is not of type {allowed}"]
+    out: list[str] = []
+    if "enum" in schema and value not in schema["enum"]:
+        out.append(f"{path}: {value!r} is not one of {schema['enum']}")
+    if "const" in schema and value != schema["const"]:
+        out.append(f"{path}: {value!r} != {schema['const']!r}")
+    if "minimum" in schema and _TYPES["number"](value) and value < schema["minimum"]:
+        out.append(f"{path}: {value} < minimum {schema['minimum']}")
+    if isinstance(value, str):
+        if len(value) < schema.get("minLength", 0):
+            out.append(f"{path}: shorter than {schema['minLength']}")
+        if "pattern" in schema and re.search(schema["pattern"], value) is None:
+            out.append(f"{path}: {value!r} does not match {schema['pattern']!r}")
+    if isinstance(value, dict):
+        out += [f"{path}: missing required key {key!r}" for key in schema.get("required", ()) if key not in value]
+        props = schema.get("properties", {})
+        extra = schema.get("additionalProperties", True)
+        for key, item in value.items():
+            if key in props:
+                out += schema_errors(item, props[key], f"{path}.{key}", root)
+            elif extra is False:
+                out.append(f"{path}: unexpected key {key!r}")
+            elif isinstance(extra, dict):
+                out += schema_errors(item, extra, f"{path}.{key}", root)
+    if isinstance(value, list) and "items" in schema:
+        for i, item in enumerate(value):
+            out += schema_errors(item, schema["items"], f"{path}[{i}]", root)
+    return out
+
+
+def validate(data: Any, schema: Mapping[str, Any] | None = None) -> list[str]:
+    """Validate ``data`` against ``schema.json``; returns the error messages (empty when valid).
+
+    Uses the ``jsonschema`` package when it is installed, else the small validator above (the subset of
+    JSON Schema that ``schema.json`` uses).
+    """
+    schema = load_schema() if schema is None else schema
+    try:
+        import jsonschema
+    except ImportError:
+        return schema_errors(data, schema, "$", schema)
+    validator = jsonschema.Draft202012Validator(schema)
+    return [f"$.{'.'.join(map(str, e.absolute_path))}: {e.message}" for e in validator.iter_errors(data)]
+
+
+# ------------------------------------------------------------------------------------------------ checks
+
+
+def check_record(check: Check) -> dict[str, Any]:
+    """A flat record of a check: ``id``, ``verdict``, ``certified``, ``margin``, ``message`` and its figures
+    (the evidence entries named in :data:`FIGURE_KEYS`: Lipschitz ``lower``/``upper``, certificate ``rate``)."""
+    record: dict[str, Any] = {"id": check.id, "verdict": check.verdict, "certified": check.certified,
+                              "margin": jsonable(check.margin), "message": check.message}
+    for key in FIGURE_KEYS:
+        if key in check.evidence:
+            record[key] = jsonable(check.evidence[key])
+    return record
+
+
+def exit_code(checks: Sequence[Check]) -> int:
+    """The command line's code for a set of verdicts: 1 if one is violated, 3 if some are inconclusive, else 0."""
+    verdicts = {c.verdict for c in checks}
+    return 1 if "violated" in verdicts else (3 if "inconclusive" in verdicts else 0)
+
+
+def _jacobians(func: Callable[[np.ndarray, np.ndarray], np.ndarray], n: int, k: int) -> np.ndarray:
+    """``d func / d(x, xd_1..xd_k)`` at the origin by central differences, shape ``(k + 1, n, n)``."""
+    step = _JACOBIAN_STEP
+    probes = np.einsum("ab,cd->acbd", np.eye(k + 1), np.eye(n)).reshape((k + 1) * n, k + 1, n) * step
+    both = np.concatenate([probes, -probes])
+    out = np.asarray(func(both[:, 0], both[:, 1:]), dtype=float).reshape(2, k + 1, n, n)
+    return np.swapaxes((out[0] - out[1]) / (2.0 * step), 1, 2)
+
+
+def _plant_rate(design: StateFeedbackDesign | OutputFeedbackDesign) -> SpectralResult:
+    """Exact rate of the delay-free closed loop ``x' = f(x, xd, alpha(x))`` (Assumption 1) linearised at 0."""
+    system, alpha = design.system, design.controller
+
+    def loop(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        return system.f(x, xd, alpha(x))
+
+    J = _jacobians(loop, system.n, system.k)
+    return spectral_abscissa(J[0], [(dl, J[j + 1]) for j, dl in enumerate(system.delays)])
+
+
+def _linearisation_checks(design: StateFeedbackDesign | OutputFeedbackDesign) -> tuple[Check, ...]:
+    """Exact decay of the linearised dynamics: the delay-free loop, the observer error and the predictor stages
+    (:func:`~seqpred_verify.analysis.stages.exact_stage_rates`)."""
+    rates = exact_stage_rates(design)
+    parts = [("linearisation.plant", "delay-free closed loop (s2)", _plant_rate(design)),
+             ("linearisation.predictor", "predictor stages (e1)/(ei)", rates.predictor)]
+    if rates.observer is not None:
+        parts.insert(1, ("linearisation.observer", "observer error (de0)", rates.observer))
+    out = []
+    for cid, what, res in parts:
+        rate = res.decay_rate
+        if not res.converged:
+            verdict, msg = "inconclusive", f"{what}: the spectral abscissa did not converge ({res.message})"
+        elif rate > _CRITICAL:
+            verdict, msg = "holds", f"{what}: the linearisation at 0 decays at the exact rate {rate:.6g}"
+        elif rate < -_CRITICAL:
+            verdict, msg = "violated", f"{what}: the linearisation at 0 grows at rate {-rate:.6g} (unstable)"
+        else:
+            verdict, msg = "inconclusive", (f"{what}: the linearisation is critical (|rate| = {abs(rate):.2g} <= "
+                                            f"{_CRITICAL:g}, below the accuracy of the difference Jacobian); it "
+                                            "decides nothing")
+        out.append(Check(cid, verdict, msg + " (spectral abscissa; numerical, not a certificate).", certified=False,
+                         margin=rate, evidence={"rate": rate, "rightmost": [[z.real, z.imag] for z in res.rightmost],
+                                                "converged": res.converged}))
+    return tuple(out)
+
+
+def design_checks(design: StateFeedbackDesign | OutputFeedbackDesign, *, seed: int = 0) -> tuple[Check, ...]:
+    """Every static check of a design: the assumptions (:func:`~seqpred_verify.checks.check_assumptions`)
+    and the exact rates of the linearised stage dynamics."""
+    if not isinstance(design, (StateFeedbackDesign, OutputFeedbackDesign)):
+        raise InputError("design", design, "must be a StateFeedbackDesign or OutputFeedbackDesign",
+                         "build it with state_feedback(...) or output_feedback(...)")
+    return tuple(check_assumptions(design, seed=seed)) + _linearisation_checks(design)
+
+
+# ------------------------------------------------------------------------------------------------ histories
+
+
+def with_m(design: StateFeedbackDesign | OutputFeedbackDesign, m: int) -> StateFeedbackDesign | OutputFeedbackDesign:
+    """The same design with ``m`` predictors (same gain, constants and delays; bounds re-evaluated)."""
+    m = positive_int("m", m)
+    if isinstance(design, StateFeedbackDesign):
+        return state_feedback(design.system, design.controller, d=design.d, L_f=design.L_f, eps=design.eps, m=m)
+    return output_feedback(design.system, design.controller, design.observer, d=design.d, tau=design.tau,
+                           L_F=design.L_F, L_h=design.L_h, eps=design.eps, m=m)
+
+
+def _blocks(design: StateFeedbackDesign | OutputFeedbackDesign) -> int:
+    return design.m + (1 if isinstance(design, OutputFeedbackDesign) else 0)
+
+
+def random_histories(rng: np.random.Generator, batch: int, n: int, window: float, amplitude: float) -> FourierHistory:
+    """Seeded random Fourier histories on ``[-window, 0]``: a mean of magnitude in ``[0.1, 1] amplitude`` with
+    random sign (never zero) and two harmonics of size up to ``0.3 amplitude``."""
+    mean = rng.choice([-1.0, 1.0], size=(batch, n)) * rng.uniform(0.1, 1.0, size=(batch, n)) * amplitude
+    cos, sin = (rng.uniform(-0.3, 0.3, size=(batch, 2, n)) * amplitude for _ in range(2))
+    return FourierHistory(mean, cos, sin, period=2.0 * window)
+
+
+def _window(design: StateFeedbackDesign | OutputFeedbackDesign) -> float:
+    tau = design.tau if isinstance(design, OutputFeedbackDesign) else 0.0
+    return max(design.system.max_delay, design.d + tau)
+
+
+def _z_blocks(z_history: History, design: StateFeedbackDesign | OutputFeedbackDesign) -> History:
+    """The example's predictor history as ``blocks * n`` components (one copy per block)."""
+    n = design.system.n
+    if z_history.n == n:
+        return concat_histories([z_history] * _blocks(design))
+    return z_history
+
+
+# ------------------------------------------------------------------------------------------------ collection
+
+
+@dataclass(frozen=True)
+class _Labels:
+    """Signal labels with units per example family."""
+
+    labels: fg.SignalLabels
+    units: str
+
+
+def _labels(example: Example) -> _Labels:
+    system = example.design.system
+    if example.name.startswith("pendulum"):
+        return _Labels(fg.SignalLabels(("x_1 = theta (rad)", "x_2 = dtheta/dt (rad/s)"), ("u (N m)",)),
+                       "theta in rad, dtheta/dt in rad/s, u (torque) in N m")
+    return _Labels(fg.SignalLabels(tuple(f"x_{j + 1} (-)" for j in range(system.n)),
+                                   tuple(f"u_{j + 1} (-)" for j in range(system.p))),
+                   "dimensionless state and input")
+
+
+def _parameters(design: StateFeedbackDesign | OutputFeedbackDesign) -> dict[str, Any]:
+    system = design.system
+    common = {"kind": "state" if isinstance(design, StateFeedbackDesign) else "output", "d": design.d,
+              "delays": list(system.delays), "m": design.m, "gain": design.gain, "eps": design.eps,
+              "spacing": design.spacing, "n": system.n, "p": system.p, "system": system.name,
+              "controller": design.controller.name}
+    if isinstance(design, StateFeedbackDesign):
+        return common | {"tau": 0.0, "L_f": design.L_f}
+    return common | {"tau": design.tau, "L_F": design.L_F, "L_h": design.L_h, "observer": design.observer.name}
+
+
+def _describe(history: History) -> str:
+    """``(1, 0)`` for a constant history (the paper's data), else :func:`~seqpred_verify.testing.describe_member`."""
+    if isinstance(history, ConstantHistory) and history.batch == 1:
+        return "(" + ", ".join(f"{v:g}" for v in np.asarray(history.value, dtype=float).ravel()) + ")"
+    return describe_member(history, 0)
+
+
+def _caption(example: Example, T: float, h: float) -> str:
+    p = _parameters(example.design)
+    delta = ", ".join(f"{v:g}" for v in p["delays"]) or "none"
+    consts = (f"L_f = {p['L_f']:g}" if p["kind"] == "state" else f"L_F = {p['L_F']:g}, L_h = {p['L_h']:g}, "
+              f"tau = {p['tau']:g}")
+    return (f"{example.reference}: d = {p['d']:g}, delta = {delta}, m = {p['m']}, gain {p['gain']:g}, {consts}; "
+            f"x(s) = {_describe(example.x_history)}, predictors {_describe(example.z_history)} on [-r, 0]; "
+            f"RK4, h = {h:g} s, T = {T:g} s.")
+
+
+def _paper_figures(reference: str) -> tuple[int | None, int | None]:
+    found = re.search(r"Figs?\.\s*(\d+)\s*-\s*(\d+)", reference)
+    return (int(found.group(1)), int(found.group(2))) if found else (None, None)
+
+
+def _envelope_record(t: np.ndarray, norm: np.ndarray, t_min: float) -> dict[str, Any]:
+    fit = fit_envelope(t, norm, t_min=t_min)
+    return {"rate": float(fit.rate), "C": float(fit.C), "kind": str(fit.kind), "power_exponent":
+            float(fit.power_exponent), "t_start": float(fit.t_start), "t_end": float(fit.t_end),
+            "tightness": float(fit.tightness), "message": str(fit.message)}
+
+
+def stage_records(table: StageTable) -> list[dict[str, Any]]:
+    """One record per row of :func:`~seqpred_verify.analysis.table.stage_table` (``index`` 0 is the observer).
+
+    ``rate`` is the fitted envelope's (simulation), ``exact_rate`` the cascade's exact linearised rate (the
+    slowest homogeneous rate of stages ``<= i``), ``guaranteed_*`` Halanay's rate of the stage's inequality
+    with the printed / corrected constants (None where ``a <= b``), ``violations_*`` the violating samples
+    of that inequality on the trajectory.
+    """
+    return [{"index": r.stage, "name": "observer" if r.stage == 0 else f"stage {r.stage}", "kind": r.kind,
+             "C": r.C, "rate": r.rate, "t_end": r.t_end, "exact_rate": r.cascade, "exact_homogeneous_rate": r.exact,
+             "guaranteed_printed": r.guaranteed_stated, "guaranteed_corrected": r.guaranteed_corrected,
+             "violations_printed": r.violations_stated, "violations_corrected": r.violations_corrected}
+            for r in table.rows]
+
+
+def _stage_section(table: StageTable) -> tuple[list[dict[str, Any]], fg.StageCurves, list[dict[str, Any]]]:
+    """The stage records, the curves of the stage figure and the proofs' inequalities on the trajectory."""
+    errors = table.errors
+    records = stage_records(table)
+    norms = [errors.norm(r.stage)[0] for r in table.rows]
+    curves = fg.StageCurves(
+        index=tuple(r.stage for r in table.rows), t=tuple(errors.t[np.isfinite(v)] for v in norms),
+        norm=tuple(v[np.isfinite(v)] for v in norms), C=tuple(r.C for r in table.rows),
+        fitted=tuple(r.rate for r in table.rows),
+        rates={"exact": [r.cascade for r in table.rows], "printed": [r.guaranteed_stated for r in table.rows],
+               "corrected": [r.guaranteed_corrected for r in table.rows]})
+    inequalities = [{"stage": q.stage, "kind": q.kind, "label": q.constants.label, "a": q.constants.a,
+                     "b": q.constants.b, "window": q.constants.window, "valid": q.constants.valid,
+                     "guaranteed_rate": q.norm_rate, "violations": q.violations.count,
+                     **check_record(q.check)} for q in table.checks]
+    inequalities.append({"stage": None, "kind": "identity", **check_record(table.identity)})
+    return records, curves, inequalities
+
+
+def _gas(design: StateFeedbackDesign | OutputFeedbackDesign, x_history: History, z_history: History, T: float,
+         exponential: bool, h_max: float) -> GasEvidence:
+    return gas_evidence(design, x_history, z_history, T=T, allow_power=not exponential,
+                        final_ratio=_FINAL_RATIO[exponential], h_max=h_max, save_derivative=True)
+
+
+def _worst(signal_rates: np.ndarray, kinds: np.ndarray) -> float | None:
+    rates = np.where(kinds == "exponential", signal_rates, np.nan)
+    return float(np.nanmin(rates)) if np.isfinite(rates).any() else None
+
+
+def _empirical_m(example: Example, T: float, exponential: bool, h_max: float, seed: int, n_random: int,
+                 m_max: int, progress: Progress) -> dict[str, Any]:
+    """Scan m = 1, 2, ... for the first m whose loop shows GAS evidence from the paper's data and random data."""
+    design, n = example.design, example.design.system.n
+    rng = np.random.default_rng(seed + 1)
+    window = _window(design)
+    xs = stack_histories([example.x_history, random_histories(rng, n_random, n, window, 1.0)])
+    zs = random_histories(rng, n_random, n, window, 0.5)
+    tried = []
+    found = None
+    for m in range(1, m_max + 1):
+        progress.step(f"m-scan m = {m}")
+        candidate = with_m(design, m)
+        paper_z = _z_blocks(example.z_history, candidate)
+        z = stack_histories([paper_z, concat_histories([zs] * _blocks(candidate))])
+        ev = _gas(candidate, xs, z, T, exponential, h_max)
+        plant = ev.signal("plant")
+        tried.append({"m": m, "converged": bool(ev.passed), "plant_converged": int(plant.passed.sum()),
+                      "members": int(plant.passed.size), "worst_plant_rate": _worst(plant.fit.rate, plant.fit.kind)})
+        if ev.passed:
+            found = m
+            break
+    return {"m_min": found, "m_max_tried": tried[-1]["m"] if tried else 0, "tried": tried,
+            "random_histories": n_random, "seed": seed + 1,
+            "criterion": "smallest m (scanned from 1) for which the paper's data and the random histories show GAS "
+                         "evidence for the plant and every stage (seqpred_verify.testing.gas_evidence)"}
+
+
+def _figures(example: Example, result: ClosedLoopResult, curves: fg.StageCurves, labels: fg.SignalLabels,
+             passed: np.ndarray, *, T: float, seed: int) -> tuple[ReportFigure, ...]:
+    """The report's figures (member 0 of ``result`` is the paper's data, members 1.. the property runs)."""
+    fig_a, fig_b = _paper_figures(example.reference)
+    caption = _caption(example, T, result.raw.h)
+    prop_caption = f"{passed.size} random histories (seed {seed}), T = {T:g} s; {example.reference}."
+
+    def prefix(number: int | None) -> str:
+        return f"Fig. {number}: " if number else ""
+
+    d = example.design.d
+    shown = result.t <= example.T + 1e-9  # the paper's figures span the example's horizon
+    ahead = result.prediction_t <= example.T - d + 1e-9
+    drawn = [
+        ("transient", "Transient response x(t), u(t)", caption, fig_a,
+         fg.plot_transient(result.t[shown], result.x[0, shown], result.u[0, shown], labels,
+                           title=f"{prefix(fig_a)}transient response, {example.name}", caption=caption)),
+        ("prediction", "Predictor z_m(t) beside x(t + d)", caption, fig_b,
+         fg.plot_prediction(result.prediction_t[ahead], result.prediction[0, ahead], result.x_ahead[0, ahead], labels,
+                            d=d, title=f"{prefix(fig_b)}prediction z_m(t) and x(t + {d:g}), {example.name}",
+                            caption=caption)),
+        ("stages", "Stage errors (log scale) and decay rates", caption, None,
+         fg.plot_stage_envelopes(curves, title=f"Stage errors and rates, {example.name}", caption=caption)),
+        ("property", "Random initial histories", prop_caption, None,
+         fg.plot_property_runs(result.t, result.state_norm[1:], passed, title=f"Property runs, {example.name}",
+                               caption=prop_caption)),
+    ]
+    return tuple(ReportFigure(fid, f"fig_{fid}.png", title, cap, number, fg.png_bytes(handles[0]))
+                 for fid, title, cap, number, handles in drawn)
+
+
+def _property_runs(ev: GasEvidence, xs: History, zs: History, *, seed: int, T: float) -> tuple[dict[str, Any],
+                                                                                          np.ndarray]:
+    """Summary of the random members (1..) of a GAS-evidence batch, and their pass flags."""
+    signals = ev.signals
+    passed = np.all([s.passed[1:] for s in signals], axis=0)
+    failures = [f"{s.name}, random history {b}: {s.reasons[b]}; x history {describe_member(xs, int(b))}; "
+                f"z history {describe_member(zs, int(b))}"
+                for s in signals for b in np.flatnonzero(~s.passed[1:]) + 1]
+    plant = signals[0]
+    stages = signals[1:]
+    record = {
+        "count": int(passed.size), "seed": seed, "T": T, "passed": int(passed.sum()),
+        "failed": int((~passed).sum()),
+        "worst_plant_rate": _worst(plant.fit.rate[1:], plant.fit.kind[1:]),
+        "worst_stage_rate": _worst(np.concatenate([s.fit.rate[1:] for s in stages]),
+                                   np.concatenate([s.fit.kind[1:] for s in stages])) if stages else None,
+        "failures": failures[:5], "failure_count": len(failures),
+        "histories": "x: random Fourier histories (mean of magnitude 0.1..1, two harmonics up to 0.3); every "
+                     "predictor and observer block: independent ones of half that size (all nonzero)",
+        "checks": [check_record(c) for c in ev.checks],
+    }
+    return record, passed
+
+
+def collect(name: str, *, T: float | None = None, n_random: int = 12, seed: int = 0,
+            m_search: bool = True, m_search_random: int = 3, h_max: float = 0.01,
+            progress: Progress | None = None) -> Report:
+    """Collect a report for an example (module docstring for the contents).
+
+    Parameters
+    ----------
+    name : str
+        The example's name (:data:`seqpred_verify.examples.EXAMPLES`).
+    T : float, optional
+        Horizon in seconds; default twice the example's ``T``.
+    n_random : int
+        Random histories of the property runs (x, predictors and observer all nonzero), seed ``seed``.
+    seed : int
+        Seed of the random histories (and of the sampled Lipschitz bounds).
+    m_search : bool
+        Scan for the empirical minimum m (up to twice the design's m).
+    m_search_random : int
+        Random histories in each step of the scan (besides the paper's data).
+    h_max : float
+        Largest integration step.
+    progress : Progress, optional
+        Progress bar (default: silent).
+
+    Returns
+    -------
+    Report
+    """
+    example = get_example(name)
+    design = example.design
+    T = _HORIZON_FACTOR * example.T if T is None else positive("T", T)
+    n_random = positive_int("n_random", n_random)
+    steps = 5 + (2 * design.m if m_search else 0)
+    progress = progress or Progress(steps, example.name, enabled=False)
+    labels = _labels(example)
+    n, tau = design.system.n, _parameters(design)["tau"]
+
+    progress.step("checks")
+    checks = design_checks(design, seed=seed)
+    exponential = all(c.verdict == "holds" for c in checks if c.id.startswith("linearisation."))
+
+    progress.step("simulate the paper's data and the property runs")
+    rng = np.random.default_rng(seed)
+    window = _window(design)
+    xs = stack_histories([example.x_history, random_histories(rng, n_random, n, window, 1.0)])
+    zs = stack_histories([_z_blocks(example.z_history, design),
+                          concat_histories([random_histories(rng, n_random, n, window, 0.5)
+                                            for _ in range(_blocks(design))])])
+    ev = _gas(design, xs, zs, T, exponential, h_max)
+    result = ev.result
+    t_min = design.d + tau
+
+    progress.step("stage errors and rates")
+    stages, curves, inequalities = _stage_section(stage_table(example.name, T=T, h_max=h_max))
+    norm = result.state_norm[0]
+    paper_ok = bool(all(sig.passed[0] for sig in ev.signals))
+    simulation = {
+        "T": float(result.t[-1]), "h": result.raw.h, "samples": int(result.t.size), "message": result.message,
+        "status": "converged" if paper_ok else ("blew up" if result.blown_up[0] else "not converged"),
+        "final_state_norm": float(norm[-1]), "max_state_norm": float(np.nanmax(norm)),
+        "final_prediction_error": float(np.linalg.norm(result.prediction_error[0, -1])),
+        "plant_envelope": _envelope_record(result.t, norm, t_min),
+        "criterion": f"GAS evidence (seqpred_verify.testing.gas_evidence): no blow-up, final/peak <= "
+                     f"{_FINAL_RATIO[exponential]:g}, a fitted decay "
+                     f"({'exponential' if exponential else 'exponential or power-law'}) of the plant and every stage",
+        "evidence": "simulation (supports, does not certify)",
+    }
+    properties, passed = _property_runs(ev, xs, zs, seed=seed, T=T)
+
+    empirical = (_empirical_m(example, T, exponential, h_max, seed, m_search_random, 2 * design.m, progress)
+                 if m_search else None)
+
+    progress.step("figures")
+    figs = _figures(example, result, curves, labels.labels, passed, T=T, seed=seed)
+
+    progress.step("data")
+    lipschitz = [check_record(c) for c in checks if c.id.startswith("lipschitz.")]
+    certificates = [check_record(c) for c in checks if c.id.startswith(("assumption1", "assumption2", "assumption4",
+                                                                        "linearisation."))]
+    data = {
+        "schema_version": SCHEMA_VERSION, "package_version": __version__,
+        "example": {"name": example.name, "title": example.title, "reference": example.reference,
+                    "notes": list(example.notes), "parameters": _parameters(design),
+                    "initial_data": {"x": _describe(example.x_history), "z": _describe(example.z_history)},
+                    "units": labels.units},
+        "simulation": simulation, "stages": stages, "inequalities": inequalities,
+        "checks": [c.to_json() for c in checks], "lipschitz": lipschitz, "certificates": certificates,
+        "verdicts": {v: sum(c.verdict == v for c in checks) for v in ("holds", "violated", "inconclusive")},
+        "bounds": {"design": [b.to_json() for b in design.bounds], "empirical": empirical},
+        "property_runs": properties,
+        "figures": [{"id": f.id, "file": f.file, "title": f.title, "caption": f.caption,
+                     "paper_figure": f.paper_figure} for f in figs],
+    }
+    data = canonical(data)
+    problems = validate(data)
+    if problems:  # a bug here, not bad input: the layout and schema.json disagree
+        raise RuntimeError(f"data.json does not match schema {SCHEMA_VERSION}: {problems[:5]}")
+    return Report(example.name, data, tuple(figs))
+
+
+# ------------------------------------------------------------------------------------------------ writing
+
+
+def write_report(report: Report, out_dir: str | os.PathLike[str]) -> dict[str, str]:
+    """Write ``data.json``, the PNGs, ``report.md`` and ``report.html`` into ``out_dir``; returns their paths."""
+    from .render import render_html, render_markdown
+
+    os.makedirs(out_dir, exist_ok=True)
+    paths = {"data": os.path.join(out_dir, "data.json"), "markdown": os.path.join(out_dir, "report.md"),
+             "html": os.path.join(out_dir, "report.html")}
+    with open(paths["data"], "w", encoding="utf-8") as fh:
+        fh.write(canonical_json(report.data))
+    for f in report.figures:
+        paths[f.id] = os.path.join(out_dir, f.file)
+        with open(paths[f.id], "wb") as fh:
+            fh.write(f.png)
+    with open(paths["markdown"], "w", encoding="utf-8") as fh:
+        fh.write(render_markdown(report))
+    with open(paths["html"], "w", encoding="utf-8") as fh:
+        fh.write(render_html(report))
+    return paths
+
+
+def build_report(name: str, out_dir: str | os.PathLike[str], **options: Any) -> tuple[Report,
+                                                                                                    dict[str, str]]:
+    """:func:`collect` then :func:`write_report`; ``options`` go to :func:`collect`."""
+    report = collect(name, **options)
+    return report, write_report(report, out_dir)
+
+
+def reproduce(out_root: str | os.PathLike[str] = "reports", names: Sequence[str] = PAPER_CASES, *,
+              show_progress: bool | None = None, **options: Any) -> dict[str, Report]:
+    """Build the paper's reports into ``out_root/<name>/`` (default: :data:`PAPER_CASES`)."""
+    reports = {}
+    for name in names:
+        steps = 5 + (2 * get_example(name).design.m if options.get("m_search", True) else 0)
+        bar = Progress(steps, name, enabled=show_progress)
+        reports[name], _ = build_report(name, os.path.join(out_root, name), progress=bar, **options)
+        bar.close()
+    return reports
+

@@ -1,0 +1,122 @@
+"""check_assumptions on the paper's examples and on user-defined systems."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from seqpred_verify.checks import check_assumptions, checks_to_json, summarize
+from seqpred_verify.design import Controller, Observer, linear_controller, state_feedback
+from seqpred_verify.errors import InputError
+from seqpred_verify.examples import get_example
+from seqpred_verify.system import RetardedSystem
+
+
+def by_id(checks):
+    ids = [c.id for c in checks]
+    assert len(ids) == len(set(ids))
+    return {c.id: c for c in checks}
+
+
+def test_pendulum_s1():
+    checks = by_id(check_assumptions(get_example("pendulum-s1").design))
+    lf = checks["lipschitz.f"]
+    assert lf.verdict == "violated" and lf.certified
+    assert lf.evidence["claimed"] == 1.0
+    assert lf.evidence["upper"] == pytest.approx(1.03, rel=1e-8)  # 0.98 + 0.05, test_lipschitz derivation
+    assert 1.0 < lf.evidence["lower"] <= lf.evidence["upper"]
+    pair = lf.evidence["counterexample"]
+    assert pair["kind"] == "pair" and pair["ratio"] > 1.0
+    a1 = checks["assumption1"]
+    assert a1.verdict == "holds" and a1.certified
+    assert a1.evidence["rate"] == pytest.approx(0.7773, abs=2e-3)  # test_lyapunov: sector of sin v / v
+    assert a1.evidence["exact_rate_linearised"] == pytest.approx(0.8680395817, rel=1e-8)
+    assert checks["assumption3"].verdict == "holds" and checks["assumption4"].verdict == "holds"
+    for cid in ("zero.f", "zero.h", "zero.alpha", "lipschitz.alpha", "lipschitz.h"):
+        assert checks[cid].verdict == "holds"
+    assert checks["lipschitz.alpha"].evidence["upper"] == pytest.approx(25 * np.sqrt(2), rel=1e-10)
+    # gain 1.3 > 1.03; stated (m') 1.3^2 * 2 = 3.38 < 4; corrected k (L + k) d / eps >= 1.3 * 2.33 * 2 / 0.27
+    assert checks["gain"].verdict == "holds" and checks["gain"].margin == pytest.approx(0.27, rel=1e-6)
+    assert checks["bound.stated"].verdict == "holds" and checks["bound.stated"].evidence["value_certified"] == \
+        pytest.approx(3.38)
+    corrected = checks["bound.corrected"]
+    assert corrected.verdict == "violated"
+    assert corrected.evidence["value_certified"] == pytest.approx(1.3 * 2.33 * 2 / 0.27, rel=1e-6)
+    text = checks_to_json(tuple(checks.values()))
+    assert json.loads(text)[0]["id"] == "zero.f"
+    assert summarize(tuple(checks.values())).splitlines()[-1] == "11 holds, 2 violated, 0 inconclusive"
+
+
+def test_pendulum_o1():
+    checks = by_id(check_assumptions(get_example("pendulum-o1").design))
+    lF = checks["lipschitz.F"]
+    assert lF.verdict == "violated" and lF.evidence["claimed"] == 1.5
+    assert lF.evidence["upper"] == pytest.approx(2.748891662, rel=1e-8)
+    assert checks["assumption2"].verdict == "holds"
+    assert checks["assumption2"].evidence["rate"] == pytest.approx(0.0282, abs=1e-3)
+    assert checks["assumption5"].verdict == "holds"
+    # K = 3.1 is below L_F (1 + L_h) = 2 * 2.7489 even with the witnessed constants
+    assert checks["gain"].verdict == "violated"
+    # the bound is then not applicable: violated, with the design's own (stated) figure 3.1^2 * 2 = 19.22 < 20
+    stated = checks["bound.stated"]
+    assert stated.verdict == "violated" and stated.evidence["value_design"] == pytest.approx(19.22)
+    assert stated.evidence["design_claims_met"]
+
+
+def user_system(offset: float = 0.0) -> RetardedSystem:
+    def f(x, xd, u):
+        return -2.0 * x + 0.5 * np.tanh(xd[..., 0, :]) + u + offset
+    return RetardedSystem(f=f, n=2, p=2, delays=(0.5,), h=lambda x: x[..., :1], q=1, name="user")
+
+
+def test_user_system_sampling_only():
+    """No structure: Lipschitz by sampling (lower only) and Assumption 1 by simulation, never certified."""
+    controller = Controller(lambda x: -np.tanh(x), name="alpha = -tanh x")
+    system = user_system()
+
+    def F(x, xd, u, y):  # a general observer map: f plus output injection into the first component only
+        return system.f(x, xd, u) + np.concatenate([y - x[..., :1], np.zeros_like(y)], axis=-1)
+
+    checks = by_id(check_assumptions(system, controller=controller, observer=Observer(F), n_samples=256, T=20.0))
+    lf = checks["lipschitz.f"]
+    # Delta f = -2 a + 0.5 s b + w: constant max(2 + 0.5, 1) = 2.5 (a, b opposite, |w| costs as much as it adds)
+    assert lf.verdict == "inconclusive" and not lf.certified and np.isinf(lf.evidence["upper"])
+    assert 2.4 <= lf.evidence["lower"] <= 2.5 + 1e-9
+    a1 = checks["assumption1"]
+    assert a1.verdict == "holds" and not a1.certified
+    assert np.all(np.asarray(a1.evidence["final_over_initial"]) < 1e-3)
+    # x' = -3 x + ... near 0: the measured rate is close to the linearisation's 3 - 0.5 e^{0.5 * 3}-ish range
+    assert 1.0 < a1.margin < 3.0
+    assert checks["assumption3"].verdict == "inconclusive"
+    assert checks["assumption4"].verdict == "inconclusive"
+    # e' = -3 e1 + ..., e2' = -2 e2 + 0.5 (tanh - tanh)(t - 0.5): the error decays (simulation evidence only)
+    a2 = checks["assumption2"]
+    assert a2.verdict == "holds" and not a2.certified and 1.0 < a2.margin < 3.0
+    assert checks["assumption5"].verdict == "inconclusive" and checks["lipschitz.F"].verdict == "inconclusive"
+    json.dumps([c.to_json() for c in checks.values()])
+
+
+def test_nonzero_equilibrium_is_violated():
+    checks = by_id(check_assumptions(user_system(offset=0.5), n_samples=128))
+    zero = checks["zero.f"]
+    assert zero.verdict == "violated" and zero.evidence["value"].tolist() == [0.5, 0.5]
+    assert checks["assumption4"].verdict == "inconclusive"
+
+
+def test_linear_design_bounds_with_certified_constant():
+    ex = get_example("linear-scalar")  # x' = x + 0.5 u, L_f = max(1, 0.5) = 1 exactly
+    design = state_feedback(ex.design.system, linear_controller([[-4.0]]), d=1.0, L_f=1.0, eps=1.0, m=5)
+    checks = by_id(check_assumptions(design, n_samples=128))
+    assert checks["lipschitz.f"].verdict == "holds"
+    assert checks["assumption1"].evidence["rate"] == pytest.approx(1.0, rel=2e-3)  # x' = -x exactly
+    assert checks["bound.stated"].verdict == "holds"  # (L + 1)^2 d = 4 < 5
+    assert checks["bound.corrected"].verdict == "violated"  # 2 * 3 * 1 / 1 = 6 > 5
+
+
+def test_bad_input():
+    with pytest.raises(InputError):
+        check_assumptions("pendulum")
+    with pytest.raises(InputError):
+        check_assumptions(user_system(), controller=lambda x: -x)

@@ -1,0 +1,208 @@
+"""The compiled fast path against the numpy reference path (issues 2.7 and 3.7).
+
+The numpy path (:func:`seqpred_verify.simulate`) is the reference: same method, so the two agree to
+rounding. Where the closed loop amplifies rounding (S2), the agreement is measured against how much
+the numpy path itself moves when the initial value is perturbed by one ulp.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from seqpred_verify import (  # noqa: E402
+    SAT,
+    TANH,
+    ConstantHistory,
+    Controller,
+    FourierHistory,
+    Nonlinearity,
+    Observer,
+    PiecewiseLinearHistory,
+    fast,  # noqa: E402
+    get_example,
+    linear_controller,
+    lure_system,
+    output_feedback,
+    simulate,
+    stack_histories,
+    state_feedback,
+)
+from seqpred_verify.errors import InputError  # noqa: E402
+from seqpred_verify.examples import PENDULUM_ALPHA, pendulum  # noqa: E402
+
+TOL = 1e-11
+
+
+def _max_diff(a, b) -> dict[str, float]:
+    out = {"x": np.abs(a.x - b.x).max(), "z": np.abs(a.z - b.z).max()}
+    if a.y is not None:
+        out["y"] = np.abs(a.y - b.y).max()
+    return out
+
+
+def _same_layout(a, b) -> None:
+    assert a.kind == b.kind and a.m == b.m and a.d == b.d and a.tau == b.tau and a.spacing == b.spacing
+    np.testing.assert_array_equal(a.t, b.t)
+    np.testing.assert_array_equal(a.prediction_t, b.prediction_t)
+    assert a.x.shape == b.x.shape and a.z.shape == b.z.shape and a.u.shape == b.u.shape
+    assert a.raw.h == b.raw.h and a.raw.nsteps == b.raw.nsteps and a.raw.nfev == b.raw.nfev
+    assert a.raw.history_slots == b.raw.history_slots
+
+
+@pytest.mark.parametrize("name", ["pendulum-s1", "pendulum-o1"])
+def test_paper_examples_match_numpy_path(name):
+    ex = get_example(name)
+    ref = simulate(ex.design, ex.x_history, ex.z_history, T=ex.T)
+    got = fast.simulate_fast(ex.design, ex.x_history, ex.z_history, T=ex.T)
+    _same_layout(ref, got)
+    diffs = _max_diff(ref, got)
+    assert max(diffs.values()) <= TOL, diffs
+    # u = K z_m: agreement up to the gain's size; the prediction is z_m and x(t + d) shifted
+    assert np.abs(ref.u - got.u).max() <= TOL * np.abs(ex.design.controller.K).sum()
+    assert np.abs(ref.prediction_error - got.prediction_error).max() <= 2 * TOL
+    assert got.success and not got.blown_up.any()
+
+
+def test_s2_matches_numpy_path_to_its_rounding_sensitivity():
+    ex = get_example("pendulum-s2")
+    ref = simulate(ex.design, ex.x_history, ex.z_history, T=ex.T)
+    ulp = simulate(ex.design, [1.0 + 2.0**-52, 0.0], ex.z_history, T=ex.T)  # x(0) moved by one ulp
+    got = fast.simulate_fast(ex.design, ex.x_history, ex.z_history, T=ex.T)
+    _same_layout(ref, got)
+    sensitivity = max(_max_diff(ref, ulp).values())
+    diff = max(_max_diff(ref, got).values())
+    assert sensitivity > 1e-11  # S2 amplifies rounding: one ulp in x(0) moves the solution by ~1e-10
+    assert diff <= 2 * sensitivity and diff <= TOL * np.abs(ref.x).max(), (diff, sensitivity)
+
+
+def test_random_batches_with_nonzero_predictor_histories():
+    rng = np.random.default_rng(7)
+    s1 = get_example("pendulum-s1").design
+    B, m, n = 4, s1.m, 2
+    xh = FourierHistory(mean=rng.normal(size=(B, n)), cos=0.3 * rng.normal(size=(B, 2, n)),
+                        sin=0.3 * rng.normal(size=(B, 2, n)), period=2.0)
+    times = np.linspace(-2.0, 0.0, 5)
+    zh = stack_histories([PiecewiseLinearHistory(times, rng.normal(size=(5, m * n))) for _ in range(B)])
+    ref = simulate(s1, xh, zh, T=12.0)
+    got = fast.simulate_fast(s1, xh, zh, T=12.0)
+    _same_layout(ref, got)
+    assert max(_max_diff(ref, got).values()) <= TOL
+    assert np.abs(ref.z[:, 0] - got.z[:, 0]).max() <= TOL and np.abs(got.z[:, 0]).max() > 0.1  # nonzero z(0)
+
+    o1 = get_example("pendulum-o1").design
+    xo = ConstantHistory(rng.normal(size=(3, n)))
+    zo = ConstantHistory(rng.normal(size=(3, (o1.m + 1) * n)))
+    ref = simulate(o1, xo, zo, T=8.0, h=o1.spacing / 4)
+    got = fast.simulate_fast(o1, xo, zo, T=8.0, h=o1.spacing / 4)
+    _same_layout(ref, got)
+    assert got.raw.h == pytest.approx(0.025)
+    assert max(_max_diff(ref, got).values()) <= TOL
+
+
+def test_chain_with_several_nonlinearities_and_state_delay_in_phi():
+    ex = get_example("chain-3")  # n = 3, three sin channels of x(t - delta), LQR gains
+    ref = simulate(ex.design, ex.x_history, ex.z_history, T=10.0)
+    got = fast.simulate_fast(ex.design, ex.x_history, ex.z_history, T=10.0)
+    assert max(_max_diff(ref, got).values()) <= TOL
+
+
+def test_tanh_and_sat_channels():
+    rng = np.random.default_rng(3)
+    sys_ = lure_system(A0=[[0.0, 1.0], [-1.0, 0.2]], B=[[0.0], [1.0]], delayed=[(0.5, 0.1 * rng.normal(size=(2, 2)))],
+                       E=[[0.3, 0.0], [0.0, 0.8]], C0=[[1.0, 0.0], [0.5, 2.0]],
+                       C_delayed=[[[0.0, 0.3], [0.2, 0.0]]], phi=[TANH, SAT], name="tanh/sat")
+    design = state_feedback(sys_, linear_controller([[-2.0, -3.0]]), d=1.0, L_f=2.0, eps=0.5, m=5)
+    xh = ConstantHistory(rng.normal(size=(3, 2)))
+    ref = simulate(design, xh, 0.3, T=10.0)
+    got = fast.simulate_fast(design, xh, 0.3, T=10.0)
+    assert max(_max_diff(ref, got).values()) <= TOL
+    assert np.abs(got.x).max() > 1.0  # the saturation is active (|C x| > 1 somewhere)
+
+
+def test_blow_up_is_detected_per_trajectory_as_in_numpy_path():
+    design = state_feedback(pendulum(1.0), linear_controller(PENDULUM_ALPHA), d=2.0, L_f=19.0, gain=20.0, m=4)
+    xh = np.array([[1.0, 0.0], [0.0, 0.0], [0.5, 0.1]])  # the zero history stays at 0 and never blows up
+    ref = simulate(design, xh, 0.0, T=10.0)
+    got = fast.simulate_fast(design, xh, 0.0, T=10.0)
+    np.testing.assert_array_equal(got.blown_up, [True, False, True])
+    np.testing.assert_array_equal(got.blown_up, ref.blown_up)
+    np.testing.assert_array_equal(got.raw.t_blowup, ref.raw.t_blowup)
+    assert got.raw.t_blowup[0] == pytest.approx(3.62)
+    np.testing.assert_array_equal(np.isnan(got.x), np.isnan(ref.x))
+    assert got.status == 1 and not got.success and "2 of 3 trajectories blew up" in got.message
+    fin = np.isfinite(ref.x)
+    assert np.abs(ref.x[fin]).max() > 1e4  # the comparison covers the growth up to the threshold
+    assert (np.abs(ref.x - got.x)[fin] / np.maximum(1.0, np.abs(ref.x[fin]))).max() <= TOL
+    assert np.all(got.x[1] == 0.0)
+
+
+def _nonlinear_controller_design():
+    return state_feedback(pendulum(1.0), Controller(lambda x: -25.0 * np.tanh(x[..., :1] + x[..., 1:])), d=2.0,
+                          L_f=1.0, gain=1.3, m=4)
+
+
+def _general_observer_design():
+    sys_ = pendulum(2.0)
+    obs = Observer(F=lambda x, xd, u, y: sys_.f(x, xd, u) + (y - sys_.h(x)) @ np.array([[1.0], [1.5]]).T)
+    return output_feedback(sys_, linear_controller(PENDULUM_ALPHA), obs, d=1.0, tau=1.0, L_F=1.5, L_h=1.0,
+                           gain=3.1, m=20)
+
+
+def _design_with_phi(phi: Nonlinearity):
+    sys_ = lure_system(A0=[[0.0, 1.0], [0.0, 0.0]], B=[[0.0], [1.0]], E=[[0.0], [1.0]], C0=[[1.0, 0.0]], phi=phi)
+    return state_feedback(sys_, linear_controller([[-1.0, -2.0]]), d=1.0, L_f=1.0, eps=1.0, m=4)
+
+
+@pytest.mark.parametrize("make, reason", [
+    (lambda: get_example("scalar-cubic").design, "has no LureStructure"),
+    (_nonlinear_controller_design, "is not linear"),
+    (lambda: state_feedback(pendulum(1.0), Controller(lambda x: x @ PENDULUM_ALPHA.T * 2.0, K=PENDULUM_ALPHA),
+                            d=2.0, L_f=1.0, gain=1.3, m=4), "does not compute alpha(x) = K x"),
+    (_general_observer_design, "not a Luenberger observer"),
+    (lambda: _design_with_phi(Nonlinearity("atan", np.arctan, 0.0, 1.0)), "has no compiled version"),
+    (lambda: _design_with_phi(Nonlinearity("sin", lambda v: np.sin(v) / 2, -0.5, 0.5)), "does not compute"),
+    (lambda: "pendulum-s1", "is not a StateFeedbackDesign"),
+])
+def test_unsupported_designs_give_reason_and_input_error(make, reason):
+    design = make()
+    ok, why = fast.supports(design)
+    assert not ok and reason in why, why
+    with pytest.raises(InputError, match="compiled path") as info:
+        fast.simulate_fast(design, [1.0, 0.0], T=1.0)
+    assert reason in str(info.value) and "seqpred_verify.simulate" in info.value.fix
+
+
+def test_supported_examples_and_bad_step():
+    for name in ("pendulum-s1", "pendulum-s2", "pendulum-o1", "linear-scalar", "chain-3"):
+        assert fast.supports(get_example(name).design) == (True, "")
+    ex = get_example("pendulum-s1")
+    with pytest.raises(InputError, match="must divide every delay"):
+        fast.simulate_fast(ex.design, ex.x_history, T=1.0, h=0.3)
+    with pytest.raises(InputError, match="T="):
+        fast.simulate_fast(ex.design, ex.x_history, T=-1.0)
+
+
+def test_missing_numba_gives_install_hint(monkeypatch):
+    fast._kernel.cache_clear()
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba now raises ImportError
+    ex = get_example("linear-scalar")
+    with pytest.raises(InputError, match="numba") as info:
+        fast.simulate_fast(ex.design, ex.x_history, T=1.0)
+    assert info.value.fix == "pip install seqpred-verify[fast]"
+    monkeypatch.undo()
+    fast._kernel.cache_clear()  # the next call loads the compiled kernel again (from numba's cache)
+
+
+def test_horizon_shorter_than_output_delay():
+    ex = get_example("pendulum-o1")  # tau = 1 > T: every saved y(t) = H x(t - tau) comes from the history
+    ref = simulate(ex.design, ex.x_history, ex.z_history, T=0.5, save_dt=0.1)
+    got = fast.simulate_fast(ex.design, ex.x_history, ex.z_history, T=0.5, save_dt=0.1)
+    _same_layout(ref, got)
+    np.testing.assert_array_equal(got.y, ref.y)
+    np.testing.assert_array_equal(got.y[0, :, 0], np.ones(got.t.size))  # x_1 = 1 on the history
+    assert max(_max_diff(ref, got).values()) <= TOL

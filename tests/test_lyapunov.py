@@ -1,0 +1,243 @@
+"""Stability certificates with explicit rates (certificates/lyapunov.py) against exact rates."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+
+from seqpred_verify.certificates.lyapunov import (
+    closed_loop_dde,
+    halanay_lmi_certificate,
+    krasovskii_certificate,
+    linearisation_rates,
+    observer_error_dde,
+    stability_certificate,
+)
+from seqpred_verify.certificates.spectral import scalar_roots_lambertw
+from seqpred_verify.design import linear_controller, luenberger
+from seqpred_verify.errors import InputError
+from seqpred_verify.examples import PENDULUM_ALPHA, pendulum
+from seqpred_verify.history import ConstantHistory
+from seqpred_verify.integrate import Lag, solve_dde
+from seqpred_verify.system import Nonlinearity, lure_system
+
+IDENTITY = Nonlinearity("identity", lambda v: v, 1.0, 1.0)  # a degenerate slope interval: folded into A
+
+
+def scalar_dde(a: float, b: float, tau: float):
+    """x' = -a x + b x(t - tau), as the closed loop of a Lur'e system with K = 0."""
+    system = lure_system([[-a]], [[0.0]], delayed=[(tau, [[b]])], name="scalar")
+    return closed_loop_dde(system, linear_controller([[0.0]]))
+
+
+def exact_scalar_rate(a: float, b: float, tau: float) -> float:
+    """-max Re of the roots of s = -a + b e^{-s tau}: principal Lambert W branch (b > 0) or the first few."""
+    roots = scalar_roots_lambertw(-a, b, tau, branches=(-2, -1, 0, 1, 2))
+    return float(-np.max(roots.real))
+
+
+@pytest.mark.parametrize(("a", "b", "tau"), [(2.0, 1.0, 1.0), (1.0, 0.5, 2.0), (3.0, -1.0, 0.5)])
+def test_scalar_dde_rates_below_lambert_w(a, b, tau):
+    """Certified rates are below the Lambert-W rate; LK within 1 % for b > 0, Halanay within 1 % of its best.
+
+    For V = p x^2 the Halanay LMI [[(a - 2 a_s) p, b_s p], [b_s p, -b p]] <= 0 means a <= 2 a_s - b_s^2 / b,
+    so the best Halanay norm rate is max over b of half the root of lam + b e^{lam tau} = 2 a_s - b_s^2 / b
+    (computed here by scalar optimisation); e.g. (2, 1, 1): 0.44245 vs the exact 0.44285.
+    For b < 0 the functional, which has no delay-dependent (Jensen) term, reaches only 0.477 of the
+    exact rate 2.4904: its LMI at rate mu is the delay-independent test of y' = (mu - a) y + b e^{mu tau}
+    y(t - tau), feasible iff |b| e^{mu tau} < a - mu whatever the sign of b (root 1.18841 here; for b > 0
+    that root is the exact rate). The LK rate is within 1 % of that root.
+    """
+    exact = exact_scalar_rate(a, b, tau)
+    dde = scalar_dde(a, b, tau)
+    rates = linearisation_rates(dde)
+    assert rates.linearised == pytest.approx(exact, rel=1e-9)
+    lk = krasovskii_certificate(dde, rates=rates)
+    hal = halanay_lmi_certificate(dde, rates=rates)
+    assert lk.verdict == "holds" and hal.verdict == "holds"
+    assert lk.rate <= exact and hal.rate <= exact
+    independent = _root(lambda mu: abs(b) * math.exp(mu * tau) - (a - mu))
+    assert lk.rate <= independent * (1 + 1e-9) and lk.rate >= 0.99 * independent
+    if b > 0:
+        assert independent == pytest.approx(exact, rel=1e-9)
+    def neg_rate(log_w: float) -> float:
+        w = math.exp(log_w)
+        return -0.5 * _root(lambda lam: lam + w * math.exp(lam * tau) - (2 * a - b * b / w))
+
+    best = minimize_scalar(neg_rate, bounds=(math.log(b * b / (2 * a)) + 1e-9, math.log(2 * a)), method="bounded",
+                           options={"xatol": 1e-10})
+    halanay_best = -best.fun
+    assert 0.99 * halanay_best <= hal.rate <= halanay_best * (1 + 1e-6)
+    assert hal.halanay is not None and hal.halanay.residual + hal.halanay.residual_bound <= 0
+    # the explicit bound of the LK certificate for the scalar case: c^2 = (p + q (1 - e^{-2 mu tau}) / 2 mu) / p
+    p, q = lk.P[0, 0], lk.Q[0][0, 0]
+    assert lk.c == pytest.approx(math.sqrt((p + q * -math.expm1(-2 * lk.rate * tau) / (2 * lk.rate)) / p), rel=1e-12)
+
+
+def _root(g) -> float:
+    lo, hi = 0.0, 10.0
+    for _ in range(200):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if g(mid) < 0 else (lo, mid)
+    return lo
+
+
+@pytest.mark.parametrize(("a", "b", "tau", "fraction"), [(3.0, -1.0, 0.5, 0.68), (1.0, -0.5, 1.0, 0.65),
+                                                        (2.0, 1.0, 1.0, 0.998)])
+def test_delay_dependent_functional(a, b, tau, fraction):
+    """The Jensen (double-integral) terms lift the b < 0 rates from 0.477 / 0.285 to 0.68 / 0.65 of the exact
+    rate (measured); still below it, and the bound is not contradicted by the exact solution (method of steps)."""
+    exact = exact_scalar_rate(a, b, tau)
+    cert = krasovskii_certificate(scalar_dde(a, b, tau), delay_dependent=True)
+    assert cert.verdict == "holds" and len(cert.R) == 1
+    assert fraction * exact <= cert.rate <= exact
+    plain = krasovskii_certificate(scalar_dde(a, b, tau))
+    assert cert.rate >= plain.rate * (1 - 2e-3)
+    # x = 1 on [-tau, 0]: the solution (fine Euler steps on the method-of-steps grid) stays below the bound
+    h = tau / 2000
+    x = np.ones(2001 + int(10 / h))
+    for i in range(2001, len(x)):
+        x[i] = x[i - 1] + h * (-a * x[i - 1] + b * x[i - 1 - 2000])
+    t = (np.arange(len(x)) - 2000) * h
+    assert np.all(np.abs(x[t >= 0]) <= cert.c * np.exp(-cert.rate * t[t >= 0]))
+
+
+def test_linear_pendulum_lk_close_to_exact():
+    """phi = identity (slopes [1, 1]): the linear closed loop; the LK rate is within 0.2 % of the exact rate."""
+    s = pendulum(1.0).structure
+    system = lure_system(s.A[0], s.B, delayed=[(1.0, s.A[1])], E=s.E, C0=s.C[0], phi=IDENTITY)
+    cert = krasovskii_certificate(closed_loop_dde(system, linear_controller(PENDULUM_ALPHA)))
+    assert cert.rates.vertex_rates.size == 0 or cert.rates.vertex_rates[0] == pytest.approx(cert.rates.linearised)
+    assert cert.rates.linearised == pytest.approx(0.8680395817, rel=1e-8)
+    assert cert.verdict == "holds" and 0.998 * cert.rates.linearised <= cert.rate <= cert.rates.linearised
+
+
+@pytest.mark.parametrize("delta", [1.0, 2.0])
+def test_pendulum_closed_loop_rates(delta):
+    """Assumption 1 for the pendulum, alpha = -25 (x1 + x2): certified rates and exact linearised rates.
+
+    Exact (spectral) rates of the linearisation (sin'(0) = 1): 0.868040 (delta = 1), 0.775358 (delta = 2).
+    With the sector of sin v / v, [-0.21723, 1] (vertex rates 1.410592, 1.109535 at -0.21723): LK
+    certified 0.7773, 0.7193 (ratios 0.896, 0.928); single quadratic V (Halanay) 0.7205, 0.6398
+    (0.830, 0.825). With the slope bounds [-1, 1] as the sector (vertex rates 1.345929, 1.050763 at -1):
+    LK 0.6892, 0.6474 (0.794, 0.835).
+    """
+    exact = {1.0: 0.8680395817, 2.0: 0.7753582556}[delta]
+    system, controller = pendulum(delta), linear_controller(PENDULUM_ALPHA)
+    dde = closed_loop_dde(system, controller)
+    assert dde.sector_min[0] == pytest.approx(np.sin(4.493409457909064) / 4.493409457909064, abs=1e-9)
+    rates = linearisation_rates(dde)
+    assert rates.linearised == pytest.approx(exact, rel=1e-8)
+    assert rates.ceiling == pytest.approx(exact, rel=1e-8)  # s = +1 is the worst vertex and the linearisation
+    assert rates.vertex_rates[0] == pytest.approx({1.0: 1.410592, 2.0: 1.109535}[delta], abs=1e-6)
+    lk = krasovskii_certificate(dde, rates=rates)
+    hal = halanay_lmi_certificate(dde, rates=rates)
+    expected = {1.0: (0.7773, 0.7205, 0.6892), 2.0: (0.7193, 0.6398, 0.6474)}[delta]
+    assert lk.rate == pytest.approx(expected[0], abs=2e-3)
+    assert hal.rate == pytest.approx(expected[1], abs=5e-3)
+    assert hal.rate < lk.rate <= rates.ceiling
+    assert lk.ratio == pytest.approx(lk.rate / exact)
+    check = lk.to_check("assumption1")
+    assert check.verdict == "holds" and check.certified and check.evidence["rate"] == lk.rate
+    json.dumps(check.to_json())
+    slopes = krasovskii_certificate(closed_loop_dde(system, controller, sector=[(-1.0, 1.0)]))
+    assert slopes.rate == pytest.approx(expected[2], abs=2e-3) and slopes.rate < lk.rate
+    assert slopes.rates.vertex_rates[0] == pytest.approx({1.0: 1.345929, 2.0: 1.050763}[delta], abs=1e-6)
+
+
+def test_declared_sector_is_checked():
+    system, controller = pendulum(1.0), linear_controller(PENDULUM_ALPHA)
+    with pytest.raises(InputError, match="sampled phi"):
+        closed_loop_dde(system, controller, sector=[(0.0, 1.0)])  # sin v / v < 0 for v in (pi, 2 pi)
+    with pytest.raises(InputError):
+        closed_loop_dde(system, controller, sector=[(1.0, 0.0)])
+    dde = closed_loop_dde(system, controller, sector=[(-0.3, 2.0)])  # intersected with the slopes [-1, 1]
+    assert dde.sector_min[0] == -0.3 and dde.sector_max[0] == 1.0
+
+
+def test_pendulum_observer_rate():
+    """Assumption 2, L = [1, 1.5]^T, delta = 2: exact linearised rate 0.470059, vertex s = -1: 0.437027.
+
+    A certificate valid for every slope in [-1, 1] (time-varying increments of sin) reaches only 0.028.
+    """
+    system = pendulum(2.0)
+    dde = observer_error_dde(system, luenberger(system, [1.0, 1.5]))
+    cert = krasovskii_certificate(dde)
+    assert cert.rates.linearised == pytest.approx(0.4700593458, rel=1e-8)
+    assert cert.rates.ceiling == pytest.approx(0.4370271538, rel=1e-8)
+    assert cert.verdict == "holds" and cert.rate == pytest.approx(0.0282, abs=1e-3)
+    assert cert.rate <= cert.rates.ceiling
+
+
+def test_forced_solver_failure_is_inconclusive():
+    dde = closed_loop_dde(pendulum(1.0), linear_controller(PENDULUM_ALPHA))
+    for method in ("krasovskii", "halanay"):
+        cert = stability_certificate(dde, method, solver_options={"max_iter": 1}, fallback=False)
+        assert cert.verdict == "inconclusive" and cert.rate == 0.0 and math.isinf(cert.c)
+        assert "CLARABEL" in cert.solver_status and "optimal" != cert.solver_status.split(": ")[-1]
+        check = cert.to_check("assumption1")
+        assert check.verdict == "inconclusive" and not check.certified
+
+
+def test_recheck_rejects_a_wrong_solution():
+    """The numpy re-check refuses a solution used at a rate it does not certify."""
+    from seqpred_verify.certificates.lyapunov import _Lmi
+
+    dde = closed_loop_dde(pendulum(1.0), linear_controller(PENDULUM_ALPHA))
+    cert = krasovskii_certificate(dde)
+    lmi = _Lmi(dde, "krasovskii", "CLARABEL", True, {})
+    mu = cert.rate
+    assert lmi.recheck(cert.P, list(cert.Q), [], cert.t, 2 * mu, np.exp(-2 * mu * np.array([1.0]))) is not None
+    mu = 1.5 * cert.rate
+    assert lmi.recheck(cert.P, list(cert.Q), [], cert.t, 2 * mu, np.exp(-2 * mu * np.array([1.0]))) is None
+
+
+def test_unstable_linearisation_is_violated():
+    dde = scalar_dde(-0.5, 0.2, 1.0)  # x' = 0.5 x + 0.2 x(t - 1)
+    cert = krasovskii_certificate(dde)
+    assert cert.verdict == "inconclusive"
+    check = cert.to_check("assumption1")
+    assert check.verdict == "violated" and check.margin < 0
+
+
+def test_bad_input():
+    with pytest.raises(InputError):
+        closed_loop_dde(pendulum(1.0), luenberger(pendulum(1.0), [1.0, 1.5]))
+    with pytest.raises(InputError):
+        stability_certificate(scalar_dde(1.0, 0.5, 1.0), "lasalle")
+    with pytest.raises(InputError):
+        krasovskii_certificate(scalar_dde(1.0, 0.5, 1.0), solver="MOSEK")
+
+
+def test_bounds_hold_on_simulated_trajectories():
+    """The certified bounds ||x(t)|| <= c ||x_0||_c e^{-rate t} are not contradicted by simulations (a falsification
+    test: the pendulum loop (s2) from constant histories, and the observer error with the plant driven by an input)."""
+    delta = 2.0
+    system = pendulum(delta)
+    controller, observer = linear_controller(PENDULUM_ALPHA), luenberger(system, [1.0, 1.5])
+    cert1 = krasovskii_certificate(closed_loop_dde(system, controller))
+    cert2 = krasovskii_certificate(observer_error_dde(system, observer))
+    starts = np.array([[1.0, 0.0], [-3.0, 2.0], [6.0, -1.0], [0.2, 5.0]])
+
+    def loop(t, y, lagged, started):
+        return system.f(y, lagged[0], controller(y))
+
+    res = solve_dde(loop, ConstantHistory(starts), 20.0, [Lag((delta,))], h_max=0.01, save_every=5)
+    bound = cert1.c * np.linalg.norm(starts, axis=1)[:, None] * np.exp(-cert1.rate * res.t)
+    assert np.all(np.linalg.norm(res.y, axis=-1) <= bound)
+
+    def plant_observer(t, y, lagged, started):  # [x, xhat]; u(t) = 3 sin(0.7 t) drives the plant (no feedback)
+        x, xh, xd = y[:, :2], y[:, 2:], lagged[0]
+        u = np.full((y.shape[0], 1), 3.0 * np.sin(0.7 * t))
+        return np.concatenate([system.f(x, xd[:, :, :2], u), observer.F(xh, xd[:, :, 2:], u, system.h(x))], axis=1)
+
+    both = np.concatenate([starts, -starts[::-1]], axis=1)
+    res = solve_dde(plant_observer, ConstantHistory(both), 40.0, [Lag((delta,))], h_max=0.01, save_every=5)
+    err0 = np.linalg.norm(both[:, :2] - both[:, 2:], axis=1)
+    err = np.linalg.norm(res.y[:, :, :2] - res.y[:, :, 2:], axis=-1)
+    assert np.all(err <= cert2.c * err0[:, None] * np.exp(-cert2.rate * res.t))
+    assert np.all(err[:, -1] < 0.05 * err0)  # the error decays much faster than certified (0.028)

@@ -1,0 +1,198 @@
+"""Property suites: simulation evidence of GAS (Theorems 1, 2, 4, 5) and suites that MUST fail.
+
+Each Hypothesis example draws a BATCH of plant histories and independent, nonzero predictor (and
+observer) histories and simulates them in one call (h = 0.02). Thresholds, from the exact rates of the
+linearisation (spectral abscissa, sin'(0) = 1) and the rates fitted on the paper's initial data:
+
+=============  ====  =========================  ===============================  ==========  ========
+example        T     linearised rate: plant     fitted on t >= T/2, paper's data  min_rate    final /
+                     loop / stage / observer    (slowest signal)                             peak
+=============  ====  =========================  ===============================  ==========  ========
+pendulum-s1    30    0.87 / 0.83 / -            0.59 (plant)                      0.2         1e-2
+pendulum-s2    30    0.78 / 0.67 / -            0.25 (plant)                      0.08        5e-2
+pendulum-o1    60    0.78 / 1.78 / 0.47         0.37 (plant)                      0.12        1e-2
+scalar-cubic   40    0 (x' ~ -x^3) / 6 / -      power law, fit on t >= d          power law   0.5
+=============  ====  =========================  ===============================  ==========  ========
+
+``min_rate`` is about a third of the slowest fitted rate: large histories swing the pendulum through the
+nonlinear range and slow the transient (a member with final / peak = 2e-2 and a fitted plant rate of
+0.26 on [15, 30] was found by the thorough profile of pendulum-s2). The fit uses the tail ``t >= T/2``.
+For scalar-cubic ``x(t) ~ x0 / sqrt(1 + 2 x0^2 t)`` gives final / peak = 0.22 at T = 40 for x0 = 0.5,
+the smallest plant amplitude drawn there; a power-law envelope is accepted.
+
+The suites that must fail (too few predictors, none, a plant delay larger than designed for) use
+:func:`hypothesis.find` to find a counterexample and shrink it, and assert that it shrank to the
+simplest kind of history (a constant): the properties can fail, and failures come back minimal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, Phase, find, given, settings
+from hypothesis import strategies as st
+
+from seqpred_verify import (
+    ClosedLoopResult,
+    ConstantHistory,
+    History,
+    Lag,
+    StateFeedbackDesign,
+    concat_histories,
+    simulate,
+    simulate_no_predictor,
+    solve_dde,
+    state_feedback,
+)
+from seqpred_verify.strategies import design_window, histories, predictor_histories
+from seqpred_verify.testing import assert_gas, judge_gas
+
+BATCH = 4
+H_MAX = 0.02
+GAS = {
+    "pendulum-s1": {"T": 30.0, "t_min": 15.0, "final_ratio": 1e-2, "min_rate": 0.2},
+    "pendulum-s2": {"T": 30.0, "t_min": 15.0, "final_ratio": 5e-2, "min_rate": 0.08},
+    "pendulum-o1": {"T": 60.0, "t_min": 30.0, "final_ratio": 1e-2, "min_rate": 0.12},
+    "scalar-cubic": {"T": 40.0, "final_ratio": 0.5, "min_rate": 0.0, "allow_power": True},
+}
+PLANT_MIN = {"scalar-cubic": 0.5}
+FIND = settings(max_examples=10, deadline=None, database=None, derandomize=True,
+                suppress_health_check=[HealthCheck.too_slow], phases=(Phase.generate, Phase.shrink))
+
+
+def _plant(design: StateFeedbackDesign, batch: int, min_amplitude: float = 0.1) -> st.SearchStrategy[History]:
+    return histories(n=design.system.n, r=design_window(design), batch=batch, min_amplitude=min_amplitude)
+
+
+@pytest.mark.parametrize("name", sorted(GAS))
+def test_gas_from_random_histories(name: str, seqpred_example) -> None:
+    """GAS evidence for the plant and every stage from a batch of random plant/predictor/observer histories."""
+    ex = seqpred_example(name)
+    opts = GAS[name]
+
+    @settings(deadline=None)
+    @given(x_hist=_plant(ex.design, BATCH, PLANT_MIN.get(name, 0.1)), z_hist=predictor_histories(ex.design,
+                                                                                                 batch=BATCH))
+    def prop(x_hist: History, z_hist: History) -> None:
+        evidence = assert_gas(ex.design, x_hist, z_hist, h_max=H_MAX, **opts)
+        plant = evidence.signal("plant")
+        assert plant.norm.shape[0] == BATCH
+        assert all(c.verdict == "holds" and not c.certified for c in evidence.checks)
+
+    prop()
+
+
+def test_gas_slow_nonlinear_transient_of_s2(seqpred_example) -> None:
+    """Regression: the member the thorough profile found (large z_2, z_8): slow on [4, 30], fast on the tail."""
+    ex = seqpred_example("pendulum-s2")
+    x_hist = ConstantHistory([0.1, -0.06184235])
+    blocks = [[0.05, -0.11968058], [0.87874732, -0.68038055]] + [[0.05, 0.0]] * 5 + [[0.99999, 0.0]]
+    z_hist = concat_histories([ConstantHistory(v) for v in blocks])
+    evidence = assert_gas(ex.design, x_hist, z_hist, h_max=H_MAX, **GAS["pendulum-s2"])
+    plant = evidence.signal("plant")
+    assert plant.final[0] / plant.peak[0] == pytest.approx(2.39e-2, rel=1e-2)
+    assert 0.2 < plant.fit.rate[0] < 0.3  # vs 0.048 for the fit on [d, T] = [4, 30]
+
+
+def test_assert_gas_message_names_member_and_history(seqpred_example) -> None:
+    """The paper's data with too few predictors: the message says which stage, member and history failed."""
+    ex = seqpred_example("pendulum-s2")
+    d0 = ex.design
+    design = state_feedback(d0.system, d0.controller, d=d0.d, L_f=d0.L_f, gain=d0.gain, m=2)
+    x_hist = ConstantHistory([[0.5, 0.0], [1.0, 0.0]])
+    with pytest.raises(AssertionError) as info:
+        assert_gas(design, x_hist, ex.z_history, T=20.0, h_max=H_MAX)
+    text = str(info.value)
+    assert "m = 2" in text
+    assert "plant, batch member 1" in text and "stage 2, batch member 0" in text
+    assert "ConstantHistory(value=[1., 0.])" in text and "grows at rate" in text
+
+
+def _gas_passes(design: StateFeedbackDesign, pair: tuple[History, History], T: float) -> bool:
+    """pendulum-s2's GAS criteria on one simulation."""
+    result = simulate(design, pair[0], pair[1], T=T, h_max=H_MAX)
+    opts = GAS["pendulum-s2"]
+    return judge_gas(result, *pair, final_ratio=opts["final_ratio"], min_rate=opts["min_rate"],
+                     t_min=T / 2).passed
+
+
+@pytest.mark.parametrize("m", [1, 2])
+def test_too_few_predictors_fails_and_shrinks(m: int, seqpred_example) -> None:
+    """pendulum-s2 (d = 4) with m = 1 or 2 predictors instead of 8: Hypothesis finds a failure and shrinks it."""
+    d0 = seqpred_example("pendulum-s2").design
+    design = state_feedback(d0.system, d0.controller, d=d0.d, L_f=d0.L_f, gain=d0.gain, m=m)
+    pairs = st.tuples(_plant(design, 1), predictor_histories(design, batch=1))
+    x_hist, z_hist = find(pairs, lambda pair: not _gas_passes(design, pair, 20.0), settings=FIND)
+    assert isinstance(x_hist, ConstantHistory)  # shrunk to the simplest kind
+    assert not _gas_passes(design, (x_hist, z_hist), 20.0)
+
+
+def test_no_predictor_fails_and_shrinks(seqpred_example) -> None:
+    """u(t) = alpha(x(t)) through the delay d = 4 (no predictor): the plant diverges; the shrunk x is constant."""
+    design = seqpred_example("pendulum-s2").design
+
+    def diverges(x_hist: History) -> bool:
+        result = simulate_no_predictor(design.system, design.controller, x_hist, d=design.d, T=20.0, h_max=H_MAX)
+        return not judge_gas(result, x_hist, final_ratio=0.05, min_rate=0.08, t_min=10.0).passed
+
+    x_hist = find(_plant(design, 1), diverges, settings=FIND)
+    assert isinstance(x_hist, ConstantHistory)
+    assert np.count_nonzero(x_hist.value) == 1  # shrunk to one nonzero component (the guaranteed one)
+
+
+def simulate_plant_delay(design: StateFeedbackDesign, d_plant: float, x_history: History, z_history: History, *,
+                         T: float, h: float = 0.01, save_every: int = 5) -> ClosedLoopResult:
+    """The closed loop (u)+(sq') designed for ``design.d`` acting on a plant whose input delay is ``d_plant``.
+
+    Built with the public solver API (``solve_dde``, ``Lag``): plant ``x' = f(x, x(t - delta), u(t - d_plant))``,
+    predictors exactly as in (sq') for ``design.d``; ``u = alpha(z_m)`` (0 before t = 0).
+    """
+    system, alpha, m, k, hp = design.system, design.controller, design.m, design.gain, design.spacing
+    n, nd = system.n, system.k
+    N = (m + 1) * n
+    sched = (d_plant,) + tuple(design.d - i * hp for i in range(1, m))  # u for the plant, then z_1 .. z_{m-1}
+    lags = [Lag(sched, slice(m * n, N)), Lag((hp,), slice(n, N))] + ([Lag(system.delays)] if nd else [])
+
+    def rhs(t: float, y: np.ndarray, lagged: tuple, started: tuple) -> np.ndarray:
+        B = y.shape[0]
+        X = y.reshape(B, m + 1, n)
+        zs = np.concatenate([lagged[0], X[:, m:]], axis=1)
+        U = np.where(np.append(started[0], True)[None, :, None], alpha(zs), 0.0)
+        Xd = lagged[2].reshape(B, nd, m + 1, n).transpose(0, 2, 1, 3) if nd else np.empty((B, m + 1, 0, n))
+        out = system.f(X, Xd, U).copy()
+        out[:, 1:] -= k * (lagged[1].reshape(B, m, n) - X[:, :-1])
+        return out.reshape(B, N)
+
+    blocks = [z_history] * m if z_history.n == n else [z_history]  # one history for all predictors, or m n
+    res = solve_dde(rhs, concat_histories([x_history, *blocks]), T, lags, h=h, save_every=save_every)
+    B, S = res.y.shape[:2]
+    Y = res.y.reshape(B, S, m + 1, n)
+    shift = int(round(design.d / (h * save_every)))
+    return ClosedLoopResult(kind="state", t=res.t, x=Y[:, :, 0], z=Y[:, :, 1:], u=alpha(np.nan_to_num(Y[:, :, m])),
+                            y=None, prediction_t=res.t[:S - shift], prediction=Y[:, :S - shift, m],
+                            x_ahead=Y[:, shift:, 0], dy=None, raw=res, d=design.d, tau=0.0, spacing=hp, m=m)
+
+
+def test_plant_delay_equal_to_design_reproduces_simulate(seqpred_example) -> None:
+    """The hand-built loop with d_plant = d is the package's closed loop (validates the mismatch suite)."""
+    ex = seqpred_example("pendulum-s1")
+    ours = simulate_plant_delay(ex.design, ex.design.d, ex.x_history, ex.z_history, T=10.0)
+    ref = simulate(ex.design, ex.x_history, ex.z_history, T=10.0, h=0.01, save_dt=0.05)
+    np.testing.assert_allclose(ours.x, ref.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ours.z, ref.z, rtol=0, atol=1e-12)
+
+
+def test_larger_plant_delay_than_designed_fails_and_shrinks(seqpred_example) -> None:
+    """pendulum-s1 designed for d = 2, plant delay 3: the prediction is 1 short and the loop diverges."""
+    design = seqpred_example("pendulum-s1").design
+    window = 3.0
+
+    def fails(pair: tuple[History, History]) -> bool:
+        result = simulate_plant_delay(design, window, pair[0], pair[1], T=20.0, h=0.02, save_every=5)
+        return not judge_gas(result, *pair, final_ratio=1e-2, min_rate=0.2, t_min=10.0).passed
+
+    pairs = st.tuples(histories(n=2, r=window, batch=1, min_amplitude=0.1), predictor_histories(design, batch=1))
+    x_hist, z_hist = find(pairs, fails, settings=FIND)
+    assert isinstance(x_hist, ConstantHistory)
+    evidence = judge_gas(simulate_plant_delay(design, window, x_hist, z_hist, T=20.0, h=0.02), x_hist, z_hist)
+    assert any(c.verdict == "violated" for c in evidence.checks)
