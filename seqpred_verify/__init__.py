@@ -41,6 +41,7 @@ from .history import (
     stack_histories,
 )
 from .integrate import DDEResult, Lag, solve_dde
+from .sweep import SweepSpec, run_sweep
 from .system import SAT, SIN, TANH, LureStructure, Nonlinearity, RetardedSystem, lure_system
 from .theorems import MBound, output_bounds, state_bounds
 from .verdict import Check
@@ -48,6 +49,7 @@ from .verdict import Check
 __version__ = "0.1.0"
 
 __all__ = [
+    "SweepSpec", "run_sweep",
     "__version__", "CallableHistory", "Check", "check_assumptions", "checks_to_json", "ClosedLoopResult",
     "concat_histories", "ConstantHistory", "Controller", "DDEResult", "EXAMPLES", "FourierHistory", "get_example",
     "GuaranteeError", "History", "InputError", "Lag", "linear_controller", "luenberger", "lure_system",

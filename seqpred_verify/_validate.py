@@ -8,6 +8,9 @@ import numpy as np
 
 from .errors import InputError
 
+#: Largest integer argument (dimensions, counts) accepted anywhere: beyond it no array could be allocated.
+MAX_INT = 10**7
+
 __all__ = ["as_array", "positive", "nonnegative", "positive_int", "delays_tuple", "finite_array"]
 
 
@@ -18,13 +21,15 @@ def as_array(name: str, value: object, *, ndim: int | None = None,
     ``shape`` may contain ``None`` for a free axis. Raises :class:`InputError` for values that are
     not numeric, not finite, or of the wrong rank or shape.
     """
-    if np.iscomplexobj(value):
-        raise InputError(name, value, "must be real, not complex", fix or "pass real numbers")
     try:
+        if np.iscomplexobj(value):
+            raise InputError(name, value, "must be real, not complex", fix or "pass real numbers")
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, InputError):
+            raise
         raise InputError(name, value, f"must be a real numeric array ({exc})",
-                         fix or "pass a list or numpy array of real numbers") from None
+                         fix or "pass a list or numpy array of real numbers (not ragged)") from None
     if ndim is not None and arr.ndim != ndim:
         raise InputError(name, value, f"must have {ndim} dimension(s), got {arr.ndim}",
                          fix or f"reshape it to {ndim} dimension(s)")
@@ -62,6 +67,8 @@ def nonnegative(name: str, value: object, fix: str = "") -> float:
 
 def positive_int(name: str, value: object, fix: str = "") -> int:
     """Return ``value`` as an int, checking that it is an integer >= 1."""
+    if isinstance(value, (int, np.integer, float, np.floating)) and not isinstance(value, bool) and value > MAX_INT:
+        raise InputError(name, value, f"must be at most {MAX_INT:.0e}", fix or f"pass a smaller {name}")
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         if isinstance(value, (float, np.floating)) and float(value).is_integer() and value >= 1:
             return int(value)

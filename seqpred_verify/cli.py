@@ -2,12 +2,14 @@
 
 Subcommands: ``examples``; ``check NAME|package.module:factory`` (every assumption and certificate of a
 design); ``simulate NAME [--T seconds]``; ``report NAME [--out DIR]``; ``reproduce`` (the paper's reports
-into ``reports/<name>/``); ``proofs`` (``proofs.run.main``). ``--json`` prints one JSON document.
+into ``reports/<name>/``); ``proofs`` (``proofs.run.main``); ``sweep NAME --m ...`` (the empirical minimal m
+against the theorems' bounds, resumable: :mod:`seqpred_verify.sweep`). ``--json`` prints one JSON document.
 
 Exit codes: 0 success (every verdict holds, every simulation converged), 1 a check was violated or a
 simulation failed, 2 bad usage or input, 3 inconclusive checks only (nothing violated). ``report`` and
 ``reproduce`` exit 0 when every report was written and the paper's data converged (their verdicts are
-in the reports; ``check`` turns them into an exit code).
+in the reports; ``check`` turns them into an exit code). ``sweep`` exits 0 when every grid point was run and
+every ``(d, delta, eps)`` has an empirical minimal m in the grid, else 1.
 """
 
 from __future__ import annotations
@@ -46,19 +48,22 @@ def _simulate_record(name: str, T: float | None, h_max: float) -> dict[str, obje
     from .analysis.table import stage_table
     from .closedloop import simulate
     from .report.build import stage_records
+    from .testing import judge_gas
 
     ex = get_example(name)
     T = ex.T if T is None else T
-    r = simulate(ex.design, ex.x_history, ex.z_history, T=T, h_max=h_max)
+    r = simulate(ex.design, ex.x_history, ex.z_history, T=T, h_max=h_max, save_derivative=True)
     norm = r.state_norm[0]
     ok = bool(r.success)
+    # the rule of the reports: no blow-up, final/peak <= 1e-2 and a fitted decay (a power law allowed)
+    gas = judge_gas(r, ex.x_history, ex.z_history, allow_power=True, final_ratio=1e-2)
     return {
         "example": name,
         "title": ex.title,
         "T": float(r.t[-1]),
         "h": r.raw.h,
-        "status": "converged" if ok and norm[-1] < 1e-3 * max(norm.max(), 1e-300) else
-                  ("blew up" if not ok else "not converged"),
+        "status": "converged" if gas.passed else ("blew up" if not ok else "not converged"),
+        "failures": list(gas.failures),
         "message": r.message,
         "final_state_norm": float(norm[-1]) if ok else float("nan"),
         "max_state_norm": float(np.nanmax(norm)),
@@ -169,6 +174,32 @@ def _cmd_proofs(args: argparse.Namespace) -> int:
     return int(run.main(args.args))
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import SweepSpec, run_sweep
+
+    spec = SweepSpec(args.name, m=tuple(args.m), d=None if args.d is None else tuple(args.d),
+                     delta=(None,) if args.delta is None else tuple(args.delta),
+                     eps=None if args.eps is None else tuple(args.eps),
+                     gain=None if args.gain is None else tuple(args.gain), n_histories=args.N, seed=args.seed,
+                     T=args.T, h_max=args.h_max)
+    result = run_sweep(spec, args.out or f"sweep-{args.name}.jsonl", executor=args.executor, workers=args.workers,
+                       dask_address=args.dask_address)
+    columns = result.minimal_m()
+    ok = result.complete and all(c.m_min is not None for c in columns)
+    if args.figure:
+        fig, _ = result.figure()
+        fig.savefig(args.figure, dpi=120)
+    if args.json:
+        print(json.dumps(jsonable({"ok": ok, "results": result.path, "computed": result.computed,
+                                   "columns": [c.__dict__ for c in columns],
+                                   "checks": [c.to_json() for c in result.checks()]}), indent=2))
+    else:
+        print(result.table())
+        print(f"\n{result.computed} point(s) computed, {len(result.records) - result.computed} read from "
+              f"{result.path}")
+    return 0 if ok else 1
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="seqpred-verify", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -201,6 +232,26 @@ def _parser() -> argparse.ArgumentParser:
         r.add_argument("--seed", type=int, default=0, help="seed of the random histories (default 0)")
         r.add_argument("--json", action="store_true")
         r.set_defaults(func=func)
+    sw = sub.add_parser("sweep", help="sweep d, delta, eps and m: the empirical minimal m against the bounds "
+                        "(resumable JSON-lines results)")
+    sw.add_argument("name", choices=sorted(EXAMPLES))
+    sw.add_argument("--m", type=int, nargs="+", required=True, help="numbers of predictors")
+    sw.add_argument("--d", type=float, nargs="+", default=None, help="input delays (default: the example's)")
+    sw.add_argument("--delta", type=float, nargs="+", default=None, help="state delays (default: the system's)")
+    coef = sw.add_mutually_exclusive_group()
+    coef.add_argument("--eps", type=float, nargs="+", default=None, help="gain margins in (0, 1]")
+    coef.add_argument("--gain", type=float, nargs="+", default=None, help="predictor gains")
+    sw.add_argument("--N", type=int, default=8, help="random histories per point (default 8)")
+    sw.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    sw.add_argument("--T", type=float, default=None, help="horizon (default 10 (d + tau + delta))")
+    sw.add_argument("--h-max", type=float, default=0.01, help="largest integration step (default 0.01)")
+    sw.add_argument("--out", default=None, help="results file (default sweep-NAME.jsonl; resumed when present)")
+    sw.add_argument("--executor", choices=("process", "serial", "dask"), default="process")
+    sw.add_argument("--workers", type=int, default=2, help="processes or Dask workers (default 2)")
+    sw.add_argument("--dask-address", default=None, help="Dask scheduler address (default: a LocalCluster)")
+    sw.add_argument("--figure", default=None, help="write the stability maps to this image file")
+    sw.add_argument("--json", action="store_true")
+    sw.set_defaults(func=_cmd_sweep)
     pr = sub.add_parser("proofs", help="run the proof obligations (proofs.run.main; writes proofs/REPORT.md); "
                         "further arguments go to proofs.run.main")
     pr.set_defaults(func=_cmd_proofs)

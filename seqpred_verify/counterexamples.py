@@ -46,7 +46,7 @@ from typing import Literal
 
 import numpy as np
 
-from ._validate import positive_int
+from ._validate import as_array, positive_int
 from .certificates.lipschitz import lipschitz_exact_linear
 from .certificates.spectral import spectral_abscissa
 from .errors import InputError
@@ -202,8 +202,15 @@ def _stage_trial(theorem: Theorem, bounds: tuple[MBound, ...], kind: BoundKind, 
                  _controller_abscissa(fld), roots)
 
 
+def _count(name: str, value: object) -> int:
+    """An integer >= 0 (bools and non-integers rejected)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise InputError(name, value, "must be an integer >= 0", f"pass a non-negative integer {name}")
+    return int(value)
+
+
 def _check_kind(kind: object) -> BoundKind:
-    if kind not in ("stated", "corrected"):
+    if not isinstance(kind, str) or kind not in ("stated", "corrected"):
         raise InputError("bound", kind, "must be 'stated' or 'corrected'", "pick one")
     return kind  # type: ignore[return-value]
 
@@ -229,11 +236,12 @@ def output_trial(fld: LinearField, H: object, L_obs: object, *, eps: float, d: f
     """
     if not isinstance(fld, LinearField):
         raise InputError("fld", fld, "must be a LinearField", "build it with scaled_linear_field(...)")
-    Hm = np.atleast_2d(np.asarray(H, dtype=float))
-    Lm = np.asarray(L_obs, dtype=float).reshape(fld.n, -1)
-    if Hm.shape != (Lm.shape[1], fld.n):
-        raise InputError("H", H, f"must have shape (q, n) = ({Lm.shape[1]}, {fld.n}) to match L_obs",
-                         "pass H (q, n) and L_obs (n, q)")
+    Hm = np.atleast_2d(as_array("H", H))
+    Lm = as_array("L_obs", L_obs)
+    Lm = Lm.reshape(fld.n, -1) if Lm.size and Lm.size % fld.n == 0 else Lm
+    if Hm.ndim != 2 or Lm.ndim != 2 or Hm.shape != (Lm.shape[1], fld.n):
+        raise InputError("H", H, f"must have shape (q, n) with n = {fld.n}, and L_obs shape (n, q); got "
+                         f"{Hm.shape} and {Lm.shape}", "pass H (q, n) and L_obs (n, q)")
     obs_blocks = np.stack([fld.A0 - Lm @ Hm] + [A for _, A in fld.delayed])
     L_F = lipschitz_exact_linear(obs_blocks, [Lm]).upper
     L_h = float(np.linalg.norm(Hm, 2))
@@ -377,13 +385,11 @@ def search(theorem: Theorem, *, trials: int = 200, refine: int = 40, starts: int
     bound : {"stated", "corrected"}
         Which bound ``m`` must satisfy (:mod:`seqpred_verify.theorems`).
     """
-    if theorem not in THEOREMS:
+    if not isinstance(theorem, str) or theorem not in THEOREMS:
         raise InputError("theorem", theorem, f"must be one of {THEOREMS}", "pick '1', '2', '3' or '4'")
     kind = _check_kind(bound)
-    trials, refine = positive_int("trials", trials), int(refine)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0 or refine < 0:
-        raise InputError("seed" if refine >= 0 else "refine", seed if refine >= 0 else refine,
-                         "must be an integer >= 0", "pass a non-negative integer")
+    trials, starts = positive_int("trials", trials), positive_int("starts", starts)
+    refine, seed = _count("refine", refine), _count("seed", seed)
     rng = np.random.default_rng(seed)
     found: list[tuple[_Params, Trial]] = []
     skipped = 0
@@ -398,7 +404,7 @@ def search(theorem: Theorem, *, trials: int = 200, refine: int = 40, starts: int
         raise InputError("trials", trials, f"gave no trial meeting the hypotheses of Theorem {theorem}",
                          "raise trials")
     ranked = sorted(found, key=lambda pt: -pt[1].abscissa)
-    for p, trial in ranked[:positive_int("starts", starts)]:
+    for p, trial in ranked[:starts]:
         sigma = 0.2
         for _ in range(refine):
             q = _perturb(rng, p, theorem, sigma)
@@ -414,7 +420,7 @@ def search(theorem: Theorem, *, trials: int = 200, refine: int = 40, starts: int
     decided = [t for _, t in found if t.converged]
     counter = tuple(sorted((t for t in decided if t.counterexample), key=lambda t: -t.abscissa))
     best = max(decided or [t for _, t in found], key=lambda t: t.abscissa)
-    return SearchResult(theorem, kind, int(seed), trials, refine, len(found), skipped, best, counter)
+    return SearchResult(theorem, kind, seed, trials, refine, len(found), skipped, best, counter)
 
 
 def main(argv: Sequence[str] | None = None) -> list[SearchResult]:

@@ -45,7 +45,7 @@ class History:
 
     def __call__(self, s: np.ndarray) -> np.ndarray:
         """Evaluate at times ``s`` (any shape ``(S,)``); returns ``(batch, S, n)``."""
-        s = np.atleast_1d(np.asarray(s, dtype=float))
+        s = np.atleast_1d(as_array("s", s))
         if s.ndim != 1:
             raise InputError("s", s, "must be a scalar or a 1-D array of times", "pass a 1-D array")
         out = self._evaluate(s)
@@ -64,8 +64,8 @@ def _batch_values(name: str, value: object) -> np.ndarray:
     arr = as_array(name, value)
     if arr.ndim == 1:
         arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] == 0:
-        raise InputError(name, value, "must have shape (n,) or (batch, n) with n >= 1",
+    if arr.ndim != 2 or arr.shape[1] == 0 or arr.shape[0] == 0:
+        raise InputError(name, value, "must have shape (n,) or (batch, n) with n >= 1 and batch >= 1",
                          "pass one vector per batch member")
     return arr
 
@@ -204,7 +204,10 @@ class CallableHistory(History):
         object.__setattr__(self, "n", positive_int("n", self.n))
 
     def _evaluate(self, s: np.ndarray) -> np.ndarray:
-        out = np.asarray(self.func(s), dtype=float)
+        raw = self.func(s)
+        if np.iscomplexobj(raw):
+            raise InputError("func", self.func, "returned complex values", "return real values")
+        out = np.asarray(raw, dtype=float)
         try:
             out = np.broadcast_to(out, (self.batch, s.size, self.n))
         except ValueError:

@@ -34,7 +34,7 @@ __all__ = ["FAST", "THOROUGH", "FAST_EXAMPLES", "THOROUGH_EXAMPLES", "active_pro
            "pytest_configure", "seqpred_example", "seqpred_profile", "seqpred_thorough"]
 
 FAST, THOROUGH = "seqpred-fast", "seqpred-thorough"
-FAST_EXAMPLES = 3
+FAST_EXAMPLES = 5
 """Examples per property in the fast profile (each draws a batch of histories: one simulation)."""
 THOROUGH_EXAMPLES = 60
 """Examples per property in the thorough profile."""

@@ -67,6 +67,7 @@ DELAY_GRID = 0.01
 """Delays, input/output delays and predictor spacings are drawn as multiples of this, so that the
 default step ``h_max = 0.01`` of :func:`seqpred_verify.simulate` aligns every delay."""
 _NONLINEARITIES = (SIN, TANH, SAT)
+_MAX_SIZE = 1000  # largest dimension, batch, knot or harmonic count a strategy draws
 
 
 def _nonneg_float(name: str, value: object) -> float:
@@ -77,8 +78,9 @@ def _nonneg_float(name: str, value: object) -> float:
 
 
 def _int_arg(name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
-        raise InputError(name, value, f"must be an integer >= {minimum}", f"pass an integer {name} >= {minimum}")
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not minimum <= int(value) <= _MAX_SIZE:
+        raise InputError(name, value, f"must be an integer in [{minimum}, {_MAX_SIZE}]",
+                         f"pass an integer {name} >= {minimum}")
     return int(value)
 
 
@@ -109,7 +111,7 @@ def _interval(name: str, value: object, *, low: float = 0.0) -> tuple[float, flo
 
 
 def _floats(bound: float) -> st.SearchStrategy[float]:
-    return st.floats(-bound, bound, allow_nan=False, allow_infinity=False)
+    return st.floats(-bound, bound, allow_nan=False, allow_infinity=False, allow_subnormal=False)
 
 
 def _anchor(n: int, amplitude: float, min_amplitude: float) -> st.SearchStrategy[np.ndarray]:
@@ -348,7 +350,7 @@ def lipschitz_linear_systems(
     ns = _int_choices("n", n, 1)
     L = positive("L", L)
     ks = _int_choices("k_delays", k_delays, 0)
-    if complex_spectrum not in (None, True, False):
+    if not (complex_spectrum is None or isinstance(complex_spectrum, bool)):
         raise InputError("complex_spectrum", complex_spectrum, "must be True, False or None", "pass a bool or None")
     if complex_spectrum and max(ns) < 2:
         raise InputError("n", n, "must allow n >= 2 for a complex spectrum", "pass n >= 2 or complex_spectrum=False")
@@ -389,8 +391,9 @@ def scaled_linear_field(A0: np.ndarray, delayed: Sequence[tuple[float, np.ndarra
     blocks = blocks * scale
     for b in blocks:
         b.setflags(write=False)
+    imaginary = np.abs(np.linalg.eigvals(blocks[0]).imag)
     return LinearField(blocks[0], tuple((float(dl), b) for (dl, _), b in zip(delayed, blocks[1:], strict=True)),
-                       L, bound.lower * scale, bool(np.any(np.abs(np.linalg.eigvals(blocks[0]).imag) > 1e-9)))
+                       L, bound.lower * scale, bool(np.any(imaginary > 1e-6 * L)))
 
 
 def structured_systems(

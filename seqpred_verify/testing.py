@@ -249,9 +249,9 @@ def gas_evidence(
     **simulate_kwargs
         ``h_max``, ``h``, ``save_dt``, ``blowup_threshold`` for :func:`seqpred_verify.simulate`.
     """
+    options = _options(final_ratio, min_rate, allow_power, t_min, atol)  # validated before the simulation
     result = simulate(design, x_history, z_history, T=T, **simulate_kwargs)
-    return judge_gas(result, x_history, z_history, final_ratio=final_ratio, min_rate=min_rate,
-                     allow_power=allow_power, t_min=t_min, stages=stages, atol=atol)
+    return _evidence(result, x_history, z_history, stages, options)
 
 
 def judge_gas(
@@ -272,22 +272,40 @@ def judge_gas(
     """
     if not isinstance(result, ClosedLoopResult):
         raise InputError("result", result, "must be a ClosedLoopResult", "pass the output of simulate(...)")
+    return _evidence(result, x_history, z_history, stages, _options(final_ratio, min_rate, allow_power, t_min, atol))
+
+
+def _options(final_ratio: float, min_rate: float, allow_power: bool, t_min: float | None,
+             atol: float) -> dict[str, object]:
+    """Validated criteria of :func:`gas_evidence` (``t_min`` None: resolved per result)."""
     final_ratio = positive("final_ratio", final_ratio)
     if final_ratio > 1:
         raise InputError("final_ratio", final_ratio, "must lie in (0, 1]", "pass e.g. 0.01")
-    min_rate, atol = nonnegative("min_rate", min_rate), nonnegative("atol", atol)
-    start = result.d + result.tau if t_min is None else nonnegative("t_min", t_min)
-    options = {"t_min": start, "final_ratio": final_ratio, "min_rate": min_rate, "allow_power": allow_power,
-               "atol": atol}
-    signals = [_judge("plant", result.t, result.x, **options)]
+    return {"final_ratio": final_ratio, "min_rate": nonnegative("min_rate", min_rate),
+            "allow_power": bool(allow_power), "t_min": None if t_min is None else nonnegative("t_min", t_min),
+            "atol": nonnegative("atol", atol)}
+
+
+def _evidence(result: ClosedLoopResult, x_history: object, z_history: object, stages: bool,
+              options: dict[str, object]) -> GasEvidence:
+    """Judge every signal of ``result`` with validated ``options``."""
+    shift = max(result.spacing, result.tau) if stages and result.m else 0.0
+    if result.t.size < 2 or result.t[-1] <= shift:
+        raise InputError("T", float(result.t[-1]), f"must exceed the predictor spacing and tau ({shift:g}) so that "
+                         "the stage errors have samples", "simulate over a longer horizon")
+    opts = dict(options)
+    if opts["t_min"] is None:
+        opts["t_min"] = result.d + result.tau
+    signals = [_judge("plant", result.t, result.x, **opts)]  # type: ignore[arg-type]
     if stages:
-        signals += [_judge(name, t, e, **options) for name, t, e in stage_errors(result)]
+        signals += [_judge(name, t, e, **opts) for name, t, e in stage_errors(result)]  # type: ignore[arg-type]
     failures = []
     for sig in signals:
         for b in np.flatnonzero(~sig.passed):
             failures.append(f"{sig.name}, batch member {b}: {sig.reasons[b]}"
                             f"\n    x history: {describe_member(x_history, int(b))}"
                             f"\n    z history: {describe_member(z_history, int(b))}")
+    min_rate = float(opts["min_rate"])  # type: ignore[arg-type]
     return GasEvidence(result, tuple(signals), tuple(_check(s, min_rate) for s in signals), tuple(failures))
 
 

@@ -77,7 +77,7 @@ class Check:
     evidence: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.verdict not in _VERDICTS:
+        if not isinstance(self.verdict, str) or self.verdict not in _VERDICTS:
             raise InputError("verdict", self.verdict, f"must be one of {_VERDICTS}",
                              "use holds, violated or inconclusive")
         if self.margin is not None and not math.isfinite(self.margin):

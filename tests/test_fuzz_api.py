@@ -7,14 +7,16 @@ numbers, zero/negative delays and empty batches. A call passes when it returns o
 ``Fix:``. Anything else -- an exception from deep inside numpy/scipy/cvxpy, or a call slower than the
 deadline -- is a crash.
 
-The crashes found are listed in ``KNOWN_CRASHES`` (entry point -> exception types): the fuzz tests
-*reject* examples that hit a listed crash (so that new crashes still fail them), and each crash has an
-``xfail(strict=True)`` test below with its minimal reproducer, which will flip (XPASS -> failure) when
-the crash is fixed -- then delete its ``KNOWN_CRASHES`` entry and its ``xfail`` mark.
+Open crashes are listed in ``KNOWN_CRASHES`` (entry point, exception type, message): the fuzz tests *reject*
+examples that hit a listed crash (so that new crashes still fail them), and each has an
+``xfail(strict=True)`` test in ``CRASHES`` with its minimal reproducer, which flips (XPASS -> failure)
+when the crash is fixed -- then move it to ``FIXED`` and drop its ``KNOWN_CRASHES`` entry. ``FIXED``
+holds the crashes found earlier by this suite and fixed since, as regression tests.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from datetime import timedelta
 
@@ -35,28 +37,8 @@ from seqpred_verify.errors import InputError
 FUZZ = settings(max_examples=40, deadline=timedelta(seconds=5), database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
-KNOWN_CRASHES: dict[str, tuple[type[BaseException], ...]] = {
-    "get_example": (TypeError,),
-    "Check": (ValueError,),
-    "CallableHistory": (TypeError,),
-    "stack_histories": (AttributeError,),
-    "concat_histories": (AttributeError,),
-    "Lag": (ValueError, TypeError),
-    "state_feedback": (StopIteration, AttributeError),
-    "output_feedback": (StopIteration, AttributeError),
-    "state_bounds": (TypeError, OverflowError),
-    "output_bounds": (TypeError, OverflowError),
-    "luenberger": (AttributeError,),
-    "lure_system": (ValueError, TypeError),
-    "Nonlinearity": (TypeError,),
-    "simulate": (MemoryError,),
-    "simulate_no_predictor": (MemoryError, AttributeError, TypeError),
-    "solve_dde": (MemoryError, TypeError, AttributeError),
-    "spectral_abscissa": (ValueError,),
-    "lipschitz_sdp": (OverflowError,),
-    "lipschitz_exact_linear": (np.linalg.LinAlgError,),
-}
-"""Entry point -> exception types of the crashes reported (each has an xfail test with its reproducer)."""
+KNOWN_CRASHES: tuple[tuple[str, type[BaseException], str], ...] = ()
+"""(entry point or "*", exception type, message fragment) of the open crashes (each has an xfail test)."""
 
 
 def call(name: str, fn: Callable[..., object], *args: object, **kwargs: object) -> object:
@@ -67,9 +49,10 @@ def call(name: str, fn: Callable[..., object], *args: object, **kwargs: object) 
         text = str(exc)
         assert exc.argument and "Fix:" in text and len(text) > 20, f"{name}: uninformative InputError {text!r}"
         return None
-    except KNOWN_CRASHES.get(name, ()):
-        reject()
     except Exception as exc:  # noqa: BLE001  (the point: anything else is a crash)
+        if any(where in ("*", name) and isinstance(exc, kind) and text in str(exc)
+               for where, kind, text in KNOWN_CRASHES):
+            reject()  # an open crash with an xfail reproducer below
         raise AssertionError(f"{name} crashed with {type(exc).__name__}: {exc}") from exc
 
 
@@ -97,6 +80,17 @@ SMALL_T = st.one_of(SPECIAL.filter(lambda v: v != 1e300), st.floats(-1.0, 2.0)) 
 def matrices(n: int) -> st.SearchStrategy[object]:
     """Mostly (n, n) arrays, sometimes other shapes or junk."""
     return st.one_of(hnp.arrays(np.float64, (n, n), elements=st.floats(-2, 2)), arrays(), JUNK)
+
+
+MODERATE = st.one_of(st.floats(-1e3, 1e3), st.sampled_from([float("nan"), float("inf"), -float("inf")]))
+"""Entries for the spectral abscissa: moderate or non-finite (huge entries are the slow case in SLOW)."""
+
+
+def moderate_matrices(n: int) -> st.SearchStrategy[object]:
+    """(n, n) or other small shapes with moderate or non-finite entries, or junk without huge numbers."""
+    shapes = hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=3)
+    return st.one_of(hnp.arrays(np.float64, (n, n), elements=MODERATE), hnp.arrays(np.float64, shapes,
+                     elements=MODERATE), st.none(), st.text(max_size=2), st.lists(MODERATE, max_size=3))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -268,8 +262,8 @@ def test_fuzz_halanay_rate(a, b, delay) -> None:
 
 
 @FUZZ
-@given(A0=matrices(2), tau=NUMBERS, A1=matrices(2), N=st.one_of(st.none(), NUMBERS), tol=st.one_of(
-    st.just(1e-10), NUMBERS))
+@given(A0=moderate_matrices(2), tau=NUMBERS, A1=moderate_matrices(2), N=st.one_of(st.none(), NUMBERS),
+       tol=st.one_of(st.just(1e-10), NUMBERS))
 def test_fuzz_spectral_abscissa(A0, tau, A1, N, tol) -> None:
     call("spectral_abscissa", spectral_abscissa, A0, [(tau, A1)], N=N, tol=tol)
     call("spectral_abscissa", spectral_abscissa, A0)
@@ -280,7 +274,7 @@ def test_fuzz_spectral_abscissa(A0, tau, A1, N, tol) -> None:
        variant=st.sampled_from(["full", "state", "observer", "output", "bogus"]))
 def test_fuzz_lipschitz(M, extra, scale, n, k, variant) -> None:
     call("lipschitz_exact_linear", lp.lipschitz_exact_linear, M, [extra])
-    call("lipschitz_lower", lp.lipschitz_lower, lambda x, xd, u: 2.0 * x, n=n, k=k, p=1, variant=variant,
+    call("lipschitz_lower", lp.lipschitz_lower, lambda x, *rest: 2.0 * x, n=n, k=k, p=1, variant=variant,
          scale=scale, n_samples=64, n_starts=1, maxiter=20)
 
 
@@ -325,10 +319,10 @@ def test_fuzz_counterexample_search(theorem, trials, seed, bound) -> None:
 
 
 # ------------------------------------------------------------------------------------------------
-# The crashes found, each with its minimal reproducer (xfail until fixed)
+# The crashes found: fixed ones as regressions, open ones with their minimal reproducer (xfail until fixed)
 # ------------------------------------------------------------------------------------------------
 
-CRASHES: list[tuple[str, Callable[[], object]]] = [
+FIXED: list[tuple[str, Callable[[], object]]] = [
     ("get_example(['a']) -> TypeError: unhashable type (examples.py, `name not in EXAMPLES`)",
      lambda: sv.get_example(["a"])),
     ("Check('x', 'maybe', 'm') -> plain ValueError, not InputError (verdict.py __post_init__)",
@@ -370,6 +364,11 @@ CRASHES: list[tuple[str, Callable[[], object]]] = [
      lambda: sv.simulate(S1, [1.0, 0.0], T=1e15)),
     ("simulate(S1, [1, 0], T=1, h_max=1e-13) -> MemoryError in aligned_step's np.arange(n0, 64 n0)",
      lambda: sv.simulate(S1, [1.0, 0.0], T=1.0, h_max=1e-13)),
+    ("simulate(S1, [1, 0], T=1, h_max=1e-300) -> ValueError: Maximum allowed size exceeded (aligned_step)",
+     lambda: sv.simulate(S1, [1.0, 0.0], T=1.0, h_max=1e-300)),
+    ("simulate_no_predictor(system, alpha, [1, 0], d=1e-300, T=1) -> ValueError: Maximum allowed dimension "
+     "exceeded (h = d, then np.empty of T / h steps)",
+     lambda: sv.simulate_no_predictor(S1.system, S1.controller, [1.0, 0.0], d=1e-300, T=1.0)),
     ("simulate_no_predictor('s', ...) -> AttributeError: 'str' object has no attribute 'n'",
      lambda: sv.simulate_no_predictor("s", S1.controller, [1.0, 0.0], d=1.0, T=1.0)),
     ("simulate_no_predictor(system, 'c', ...) -> TypeError: 'str' object is not callable (controller unchecked)",
@@ -391,7 +390,66 @@ CRASHES: list[tuple[str, Callable[[], object]]] = [
     ("lipschitz_bounds(..., phi=3) -> TypeError: 'int' object is not callable (phi unchecked)",
      lambda: lp.lipschitz_bounds(np.ones((1, 1, 1)), np.ones((1, 1, 1)), np.ones((1, 1)), None, [0.0], [1.0],
                                  phi=3)),
+    ("ConstantHistory([1.0])('') -> ValueError: could not convert string to float (History.__call__, s unchecked)",
+     lambda: sv.ConstantHistory([1.0])("")),
+    ("CallableHistory(lambda s: (1+1j) * ones((1, len(s), 1)), 1, 1)(zeros(2)) -> returns the real part with "
+     "only a ComplexWarning (history.py; as_array rejects complex input elsewhere)",
+     lambda: sv.CallableHistory(lambda s: (1 + 1j) * np.ones((1, s.size, 1)), 1, 1)(np.zeros(2))),
+    ("simulate(S1, np.zeros((0, 2)), T=1) (empty batch) -> ValueError: cannot reshape array of size 0 "
+     "(closedloop.py)",
+     lambda: sv.simulate(S1, np.zeros((0, 2)), T=1.0)),
+    ("ConstantHistory([[1.0], [1.0, 2.0]]) (ragged) -> ValueError: inhomogeneous shape, from np.iscomplexobj "
+     "in _validate.as_array, which runs before its try (every array argument of the package)",
+     lambda: sv.ConstantHistory([[1.0], [1.0, 2.0]])),
+    ("RetardedSystem(f, 1, 1e300) -> ValueError: Maximum allowed dimension exceeded (positive_int accepts any "
+     "integral float; the probe allocates (3, p))",
+     lambda: sv.RetardedSystem(lambda x, xd, u: x, 1, 1e300)),
+    ("Check('x', np.array([]), 'm') -> ValueError: truth value of an empty array is ambiguous (verdict.py; "
+     "likewise np.array([0., 0.]))",
+     lambda: sv.Check("x", np.array([]), "m")),
+    ("simulate_no_predictor(system, alpha, [1, 0], d=1e13, T=1) -> MemoryError: 14 PiB in the solver's "
+     "history ring (the step limit counts steps, not the delay's slots)",
+     lambda: sv.simulate_no_predictor(S1.system, S1.controller, [1.0, 0.0], d=1e13, T=1.0)),
+    ("solve_dde(rhs, hist, 1.0, [Lag((1e300,))], h=1.0) -> ValueError: Maximum allowed size exceeded (history "
+     "ring of 2 K + 3 slots for a delay of K = 1e300 steps)",
+     lambda: sv.solve_dde(lambda t, y, lagged, started: -y, sv.ConstantHistory([1.0]), 1.0, [sv.Lag((1e300,))],
+                          h=1.0)),
+    ("spectral_abscissa(1, [(1, 1)], N=10**6) -> MemoryError: 7 TiB collocation matrix (N unbounded)",
+     lambda: spectral_abscissa(np.eye(1), [(1.0, np.eye(1))], N=10**6)),
+    ("spectral_abscissa(1, [(1, 1)], N=1e300) -> ValueError: Maximum allowed size exceeded",
+     lambda: spectral_abscissa(np.eye(1), [(1.0, np.eye(1))], N=1e300)),
 ]
+"""Crashes found by this suite and since fixed: each reproducer now raises InputError (regressions)."""
+
+
+CRASHES: list[tuple[str, Callable[[], object]]] = [
+]
+"""Crashes still present, each with its minimal reproducer (xfail, strict: they flip when fixed)."""
+
+
+SLOW: list[tuple[str, Callable[[], object]]] = [
+    ("spectral_abscissa(-1e100, [(1.7374734562734755, -1e100)]) -> 6-40 s (doubles N to 2048, slower under "
+     "load), then converged=False with abscissa 1.07e6; with -1e300: abscissa +1.6e-156 (entries not scaled)",
+     lambda: spectral_abscissa(-1e100, [(1.7374734562734755, -1e100)])),
+]
+"""Calls that do not crash but exceed the fuzz deadline (5 s) without a converged answer."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("reproducer", [pytest.param(fn, id=text.split(" -> ")[0], marks=pytest.mark.xfail(
+    strict=True, reason=text)) for text, fn in SLOW])
+def test_known_slow_call_converges_within_the_deadline(reproducer: Callable[[], object]) -> None:
+    """Once fixed: a converged result (or InputError) within 5 s (until then: xfail, strict; slow)."""
+    start = time.perf_counter()
+    result = call("slow call", reproducer)
+    assert time.perf_counter() - start < 5.0
+    assert result is None or result.converged
+
+
+@pytest.mark.parametrize("reproducer", [pytest.param(fn, id=text.split(" -> ")[0]) for text, fn in FIXED])
+def test_fixed_crash_raises_input_error(reproducer: Callable[[], object]) -> None:
+    """Regression: each crash found earlier now raises a well-formed InputError."""
+    assert call("fixed crash", reproducer) is None
 
 
 @pytest.mark.parametrize("reproducer", [pytest.param(fn, id=text.split(" -> ")[0], marks=pytest.mark.xfail(

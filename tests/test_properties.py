@@ -9,14 +9,15 @@ example        T     linearised rate: plant     fitted on t >= T/2, paper's data
                      loop / stage / observer    (slowest signal)                             peak
 =============  ====  =========================  ===============================  ==========  ========
 pendulum-s1    30    0.87 / 0.83 / -            0.59 (plant)                      0.2         1e-2
-pendulum-s2    30    0.78 / 0.67 / -            0.25 (plant)                      0.08        5e-2
+pendulum-s2    40    0.78 / 0.67 / -            0.25 (plant, T = 30)              0.05        5e-2
 pendulum-o1    60    0.78 / 1.78 / 0.47         0.37 (plant)                      0.12        1e-2
 scalar-cubic   40    0 (x' ~ -x^3) / 6 / -      power law, fit on t >= d          power law   0.5
 =============  ====  =========================  ===============================  ==========  ========
 
-``min_rate`` is about a third of the slowest fitted rate: large histories swing the pendulum through the
-nonlinear range and slow the transient (a member with final / peak = 2e-2 and a fitted plant rate of
-0.26 on [15, 30] was found by the thorough profile of pendulum-s2). The fit uses the tail ``t >= T/2``.
+``min_rate`` is about a third of the slowest fitted rate (a fifth for pendulum-s2): large histories swing
+the pendulum through the nonlinear range and slow the transient. The thorough profile found, for
+pendulum-s2 at T = 30, a member fitted at 0.048 on [4, 30] (0.26 on the tail [15, 30]) and one swinging to
+9.2 rad fitted at 0.066 on [15, 30]; hence the fit on the tail ``t >= T/2`` and T = 40 for pendulum-s2.
 For scalar-cubic ``x(t) ~ x0 / sqrt(1 + 2 x0^2 t)`` gives final / peak = 0.22 at T = 40 for x0 = 0.5,
 the smallest plant amplitude drawn there; a power-law envelope is accepted.
 
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.special
 from hypothesis import HealthCheck, Phase, find, given, settings
 from hypothesis import strategies as st
 
@@ -44,14 +46,15 @@ from seqpred_verify import (
     solve_dde,
     state_feedback,
 )
+from seqpred_verify.errors import InputError
 from seqpred_verify.strategies import design_window, histories, predictor_histories
-from seqpred_verify.testing import assert_gas, judge_gas
+from seqpred_verify.testing import assert_gas, gas_evidence, judge_gas, stage_errors
 
 BATCH = 4
 H_MAX = 0.02
 GAS = {
     "pendulum-s1": {"T": 30.0, "t_min": 15.0, "final_ratio": 1e-2, "min_rate": 0.2},
-    "pendulum-s2": {"T": 30.0, "t_min": 15.0, "final_ratio": 5e-2, "min_rate": 0.08},
+    "pendulum-s2": {"T": 40.0, "t_min": 20.0, "final_ratio": 5e-2, "min_rate": 0.05},
     "pendulum-o1": {"T": 60.0, "t_min": 30.0, "final_ratio": 1e-2, "min_rate": 0.12},
     "scalar-cubic": {"T": 40.0, "final_ratio": 0.5, "min_rate": 0.0, "allow_power": True},
 }
@@ -88,10 +91,37 @@ def test_gas_slow_nonlinear_transient_of_s2(seqpred_example) -> None:
     x_hist = ConstantHistory([0.1, -0.06184235])
     blocks = [[0.05, -0.11968058], [0.87874732, -0.68038055]] + [[0.05, 0.0]] * 5 + [[0.99999, 0.0]]
     z_hist = concat_histories([ConstantHistory(v) for v in blocks])
-    evidence = assert_gas(ex.design, x_hist, z_hist, h_max=H_MAX, **GAS["pendulum-s2"])
+    evidence = assert_gas(ex.design, x_hist, z_hist, h_max=H_MAX, T=30.0, t_min=15.0, final_ratio=5e-2,
+                          min_rate=0.05)
     plant = evidence.signal("plant")
     assert plant.final[0] / plant.peak[0] == pytest.approx(2.39e-2, rel=1e-2)
     assert 0.2 < plant.fit.rate[0] < 0.3  # vs 0.048 for the fit on [d, T] = [4, 30]
+
+
+def test_stage_errors_decay_at_the_lambert_w_rate(seqpred_example) -> None:
+    """linear-scalar (x' = x + 0.5 u, k = 2, h = 0.2): e_1' = e_1 - 2 e_1(t - 0.2), stage i driven by i - 1."""
+    ex = seqpred_example("linear-scalar")
+    z_hist = concat_histories([ConstantHistory([[0.3], [-0.5]])] * ex.design.m)
+    evidence = assert_gas(ex.design, ConstantHistory([[1.0], [0.2]]), z_hist, T=12.0, h_max=0.01, t_min=2.0)
+    result = evidence.result
+    t, e1 = stage_errors(result)[0][1:]
+    shift = int(round(0.2 / (t[1] - t[0])))
+    np.testing.assert_array_equal(e1[:, 10], result.z[:, 10, 0] - result.x[:, 10 + shift])  # z_1(t) - x(t + h)
+    rate = -(scipy.special.lambertw(-2.0 * 0.2 * np.exp(-0.2), 0) / 0.2 + 1.0).real  # s = 1 - 2 e^{-0.2 s}
+    stages = [evidence.signal(f"stage {i}").fit.rate for i in range(1, ex.design.m + 1)]
+    np.testing.assert_allclose(stages[0], rate, rtol=1e-3)
+    # stage i is driven by stage i - 1 through the same DDE: t^(i-1) e^(-rate t), fitted slower on [2, 12]
+    assert np.all(np.diff(np.array(stages), axis=0) < 0) and np.all(stages[-1] > 0.6 * rate)
+
+
+def test_gas_evidence_rejects_too_short_horizons(seqpred_example) -> None:
+    ex = seqpred_example("pendulum-s1")
+    with pytest.raises(InputError) as info:
+        gas_evidence(ex.design, ex.x_history, ex.z_history, T=0.25)
+    assert info.value.argument == "T"
+    with pytest.raises(InputError) as info:
+        gas_evidence(ex.design, ex.x_history, ex.z_history, T=5.0, final_ratio=2.0)
+    assert info.value.argument == "final_ratio"
 
 
 def test_assert_gas_message_names_member_and_history(seqpred_example) -> None:

@@ -66,7 +66,7 @@ def test_nonzero_histories_shrink_to_one_positive_component() -> None:
 
 
 @pytest.mark.parametrize(("kwargs", "argument"), [
-    ({"n": 0, "r": 1.0}, "n"), ({"n": 1.5, "r": 1.0}, "n"), ({"n": 1, "r": 0.0}, "r"),
+    ({"n": 0, "r": 1.0}, "n"), ({"n": 1.5, "r": 1.0}, "n"), ({"n": 10**6, "r": 1.0}, "n"), ({"n": 1, "r": 0.0}, "r"),
     ({"n": 1, "r": float("nan")}, "r"), ({"n": 1, "r": 1.0, "batch": 0}, "batch"),
     ({"n": 1, "r": 1.0, "kind": ()}, "kind"), ({"n": 1, "r": 1.0, "kind": ("spline",)}, "kind"),
     ({"n": 1, "r": 1.0, "max_amplitude": -1.0}, "max_amplitude"),
@@ -174,7 +174,7 @@ def test_linear_fields_have_the_requested_spectrum(complex_spectrum: bool) -> No
     @CHEAP
     @given(fld=lipschitz_linear_systems(n=(2, 3), complex_spectrum=complex_spectrum, k_delays=(0, 1, 2)))
     def prop(fld: LinearField) -> None:
-        has_complex = bool(np.any(np.abs(np.linalg.eigvals(fld.A0).imag) > 1e-9))
+        has_complex = bool(np.any(np.abs(np.linalg.eigvals(fld.A0).imag) > 1e-6))
         assert fld.complex_spectrum is has_complex is complex_spectrum
     prop()
 

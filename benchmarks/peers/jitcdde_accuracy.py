@@ -149,7 +149,8 @@ def main(argv=None):
     rtols = [1e-4, 1e-6, 1e-8, 1e-10] if args.quick else [10.0**-e for e in range(4, 13)]
 
     import jitcdde
-    print(f"python {platform.python_version()}, jitcdde {jitcdde.__version__ if hasattr(jitcdde, '__version__') else '?'}")
+    jv = getattr(jitcdde, "__version__", "?")
+    print(f"python {platform.python_version()}, jitcdde {jv}")
 
     rows = []
     for name in args.cases.split(","):

@@ -37,6 +37,8 @@ _MAX_STEP_DOWN = 1100  # the doubling step-down reaches 0 from any float64 withi
 
 def _operand(name: str, value: object) -> np.ndarray:
     """Convert ``value`` to a finite float array, naming the first non-finite element of an array."""
+    if np.iscomplexobj(value):
+        raise InputError(name, value, "must be real, not complex", f"pass real numbers for {name}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):

@@ -364,6 +364,9 @@ def spectral_abscissa(A0: object, delayed: Sequence[tuple[float, object]] | None
         N = positive_int("N", N, "pass an integer Chebyshev degree >= 2")
         if N < 2:
             raise InputError("N", N, "must be >= 2", "pass an integer Chebyshev degree >= 2")
+        if (N + 1) * A.shape[0] > 4 * _MAX_DIM:
+            raise InputError("N", N, f"gives a {(N + 1) * A.shape[0]}-row discretisation, beyond {4 * _MAX_DIM}",
+                             "pass a smaller N (or none: it is chosen automatically)")
     blocks = _irreducible_blocks(A, mats)
     results = []
     for index in blocks:

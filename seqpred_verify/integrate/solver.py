@@ -166,6 +166,12 @@ def solve_dde(
             raise InputError("h", h, f"must not exceed the smallest delay {min(all_delays):g} (an explicit "
                              "method cannot read the current step)", "pass a smaller h, or none")
     B, N = history.batch, history.n
+    if B < 1:
+        raise InputError("history", history, "must have a batch of at least one member", "pass one history or more")
+    if max((d / h for d in all_delays), default=0.0) * 2 * B * N > MAX_SAVED:
+        raise InputError("lags", tuple(all_delays), f"need a history ring of {2 * max(all_delays) / h:.3g} half-steps "
+                         f"x {B * N} values, beyond the limit of {MAX_SAVED:.0e} values",
+                         "use shorter delays, a larger h, or a smaller batch")
     readers = [_Reader(g, h, N) for g in lags]
     aligned = all(r.trivial for r in readers)
     back = max((r.back for r in readers), default=0)
