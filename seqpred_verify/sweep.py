@@ -34,7 +34,6 @@ import hashlib
 import json
 import math
 import os
-import sys
 import time
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
@@ -42,6 +41,7 @@ from typing import Any, Literal, TextIO
 
 import numpy as np
 
+from ._progress import Progress
 from ._validate import positive, positive_int
 from .closedloop import simulate
 from .design import Observer, OutputFeedbackDesign, StateFeedbackDesign, luenberger, output_feedback, state_feedback
@@ -438,31 +438,6 @@ def _append(fh: TextIO, record: PointRecord) -> None:
     os.fsync(fh.fileno())
 
 
-class _Progress:
-    """``label [####....] k/n, elapsed, ETA`` on stderr (only when it is a terminal)."""
-
-    def __init__(self, total: int, label: str, enabled: bool, stream: TextIO | None = None) -> None:
-        self.stream = sys.stderr if stream is None else stream
-        self.enabled = enabled and self.stream.isatty()
-        self.total, self.label, self.count, self.start = max(total, 1), label, 0, time.monotonic()
-
-    def step(self) -> None:
-        self.count += 1
-        if not self.enabled:
-            return
-        elapsed = time.monotonic() - self.start
-        eta = elapsed / self.count * (self.total - self.count)
-        filled = int(24 * self.count / self.total)
-        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (24 - filled)}] {self.count}/{self.total} "
-                          f"{elapsed:6.1f} s, ETA {eta:6.1f} s")
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
 def _serial(spec: SweepSpec, points: Sequence[SweepPoint]) -> _Records:
     for p in points:
         yield evaluate_point(spec, p)
@@ -735,7 +710,8 @@ def run_sweep(
     done = load_records(path, spec)
     pending = [p for p in points if p.key not in done]
     _drop_partial_line(path)
-    bar = _Progress(len(pending), f"sweep {spec.design if isinstance(spec.design, str) else 'factory'}", progress)
+    label = f"sweep {spec.design if isinstance(spec.design, str) else 'factory'}"
+    bar = Progress(len(pending), label, enabled=None if progress else False)
     stream: _Records
     if executor == "serial":
         stream = _serial(spec, pending)

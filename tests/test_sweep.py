@@ -19,12 +19,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from seqpred_verify._progress import Progress
 from seqpred_verify.certificates.spectral import spectral_abscissa
 from seqpred_verify.cli import main
 from seqpred_verify.design import StateFeedbackDesign, linear_controller, state_feedback
 from seqpred_verify.errors import InputError
 from seqpred_verify.examples import linear_scalar_system, pendulum
-from seqpred_verify.sweep import PointRecord, SweepResult, SweepSpec, _Progress, _with_delta, load_records, run_sweep
+from seqpred_verify.sweep import PointRecord, SweepResult, SweepSpec, _with_delta, load_records, run_sweep
 
 GRID = {"m": (1, 2, 3, 4), "d": (0.5, 1.0, 1.5)}
 N, T = 3, 30.0
@@ -242,14 +243,14 @@ def test_progress_bar_shows_count_and_eta() -> None:
             return True
 
     stream = Tty()
-    bar = _Progress(4, "sweep x", enabled=True, stream=stream)
+    bar = Progress(4, "sweep x", stream=stream)
     bar.step()
     bar.step()
     bar.close()
     text = stream.getvalue()
     assert "sweep x [############............] 2/4" in text and "ETA" in text and text.endswith("\n")
     silent = io.StringIO()  # not a terminal: nothing is written
-    quiet = _Progress(4, "sweep x", enabled=True, stream=silent)
+    quiet = Progress(4, "sweep x", stream=silent)
     quiet.step()
     quiet.close()
     assert silent.getvalue() == ""

@@ -28,14 +28,14 @@ import json
 import math
 import os
 import re
-import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 
 from .. import __version__
+from .._progress import Progress
 from .._validate import positive, positive_int
 from ..analysis import fit_envelope
 from ..analysis.stages import exact_stage_rates
@@ -67,42 +67,6 @@ _HORIZON_FACTOR = 2.0  # reports simulate twice the example's horizon, so that s
 _JACOBIAN_STEP = 1e-6
 _CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
 _FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
-
-
-class Progress:
-    """A one-line progress bar on stderr, silent when stderr is not a terminal.
-
-    Parameters
-    ----------
-    total : int
-        Number of steps.
-    label : str
-        Shown before the bar.
-    stream : file, optional
-        Default ``sys.stderr``.
-    enabled : bool, optional
-        Default: ``stream.isatty()``.
-    """
-
-    def __init__(self, total: int, label: str, stream: TextIO | None = None, enabled: bool | None = None) -> None:
-        self.stream = sys.stderr if stream is None else stream
-        self.enabled = bool(self.stream.isatty()) if enabled is None else enabled
-        self.total, self.label, self.count = max(int(total), 1), label, 0
-
-    def step(self, what: str) -> None:
-        """Advance by one step and show ``what``."""
-        self.count = min(self.count + 1, self.total)
-        if self.enabled:
-            filled = int(24 * self.count / self.total)
-            self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (24 - filled)}] {self.count}/{self.total} "
-                              f"{what[:40]:<40}")
-            self.stream.flush()
-
-    def close(self) -> None:
-        """End the line."""
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
 
 
 @dataclass(frozen=True)
