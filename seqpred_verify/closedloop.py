@@ -151,6 +151,7 @@ def simulate_state_feedback(
     save_dt: float = 0.05,
     save_derivative: bool = False,
     blowup_threshold: float = 1e8,
+    plant_d: float | None = None,
 ) -> ClosedLoopResult:
     """Simulate (s1) under (u)+(sq') for a batch of initial histories.
 
@@ -172,12 +173,16 @@ def simulate_state_feedback(
         Also save the right derivatives of the full state.
     blowup_threshold : float
         Max-norm beyond which a trajectory counts as blown up.
+    plant_d : float, optional
+        The plant's actual input delay, when it differs from the delay ``design.d`` the predictors
+        compensate (robustness to a delay mismatch); default ``design.d``.
     """
     if not isinstance(design, StateFeedbackDesign):
         raise InputError("design", design, "must be a StateFeedbackDesign", "build it with state_feedback(...)")
     return _simulate_state(design.system, design.controller, design.d, design.m, design.gain, x_history,
                            z_history, T=T, h_max=h_max, h=h, save_dt=save_dt, save_derivative=save_derivative,
-                           blowup_threshold=blowup_threshold)
+                           blowup_threshold=blowup_threshold,
+                           plant_d=design.d if plant_d is None else positive("plant_d", plant_d))
 
 
 def simulate_no_predictor(
@@ -193,19 +198,22 @@ def simulate_no_predictor(
 ) -> ClosedLoopResult:
     """Baseline: ``u(t) = alpha(x(t))`` applied through the input delay, no predictors."""
     _check_controller(system, controller)
-    return _simulate_state(system, controller, positive("d", d), 0, 0.0, x_history, None, T=T, h_max=h_max,
-                           h=None, save_dt=save_dt, save_derivative=False, blowup_threshold=blowup_threshold)
+    d = positive("d", d)
+    return _simulate_state(system, controller, d, 0, 0.0, x_history, None, T=T, h_max=h_max, h=None,
+                           save_dt=save_dt, save_derivative=False, blowup_threshold=blowup_threshold, plant_d=d)
 
 
 def _simulate_state(system: RetardedSystem, controller: Controller, d: float, m: int, gain: float,
                     x_history: object, z_history: object, *, T: float, h_max: float, h: float | None,
-                    save_dt: float, save_derivative: bool, blowup_threshold: float) -> ClosedLoopResult:
+                    save_dt: float, save_derivative: bool, blowup_threshold: float,
+                    plant_d: float) -> ClosedLoopResult:
     n, k = system.n, system.k
     T, save_dt = positive("T", T), positive("save_dt", save_dt)
     hp = d / m if m else d
     N = (m + 1) * n
     hist = _histories(system, x_history, z_history, m)
-    lags = [Lag(tuple(d - i * hp for i in range(m)) if m else (d,), slice(m * n, N))]  # u schedule: z_m
+    # u schedule, read from z_m: u(t - plant_d) for the plant, u(t - d + i d/m) for predictor i = 1..m-1
+    lags = [Lag((plant_d,) + tuple(d - i * hp for i in range(1, m)), slice(m * n, N))]
     if m:
         lags.append(Lag((hp,), slice(n, N)))  # z_i(t - d/m), i = 1..m
     if k:
@@ -226,7 +234,7 @@ def _simulate_state(system: RetardedSystem, controller: Controller, d: float, m:
         return out.reshape(B, N)
 
     res = solve_dde(rhs, hist, T, lags, h=h, h_max=h_max,
-                    save_every=_save_stride(h or _auto_h(lags, h_max), save_dt, [hp, d]),
+                    save_every=_save_stride(h or _auto_h(lags, h_max), save_dt, [hp, d, plant_d]),
                     save_derivative=save_derivative, blowup_threshold=blowup_threshold)
     return finish("state", res, system, controller, x_history, d, 0.0, hp, m, save_derivative)
 
@@ -330,10 +338,14 @@ def simulate(design: StateFeedbackDesign | OutputFeedbackDesign, x_history: obje
     """
     if engine not in ("numpy", "fast", "auto"):
         raise InputError("engine", engine, "must be 'numpy', 'fast' or 'auto'", "pick one")
-    if engine != "numpy" and not kwargs.get("save_derivative"):
+    numpy_only = [k for k in ("save_derivative", "plant_d") if kwargs.get(k)]
+    if engine == "fast" and numpy_only:
+        raise InputError("engine", engine, f"the fast path does not support {', '.join(numpy_only)}",
+                         "use engine='numpy' (or 'auto', which falls back to it)")
+    if engine != "numpy" and not numpy_only:
         from . import fast
 
-        ok, why = fast.supports(design)
+        ok, _ = fast.supports(design)
         if engine == "fast" or (ok and fast.numba_available()):
             return fast.simulate_fast(design, x_history, z_history, **kwargs)  # type: ignore[arg-type]
     if isinstance(design, StateFeedbackDesign):

@@ -54,11 +54,6 @@ class History:
     def _evaluate(self, s: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
-    def sup_norm(self, r: float, samples: int = 2001) -> np.ndarray:
-        """Approximate ``||phi||_c`` over [-r, 0] per batch member (dense sampling), shape ``(batch,)``."""
-        s = np.linspace(-positive("r", r), 0.0, samples)
-        return np.linalg.norm(self(s), axis=-1).max(axis=1)
-
 
 def _batch_values(name: str, value: object) -> np.ndarray:
     arr = as_array(name, value)

@@ -21,7 +21,8 @@ pendulum-s2 at T = 30, a member fitted at 0.048 on [4, 30] (0.26 on the tail [15
 For scalar-cubic ``x(t) ~ x0 / sqrt(1 + 2 x0^2 t)`` gives final / peak = 0.22 at T = 40 for x0 = 0.5,
 the smallest plant amplitude drawn there; a power-law envelope is accepted.
 
-The suites that must fail (too few predictors, none, a plant delay larger than designed for) use
+The suites that must fail (too few predictors, none, a plant delay larger than designed for, via
+``simulate(..., plant_d=)``) use
 :func:`hypothesis.find` to find a counterexample and shrink it, and assert that it shrank to the
 simplest kind of history (a constant): the properties can fail, and failures come back minimal.
 """
@@ -203,11 +204,13 @@ def simulate_plant_delay(design: StateFeedbackDesign, d_plant: float, x_history:
                             x_ahead=Y[:, shift:, 0], dy=None, raw=res, d=design.d, tau=0.0, spacing=hp, m=m)
 
 
-def test_plant_delay_equal_to_design_reproduces_simulate(seqpred_example) -> None:
-    """The hand-built loop with d_plant = d is the package's closed loop (validates the mismatch suite)."""
+@pytest.mark.parametrize("d_plant", [2.0, 3.0])
+def test_plant_delay_option_matches_a_hand_built_loop(seqpred_example, d_plant) -> None:
+    """``simulate(..., plant_d=)`` is the loop (u)+(sq') for ``design.d`` on a plant with input delay ``d_plant``,
+    checked against the loop written out above with ``solve_dde`` (for ``d_plant = d`` it is the default loop)."""
     ex = seqpred_example("pendulum-s1")
-    ours = simulate_plant_delay(ex.design, ex.design.d, ex.x_history, ex.z_history, T=10.0)
-    ref = simulate(ex.design, ex.x_history, ex.z_history, T=10.0, h=0.01, save_dt=0.05)
+    ours = simulate_plant_delay(ex.design, d_plant, ex.x_history, ex.z_history, T=10.0)
+    ref = simulate(ex.design, ex.x_history, ex.z_history, T=10.0, h=0.01, save_dt=0.05, plant_d=d_plant)
     np.testing.assert_allclose(ours.x, ref.x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(ours.z, ref.z, rtol=0, atol=1e-12)
 
@@ -218,11 +221,11 @@ def test_larger_plant_delay_than_designed_fails_and_shrinks(seqpred_example) -> 
     window = 3.0
 
     def fails(pair: tuple[History, History]) -> bool:
-        result = simulate_plant_delay(design, window, pair[0], pair[1], T=20.0, h=0.02, save_every=5)
+        result = simulate(design, pair[0], pair[1], T=20.0, h=0.02, save_dt=0.1, plant_d=window)
         return not judge_gas(result, *pair, final_ratio=1e-2, min_rate=0.2, t_min=10.0).passed
 
     pairs = st.tuples(histories(n=2, r=window, batch=1, min_amplitude=0.1), predictor_histories(design, batch=1))
     x_hist, z_hist = find(pairs, fails, settings=FIND)
     assert isinstance(x_hist, ConstantHistory)
-    evidence = judge_gas(simulate_plant_delay(design, window, x_hist, z_hist, T=20.0, h=0.02), x_hist, z_hist)
+    evidence = judge_gas(simulate(design, x_hist, z_hist, T=20.0, h=0.02, plant_d=window), x_hist, z_hist)
     assert any(c.verdict == "violated" for c in evidence.checks)
