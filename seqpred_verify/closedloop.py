@@ -244,11 +244,12 @@ def _auto_h(lags: list[Lag], h_max: float) -> float:
 
 
 def finish(kind: str, res: DDEResult, system: RetardedSystem, controller: Controller, x_history: object, d: float,
-           tau: float, spacing: float, m: int, keep_dy: bool) -> ClosedLoopResult:
+           tau: float, spacing: float, m: int, keep_dy: bool, y_delay: float | None = None) -> ClosedLoopResult:
     """Build the :class:`ClosedLoopResult` from the integrated state ``[x, z...]`` (used by every backend).
 
     Splits the state into blocks, derives ``u = alpha(z_m)`` and, for output feedback, ``y = h(x(t - tau))``
-    (from the plant history for ``t < tau``), and pairs ``z_m(t)`` with ``x(t + d)``.
+    (from the plant history for ``t < tau``; ``y_delay`` is the plant's output delay, default ``tau``), and
+    pairs ``z_m(t)`` with ``x(t + d)``.
     """
     B, S = res.y.shape[:2]
     n = system.n
@@ -259,8 +260,9 @@ def finish(kind: str, res: DDEResult, system: RetardedSystem, controller: Contro
     y = None
     if kind == "output":
         assert system.h is not None
-        st = min(int(round(tau / dt)), S)
-        past = np.broadcast_to(as_history("x_history", x_history, n)(res.t[:st] - tau), (B, st, n))
+        yd = tau if y_delay is None else y_delay
+        st = min(int(round(yd / dt)), S)
+        past = np.broadcast_to(as_history("x_history", x_history, n)(res.t[:st] - yd), (B, st, n))
         y = system.h(np.concatenate([past, x[:, :S - st]], axis=1))
     shift = int(round(d / dt))
     S_d = max(S - shift, 0)
@@ -284,12 +286,15 @@ def simulate_output_feedback(
     save_dt: float = 0.05,
     save_derivative: bool = False,
     blowup_threshold: float = 1e8,
+    plant_d: float | None = None,
+    plant_tau: float | None = None,
 ) -> ClosedLoopResult:
     """Simulate (s1)-(y) under (uo)+(sqo') for a batch of initial histories.
 
     ``z_history`` gives the histories of ``zhat_0..zhat_m`` (observer and predictors): ``n``
-    components (the same for all) or ``(m + 1) n``. Other parameters as in
-    :func:`simulate_state_feedback`.
+    components (the same for all) or ``(m + 1) n``. ``plant_d`` and ``plant_tau`` are the plant's actual
+    input and output delays when they differ from the design's (default ``design.d``, ``design.tau``).
+    Other parameters as in :func:`simulate_state_feedback`.
     """
     if not isinstance(design, OutputFeedbackDesign):
         raise InputError("design", design, "must be an OutputFeedbackDesign", "build it with output_feedback(...)")
@@ -297,10 +302,12 @@ def simulate_output_feedback(
     n, k, m = system.n, system.k, design.m
     d, tau, H, K = design.d, design.tau, design.spacing, design.gain
     T, save_dt = positive("T", T), positive("save_dt", save_dt)
+    pd = d if plant_d is None else positive("plant_d", plant_d)
+    ptau = tau if plant_tau is None else positive("plant_tau", plant_tau)
     N = (m + 2) * n
     hist = _histories(system, x_history, z_history, m + 1)
-    sched = (d, d + tau) + tuple(d + tau - i * H for i in range(1, m))  # plant, zhat_0, zhat_1..zhat_{m-1}
-    lags = [Lag(sched, slice((m + 1) * n, N)), Lag((H,), slice(2 * n, N)), Lag((tau,), slice(0, n))]
+    sched = (pd, d + tau) + tuple(d + tau - i * H for i in range(1, m))  # plant, zhat_0, zhat_1..zhat_{m-1}
+    lags = [Lag(sched, slice((m + 1) * n, N)), Lag((H,), slice(2 * n, N)), Lag((ptau,), slice(0, n))]
     if k:
         lags.append(Lag(system.delays, slice(0, N)))
     f, hmap, F, Lgain = system.f, system.h, obs.F, obs.L
@@ -322,9 +329,9 @@ def simulate_output_feedback(
         return out.reshape(B, N)
 
     res = solve_dde(rhs, hist, T, lags, h=h, h_max=h_max,
-                    save_every=_save_stride(h or _auto_h(lags, h_max), save_dt, [H, d, tau]),
+                    save_every=_save_stride(h or _auto_h(lags, h_max), save_dt, [H, d, tau, ptau]),
                     save_derivative=save_derivative, blowup_threshold=blowup_threshold)
-    return finish("output", res, system, controller, x_history, d, tau, H, m, save_derivative)
+    return finish("output", res, system, controller, x_history, d, tau, H, m, save_derivative, y_delay=ptau)
 
 
 def simulate(design: StateFeedbackDesign | OutputFeedbackDesign, x_history: object, z_history: object = 0.0, *,
@@ -338,7 +345,7 @@ def simulate(design: StateFeedbackDesign | OutputFeedbackDesign, x_history: obje
     """
     if engine not in ("numpy", "fast", "auto"):
         raise InputError("engine", engine, "must be 'numpy', 'fast' or 'auto'", "pick one")
-    numpy_only = [k for k in ("save_derivative", "plant_d") if kwargs.get(k)]
+    numpy_only = [k for k in ("save_derivative", "plant_d", "plant_tau") if kwargs.get(k)]
     if engine == "fast" and numpy_only:
         raise InputError("engine", engine, f"the fast path does not support {', '.join(numpy_only)}",
                          "use engine='numpy' (or 'auto', which falls back to it)")

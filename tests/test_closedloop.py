@@ -28,7 +28,8 @@ def pendulum_f(x, xd, u):
     return np.array([x[1], 0.1 * u - 0.05 * xd[1] + 0.98 * np.sin(x[0])])
 
 
-def method_of_steps(case: str, T: float) -> tuple[np.ndarray, callable]:
+def method_of_steps(case: str, T: float, d_plant: float | None = None,
+                    tau_plant: float | None = None) -> tuple[np.ndarray, callable]:
     """Integrate the paper's closed loop (sq')/(sqf) or (psq) by the method of steps with DOP853.
 
     Every delay is a multiple of the prediction step, so on each interval of that length every delayed value
@@ -40,6 +41,8 @@ def method_of_steps(case: str, T: float) -> tuple[np.ndarray, callable]:
     else:
         d, delta, m, k, tau, out = 1.0, 2.0, 20, 3.1, 1.0, True
     step = (d + tau) / m
+    d_plant = d if d_plant is None else d_plant
+    tau_plant = tau if tau_plant is None else tau_plant
     nb = m + 2 if out else m + 1  # blocks: x, (zhat_0,) z_1..z_m
     init = np.concatenate([[1.0, 0.0]] + [[0.2, 0.1]] * (nb - 1))
     pieces: list = []
@@ -61,7 +64,7 @@ def method_of_steps(case: str, T: float) -> tuple[np.ndarray, callable]:
             B = X.reshape(nb, 2)
             D = value(t - delta).reshape(nb, 2)
             dX = np.empty_like(B)
-            dX[0] = pendulum_f(B[0], D[0], u_at(t - d, lo - d))
+            dX[0] = pendulum_f(B[0], D[0], u_at(t - d_plant, lo - d_plant))
             if not out:
                 for i in range(1, m + 1):
                     lag = d - i * step
@@ -69,7 +72,7 @@ def method_of_steps(case: str, T: float) -> tuple[np.ndarray, callable]:
                     prev = B[i - 1]
                     dX[i] = pendulum_f(B[i], D[i], ui) - k * (value(t - step).reshape(nb, 2)[i] - prev)
             else:
-                y = value(t - tau)[0]
+                y = value(t - tau_plant)[0]
                 dX[1] = pendulum_f(B[1], D[1], u_at(t - d - tau, lo - d - tau))
                 dX[1] += np.array([1.0, 1.5]) * (y - B[1, 0])
                 for i in range(1, m + 1):
@@ -94,6 +97,21 @@ def test_agrees_with_independent_method_of_steps(case, name, T):
     ours = np.concatenate([r.x[0, 1:, None, :], r.z[0, 1:]], axis=1).reshape(len(r.t) - 1, -1)
     err = np.abs(ours - ref).max()
     assert err <= 1e-8, err
+
+
+@pytest.mark.parametrize(("case", "name", "plant"), [("S1", "pendulum-s1", {"plant_d": 2.5}),
+                                                     ("O1", "pendulum-o1", {"plant_d": 1.2, "plant_tau": 1.5})])
+def test_delay_mismatch_agrees_with_independent_method_of_steps(case, name, plant):
+    """The plant's actual delays may differ from the design's (``plant_d``, ``plant_tau``)."""
+    ex = get_example(name)
+    r = simulate(ex.design, ex.x_history, ex.z_history, T=5.0, h_max=0.0025, save_dt=0.1, **plant)
+    _, value = method_of_steps(case, 5.0, plant.get("plant_d"), plant.get("plant_tau"))
+    ref = np.array([value(t) for t in r.t[1:]])
+    ours = np.concatenate([r.x[0, 1:, None, :], r.z[0, 1:]], axis=1).reshape(len(r.t) - 1, -1)
+    assert np.abs(ours - ref).max() <= 1e-8
+    if case == "O1":  # y(t) = x_1(t - plant_tau)
+        k = int(round(1.5 / (r.t[1] - r.t[0])))
+        np.testing.assert_allclose(r.y[0, k:, 0], r.x[0, :-k, 0], rtol=0, atol=0)
 
 
 def linearised_factors(ex) -> dict[str, float]:
