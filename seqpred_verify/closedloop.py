@@ -233,8 +233,9 @@ def _simulate_state(system: RetardedSystem, controller: Controller, d: float, m:
             out[:, 1:] -= gain * (lagged[1].reshape(B, m, n) - X[:, :-1])
         return out.reshape(B, N)
 
-    res = solve_dde(rhs, hist, T, lags, h=h, h_max=h_max,
-                    save_every=_save_stride(h or _auto_h(lags, h_max), save_dt, [hp, d, plant_d]),
+    step = h if h is not None else _auto_h(lags, h_max)  # chosen once, for the stride and the integrator
+    res = solve_dde(rhs, hist, T, lags, h=step,
+                    save_every=_save_stride(step, save_dt, [hp, d, plant_d]),
                     save_derivative=save_derivative, blowup_threshold=blowup_threshold)
     return finish("state", res, system, controller, x_history, d, 0.0, hp, m, save_derivative)
 
@@ -328,8 +329,9 @@ def simulate_output_feedback(
         out[:, 2:] -= K * (lagged[1].reshape(B, m, n) - X[:, 1:-1])
         return out.reshape(B, N)
 
-    res = solve_dde(rhs, hist, T, lags, h=h, h_max=h_max,
-                    save_every=_save_stride(h or _auto_h(lags, h_max), save_dt, [H, d, tau, ptau]),
+    step = h if h is not None else _auto_h(lags, h_max)  # chosen once, for the stride and the integrator
+    res = solve_dde(rhs, hist, T, lags, h=step,
+                    save_every=_save_stride(step, save_dt, [H, d, tau, ptau]),
                     save_derivative=save_derivative, blowup_threshold=blowup_threshold)
     return finish("output", res, system, controller, x_history, d, tau, H, m, save_derivative, y_delay=ptau)
 
