@@ -30,6 +30,7 @@ import numpy as np
 from bench_integrator import batch_histories, best_time, markdown_table
 
 from seqpred_verify import ConstantHistory, get_example, linear_controller, simulate, state_feedback
+from seqpred_verify.design import OutputFeedbackDesign
 from seqpred_verify.examples import PENDULUM_ALPHA, pendulum
 from seqpred_verify.fast import simulate_fast
 
@@ -108,7 +109,7 @@ def time_jitcdde(name: str, rtol: float, J, repeat: int) -> float:
 
 
 def sin_cost_ns() -> float:
-    """Nanoseconds of one compiled ``math.sin`` (numba, no SVML), on 10^6 arguments of size about 1."""
+    """Nanoseconds of one compiled libm ``math.sin`` (numba, no SVML), on 10^6 arguments of size about 1."""
     import math
 
     import numba
@@ -123,6 +124,62 @@ def sin_cost_ns() -> float:
     return best_time(lambda: sines(x, out), 5) / x.size * 1e9
 
 
+#: Floating-point operations of the kernel's polynomial sin (_lanes._sin1), counted from its source.
+SIN_FLOPS = 45
+
+
+def flops_per_trajectory(name: str, h: float) -> float:
+    """Floating-point operations the compiled kernel performs for one trajectory of ``name`` at step ``h``.
+
+    Counted from the structure as the kernel evaluates it (terms with a zero coefficient skipped): per
+    block and stage, ``u = K z`` (2 per nonzero of K), ``phi`` arguments (2 per nonzero of C_j) and
+    sin (:data:`SIN_FLOPS`), each state component's row of A_j, B, E (2 per nonzero, 1 per partial sum)
+    and the predictor coupling (3); the observer's innovation and L term; per stage value 2 N and per
+    step the update and midpoint (2 x 9 N).
+    """
+    design = get_example(name).design
+    s, n = design.system.structure, design.system.n
+    nz = np.count_nonzero
+    output = isinstance(design, OutputFeedbackDesign)
+    nb = design.m + (2 if output else 1)  # x, (zhat_0,) and the m predictors
+    per_block = (2 * nz(design.controller.K) + 2 * nz(s.C) + SIN_FLOPS * s.E.shape[1]
+                 + 2 * (nz(s.A) + nz(s.B) + nz(s.E)) + n * (s.A.shape[0] + 1))
+    per_stage = nb * per_block + 3 * n * design.m
+    if output:
+        per_stage += 4 * nz(s.H) + 2 * nz(np.asarray(design.observer.L)) + n
+    N = nb * n
+    per_step = 4 * per_stage + 3 * 2 * N + 2 * 9 * N
+    return per_step * round(T / h)
+
+
+def peak_gflops() -> tuple[float, str]:
+    """Double-precision peak of this machine and how it is assumed: cores x 2 FMA units x SIMD width x 2 x clock."""
+    import os
+
+    width = 8 if "avx512f" in open("/proc/cpuinfo").read() else 4
+    mhz = max(float(line.split(":")[1]) for line in open("/proc/cpuinfo") if line.startswith("cpu MHz"))
+    cores = os.cpu_count() or 1
+    return (cores * 2 * width * 2 * mhz * 1e-3,
+            f"{cores} cores x 2 FMA units x {width} doubles x 2 flops x {mhz / 1e3:.2f} GHz (/proc/cpuinfo)")
+
+
+def arithmetic_limit(name: str, h: float, t_batch: float) -> str:
+    """How far the batched kernel is from this machine's floating-point peak on ``name`` at step ``h``."""
+    flops = flops_per_trajectory(name, h)
+    peak, how = peak_gflops()
+    rate = flops / t_batch * 1e-9
+    return (f"Arithmetic limit ({name}, h = {h:g}, {round(T / h)} steps): the kernel performs about "
+            f"{flops / 1e6:.1f} Mflop per trajectory (counted from the structure: `flops_per_trajectory` in "
+            f"benchmarks/bench_closed_loop.py). At the measured {t_batch * 1e3:.2f} ms per trajectory (batch) that "
+            f"is {rate:.1f} GFlop/s, {rate / peak:.0%} of the machine's peak of {peak:.0f} GFlop/s ({how}); the "
+            "kernel does not fuse multiply-adds (to keep the numpy path's rounding), so half that peak, "
+            f"{peak / 2:.0f} GFlop/s ({2 * rate / peak:.0%} reached), is its ceiling, where a trajectory would take "
+            f"{2 * flops / peak * 1e-6:.2f} ms. Why the rest is not reached (an assessment, not a profile): the "
+            "pendulum's blocks are tiny (n = 2, one sin), so every block-stage runs a handful of short loops "
+            "whose control and the index arithmetic of the delayed reads cost about as much as the arithmetic; "
+            "the batch kernel amortises them over 16 lanes, a single trajectory cannot.")
+
+
 def scaling(quick: bool) -> str:
     """Cost in m: the S1 loop with m predictors, h = 0.01, T = 30 (fast path) / T = 10 (numpy path)."""
     rows = []
@@ -130,7 +187,7 @@ def scaling(quick: bool) -> str:
         design = state_feedback(pendulum(1.0), linear_controller(PENDULUM_ALPHA), d=2.0, L_f=1.0, gain=1.3, m=m)
         xh = ConstantHistory([1.0, 0.0])
         f1 = best_time(lambda d=design, x=xh: simulate_fast(d, x, [0.2, 0.1], T=T, h=0.01), 3, 0.2)
-        Bb = 20
+        Bb = 32
         xb = batch_histories(Bb)
         fb = best_time(lambda d=design, x=xb: simulate_fast(d, x, [0.2, 0.1], T=T, h=0.01), 1) / Bb
         npy = best_time(lambda d=design, x=xh: simulate(d, x, [0.2, 0.1], T=10.0, h=0.01), 1) * 3
@@ -141,8 +198,9 @@ def scaling(quick: bool) -> str:
               flush=True)
     return ("Scaling in m (S1 loop: d = 2, delta = 1, gain 1.3; h = 0.01, 3000 steps of T = 30; numpy path timed on "
             f"T = 10 and scaled by 3; batch B = {Bb}). 'per block-stage' = time per trajectory / (4 stages x "
-            "3000 steps x (m + 1) blocks): constant means cost linear in m. For scale: one compiled math.sin "
-            f"costs {sin_cost_ns():.1f} ns here, and each block-stage of the pendulum evaluates one.\n\n"
+            "3000 steps x (m + 1) blocks): constant means cost linear in m. For scale: one compiled libm math.sin "
+            f"costs {sin_cost_ns():.1f} ns here, and each block-stage of the pendulum evaluates one (the batch "
+            "kernel evaluates a vectorised polynomial sin instead, 16 lanes at a time).\n\n"
             + markdown_table(["m", "N", "fast B=1 [ms]", f"fast B={Bb} [ms/traj]", "fast per block-stage [ns]",
                               "numpy B=1 [ms]", "numpy per block-stage [ns]"], rows))
 
@@ -190,6 +248,8 @@ def run(quick: bool = False) -> tuple[str, list[tuple[str, float, float, float]]
                 jt = time_jitcdde(case, j[0], J, 1 if quick or j[2] > 1.0 else 3)
                 jcol = (f"{j[0]:.0e}", f"{j[1]:.1e}", f"{jt * 1e3:.1f}")
             goals.append((case, target, jt / t1, jt / tb))
+            if case == "O1" and target == TARGETS[0]:
+                limit = arithmetic_limit(name, h, tb)
             summary.append((case, f"{target:.0e}", f"{h:.4g} ({round(T / h)} steps)", f"{o[1]:.1e}",
                             f"{t1 * 1e3:.2f}", f"{tb * 1e6:.0f}", f"{tn * 1e3:.0f}", *jcol,
                             f"{jt / t1:.0f}x" if np.isfinite(jt) else "-",
@@ -204,6 +264,7 @@ def run(quick: bool = False) -> tuple[str, list[tuple[str, float, float, float]]
                           "speed-up B=1", f"speed-up B={B}"], summary))
     sections.append("Ladders (error against the reference, max over all states at t = 0, 0.1, ..., 30):\n\n"
                     + "\n\n".join(details))
+    sections.append(limit)
     sections.append(scaling(quick))
     return "\n\n".join(sections), goals
 

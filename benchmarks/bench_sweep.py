@@ -13,14 +13,13 @@ Run:  OPENBLAS_NUM_THREADS=1 PYTHONPATH=. python benchmarks/bench_sweep.py [--qu
 
 from __future__ import annotations
 
-import argparse
 import os
 import tempfile
 import time
 from collections.abc import Sequence
 
+from _env import command_line, heading
 from bench_integrator import markdown_table
-from run_all import machine
 
 from seqpred_verify.sweep import SweepSpec, evaluate_point, run_sweep
 
@@ -59,19 +58,15 @@ def run(quick: bool, n_histories: int, repeat: int) -> str:
     serial, two = float(rows[0][4]), float(rows[2][4])
     table = markdown_table(["executor", "workers", "points", "trajectories", "seconds", "sum of point seconds",
                             "points/s", "trajectories/s"], rows)
-    return (f"## Sweep throughput (benchmarks/bench_sweep.py{' --quick' if quick else ''})\n\n{machine()}\n"
-            f"- grid: pendulum-s1, d in {s.d}, m in {s.m}, N = {n_histories} histories per point, "
+    return (heading("Sweep throughput", "bench_sweep.py", quick)
+            + f"- grid: pendulum-s1, d in {s.d}, m in {s.m}, N = {n_histories} histories per point, "
             f"T = 10 (d + delta), h = 0.01, engine fast; best of {repeat}\n\n{table}\n\n"
             f"2 workers against serial: {serial / two:.2f}x (load average at the end {os.getloadavg()[0]:.2f})\n")
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="8 points instead of 18")
-    ap.add_argument("--N", type=int, default=32, help="histories per point (default 32)")
-    ap.add_argument("--repeat", type=int, default=2, help="runs per setting, best kept (default 2)")
-    args = ap.parse_args(argv)
-    print(run(args.quick, args.N, args.repeat))
+    command_line(__doc__, run, "8 points instead of 18", argv, N=(32, "histories per point"),
+                 repeat=(2, "runs per setting, best kept"))
 
 
 if __name__ == "__main__":

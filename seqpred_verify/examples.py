@@ -41,10 +41,10 @@ from .design import (
 )
 from .errors import InputError
 from .history import ConstantHistory, History
-from .system import SIN, RetardedSystem, lure_system
+from .system import SIN, TANH, RetardedSystem, lure_system
 
 __all__ = ["Example", "EXAMPLES", "get_example", "pendulum", "PENDULUM_ALPHA", "strict_feedback_chain",
-           "scalar_cubic_system", "linear_scalar_system"]
+           "scalar_cubic_system", "linear_scalar_system", "random_lure_system"]
 
 M_, L_, G_, ZETA = 0.1, 10.0, 9.8, 0.5
 PENDULUM_ALPHA = np.array([[-25.0, -25.0]])
@@ -97,6 +97,23 @@ def strict_feedback_chain(n: int, *, delta: float = 0.5, c: float = 0.2) -> tupl
                          E=c * np.eye(n), C0=np.zeros((n, n)), C_delayed=[np.eye(n)], phi=[SIN] * n, H=Cy,
                          name=f"strict-feedback chain (n = {n})")
     return system, K, Lg
+
+
+def random_lure_system(seed: int, n: int = 10, r: int = 4) -> RetardedSystem:
+    """A random Lur'e system with two state delays and ``r`` tanh channels (issue 4's benchmark size).
+
+    ``rng = numpy.random.default_rng(seed)``, then, with ``N`` standard normal draws taken in this order:
+    ``A0 = -2 I + 0.3 N``, ``A1 = 0.1 N``, ``A2 = 0.1 N`` (delays 0.5 and 1), ``B = N`` (n x 2), ``E = 0.3 N``
+    (n x r), ``C0 = 0.3 N`` (r x n), ``C1 = C2 = 0.1 N`` (one draw); ``phi = tanh``. Used by
+    ``benchmarks/bench_certificates.py`` and the certificate tests (with ``K = 0``).
+    """
+    n, r = positive_int("n", n), positive_int("r", r)
+    rng = np.random.default_rng(seed)
+    A0 = -2 * np.eye(n) + 0.3 * rng.standard_normal((n, n))
+    A1, A2 = 0.1 * rng.standard_normal((n, n)), 0.1 * rng.standard_normal((n, n))
+    B, E, C0 = rng.standard_normal((n, 2)), 0.3 * rng.standard_normal((n, r)), 0.3 * rng.standard_normal((r, n))
+    return lure_system(A0, B, delayed=[(0.5, A1), (1.0, A2)], E=E, C0=C0,
+                       C_delayed=[0.1 * rng.standard_normal((r, n))] * 2, phi=[TANH] * r, name=f"random-lure-{seed}")
 
 
 @dataclass(frozen=True, eq=False)

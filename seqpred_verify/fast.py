@@ -21,11 +21,13 @@ What it covers (:func:`supports` says why a design is not covered):
   (:func:`~seqpred_verify.design.luenberger`) and the output is linear, ``y = H x(t - tau)``;
 * the step aligns every delay (the automatic step always does).
 
-Every closed loop is one compiled kernel with the batch loop inside (one trajectory at a time, so
-the working set is one ring of ``(2 K_max + 3) N`` numbers). numba is imported on first use; the
-kernel is compiled once and cached on disk (``cache=True``): the first call in a fresh environment
-compiles for several seconds (``benchmarks/RESULTS.md`` gives the measured time), later processes
-load the cached machine code.
+Every closed loop is one compiled kernel (:mod:`seqpred_verify._lanes`) with the batch loop
+inside: a batch of 8 or more trajectories is integrated 16 at a time, one per SIMD lane, the chunks
+shared out over numba's threads; smaller batches one trajectory at a time. The two widths agree to
+a few ulp of sin (the lanes use a vectorisable polynomial sin, within 2 ulp of the exact one). numba
+is imported on first use; the kernel is compiled once per width and cached on disk
+(``cache=True``): the first call in a fresh environment compiles for several seconds
+(``benchmarks/RESULTS.md`` gives the measured time), later processes load the cached machine code.
 """
 
 from __future__ import annotations
@@ -108,181 +110,15 @@ def numba_available() -> bool:
 
 @functools.cache
 def _kernel() -> Callable[..., Any]:
-    """Compile (or load from numba's cache) the closed-loop kernel."""
+    """The compiled closed-loop kernel (:func:`seqpred_verify._lanes.compiled`); numba imported here."""
     try:
-        import numba
+        import numba  # noqa: F401
     except ImportError:
         raise InputError("numba", None, "must be installed for the compiled fast path",
                          "pip install seqpred-verify[fast]") from None
-    global _positions_compiled, _rhs_compiled
-    _positions_compiled = numba.njit(cache=True)(_positions)
-    _rhs_compiled = numba.njit(cache=True)(_rhs)
-    return numba.njit(cache=True)(_integrate)
+    from . import _lanes
 
-
-def _positions(node: int, step: int, L: int, Kin: np.ndarray, Kd: np.ndarray, Ks: int, Ktau: int,
-               pos: np.ndarray) -> None:
-    """Ring slots of the delayed reads at stage node ``node`` (0, 1, 2 for c = 0, 1/2, 1) of ``step``.
-
-    A read ``t - D`` (``D = K h``) is half-step slot ``2 step + node - 2 K``. ``pos`` gets the input
-    reads of the blocks (-1 where the read lies before t = 0 from inside the step: u = 0 there), then
-    the state delays, the predictor spacing and the output delay.
-    """
-    nb, k = Kin.shape[0], Kd.shape[0]
-    for b in range(nb):
-        pos[b] = (2 * step + node - 2 * Kin[b]) % L if step >= Kin[b] else -1
-    for j in range(k):
-        pos[nb + j] = (2 * step + node - 2 * Kd[j]) % L
-    pos[nb + k] = (2 * step + node - 2 * Ks) % L
-    pos[nb + k + 1] = (2 * step + node - 2 * Ktau) % L
-
-
-def _rhs(yi: np.ndarray, ring: np.ndarray, pos: np.ndarray, out: np.ndarray, n: int, Kin: np.ndarray,
-         A: np.ndarray, Bm: np.ndarray, E: np.ndarray, C: np.ndarray, phic: np.ndarray, Kc: np.ndarray,
-         Hm: np.ndarray, Lg: np.ndarray, c0: int, gain: float, obs_blk: int, u: np.ndarray, v: np.ndarray,
-         innov: np.ndarray) -> None:
-    """The closed-loop right-hand side at one stage, the delayed reads at the ring slots ``pos``.
-
-    Block ``b`` of the state (``n`` components) obeys, as in :mod:`seqpred_verify.closedloop`,
-    ``X_b' = f(X_b, X_b(t - delta), u(t - D_b)) [+ L (H x(t - tau) - H X_b)]
-    - gain (X_b(t - spacing) - X_{b-1}(t))`` with ``u = K z_m`` (``K zhat_m``); the bracket only for the
-    observer block ``zhat_0`` ((sqo')), the last term only for the coupled blocks ``b >= c0``. The sums
-    are formed in the order of the numpy path (``LureStructure.f``) so that both agree to rounding.
-    """
-    nb, k = Kin.shape[0], A.shape[0] - 1
-    p, r, q = Bm.shape[1], E.shape[1], Hm.shape[0]
-    zs = (nb - 1) * n  # the input schedule reads the last block (z_m, resp. zhat_m)
-    ps, pt = pos[nb + k], pos[nb + k + 1]
-    for b in range(nb):
-        base = b * n
-        pu = pos[b]
-        for c in range(p):
-            acc = 0.0
-            if Kin[b] == 0:
-                for i in range(n):
-                    acc += Kc[c, i] * yi[zs + i]
-            elif pu >= 0:
-                for i in range(n):
-                    acc += Kc[c, i] * ring[pu, zs + i]
-            u[c] = acc
-        for ri in range(r):
-            acc = 0.0
-            for i in range(n):
-                acc += C[0, ri, i] * yi[base + i]
-            for j in range(k):
-                for i in range(n):
-                    acc += C[j + 1, ri, i] * ring[pos[nb + j], base + i]
-            if phic[ri] == 0:
-                v[ri] = math.sin(acc)
-            elif phic[ri] == 1:
-                v[ri] = math.tanh(acc)
-            else:
-                v[ri] = min(max(acc, -1.0), 1.0)
-        if b == obs_blk:
-            for qq in range(q):
-                acc, acc2 = 0.0, 0.0
-                for i in range(n):
-                    acc += Hm[qq, i] * ring[pt, i]
-                    acc2 += Hm[qq, i] * yi[base + i]
-                innov[qq] = acc - acc2
-        for i in range(n):
-            acc = 0.0
-            for c in range(n):
-                acc += A[0, i, c] * yi[base + c]
-            acc2 = 0.0
-            for c in range(p):
-                acc2 += Bm[i, c] * u[c]
-            acc += acc2
-            for j in range(k):
-                acc2 = 0.0
-                for c in range(n):
-                    acc2 += A[j + 1, i, c] * ring[pos[nb + j], base + c]
-                acc += acc2
-            if r:
-                acc2 = 0.0
-                for ri in range(r):
-                    acc2 += E[i, ri] * v[ri]
-                acc += acc2
-            if b == obs_blk:
-                acc2 = 0.0
-                for qq in range(q):
-                    acc2 += Lg[i, qq] * innov[qq]
-                acc += acc2
-            if b >= c0:
-                acc -= gain * (ring[ps, base + i] - yi[base - n + i])
-            out[base + i] = acc
-
-
-#: The helpers as _integrate calls them: the Python functions, replaced by compiled versions in _kernel().
-_positions_compiled: Callable[..., None] = _positions
-_rhs_compiled: Callable[..., None] = _rhs
-
-
-def _integrate(shared: np.ndarray, varying: np.ndarray, col: np.ndarray, B: int, nsteps: int, save_every: int,
-               h: float, L: int, n: int, A: np.ndarray, Bm: np.ndarray, E: np.ndarray, C: np.ndarray,
-               phic: np.ndarray, Kc: np.ndarray, Hm: np.ndarray, Lg: np.ndarray, Kin: np.ndarray, Kd: np.ndarray,
-               c0: int, Ks: int, gain: float, obs_blk: int, Ktau: int, threshold: float, a: np.ndarray,
-               bw: np.ndarray, mw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """RK4 over ``nsteps`` steps for each of ``B`` trajectories (batch loop inside; compiled by numba).
-
-    One trajectory at a time: its working set is one ring of ``L N`` numbers. The history at the
-    half-step times ``-K_max h .. 0`` is ``shared[0, :, col[c]]`` for state component ``c`` when
-    ``col[c] >= 0`` (the same for every trajectory), else ``varying[b, :, -1 - col[c]]``. ``a`` are the
-    tableau's sub-diagonal coefficients (a21, a32, a43), ``bw`` its weights, ``mw`` its dense-output
-    weights at the midpoint. Returns the saved states (B, S, N) (NaN from the first save after a
-    blow-up, whose trajectory then stops), the blow-up flags and times.
-    """
-    N = Kin.shape[0] * n
-    back2 = shared.shape[1] - 1
-    n_save = nsteps // save_every + 1
-    y_out = np.empty((B, n_save, N))
-    blown = np.zeros(B, dtype=np.bool_)
-    t_blow = np.full(B, np.nan)
-    ring = np.empty((L, N))
-    y, yi = np.empty(N), np.empty(N)
-    k1, k2, k3, k4 = np.empty(N), np.empty(N), np.empty(N), np.empty(N)
-    u, v, innov = np.empty(Bm.shape[1]), np.empty(E.shape[1]), np.empty(Hm.shape[0])
-    pos = np.empty(Kin.shape[0] + Kd.shape[0] + 2, dtype=np.int64)
-    ha1, ha2, ha3 = h * a[0], h * a[1], h * a[2]
-    for b in range(B):
-        hb = b if varying.shape[0] > 1 else 0
-        for s in range(back2 + 1):
-            for c in range(N):
-                ring[(s - back2) % L, c] = shared[0, s, col[c]] if col[c] >= 0 else varying[hb, s, -1 - col[c]]
-        for c in range(N):
-            y[c] = ring[0, c]
-        for step in range(nsteps + 1):
-            if step % save_every == 0:
-                for c in range(N):
-                    y_out[b, step // save_every, c] = y[c]
-            if step == nsteps:
-                break
-            _positions_compiled(0, step, L, Kin, Kd, Ks, Ktau, pos)
-            _rhs_compiled(y, ring, pos, k1, n, Kin, A, Bm, E, C, phic, Kc, Hm, Lg, c0, gain, obs_blk, u, v, innov)
-            for i in range(N):
-                yi[i] = y[i] + ha1 * k1[i]
-            _positions_compiled(1, step, L, Kin, Kd, Ks, Ktau, pos)
-            _rhs_compiled(yi, ring, pos, k2, n, Kin, A, Bm, E, C, phic, Kc, Hm, Lg, c0, gain, obs_blk, u, v, innov)
-            for i in range(N):
-                yi[i] = y[i] + ha2 * k2[i]
-            _rhs_compiled(yi, ring, pos, k3, n, Kin, A, Bm, E, C, phic, Kc, Hm, Lg, c0, gain, obs_blk, u, v, innov)
-            for i in range(N):
-                yi[i] = y[i] + ha3 * k3[i]
-            _positions_compiled(2, step, L, Kin, Kd, Ks, Ktau, pos)
-            _rhs_compiled(yi, ring, pos, k4, n, Kin, A, Bm, E, C, phic, Kc, Hm, Lg, c0, gain, obs_blk, u, v, innov)
-            pm, pe = (2 * step + 1) % L, (2 * step + 2) % L
-            bad = False
-            for i in range(N):
-                ring[pm, i] = y[i] + h * (mw[0] * k1[i] + mw[1] * k2[i] + mw[2] * k3[i] + mw[3] * k4[i])
-                y[i] = y[i] + h * (bw[0] * k1[i] + bw[1] * k2[i] + bw[2] * k3[i] + bw[3] * k4[i])
-                ring[pe, i] = y[i]
-                bad = bad or not abs(y[i]) <= threshold  # as ~(max|y| <= threshold): NaN counts as bad
-            if bad:
-                blown[b] = True
-                t_blow[b] = (step + 1) * h
-                y_out[b, (step + save_every) // save_every:, :] = np.nan
-                break
-    return y_out, blown, t_blow
+    return _lanes.compiled
 
 
 def _history_values(hist: History, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -443,10 +443,27 @@ def _serial(spec: SweepSpec, points: Sequence[SweepPoint]) -> _Records:
         yield evaluate_point(spec, p)
 
 
+def _one_numba_thread() -> None:
+    """Process-pool initializer: the pool parallelises over points, so each worker's kernel uses one thread."""
+    try:
+        import numba
+    except ImportError:
+        return
+    numba.set_num_threads(1)
+
+
 def _process(spec: SweepSpec, points: Sequence[SweepPoint], workers: int) -> _Records:
+    """Points on a local process pool of fresh (forkserver or spawn) processes, one numba thread each.
+
+    Fresh processes, not forks of this one: a process that has run a parallel numba kernel under GNU
+    OpenMP aborts when it forks.
+    """
+    import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    pool = ProcessPoolExecutor(max_workers=workers)
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    context = multiprocessing.get_context(method)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_one_numba_thread)
     try:
         futures = [pool.submit(evaluate_point, spec, p) for p in points]
         for fut in as_completed(futures):

@@ -7,6 +7,8 @@ the numpy path itself moves when the initial value is perturbed by one ulp.
 
 from __future__ import annotations
 
+import math
+import os
 import sys
 
 import numpy as np
@@ -124,21 +126,22 @@ def test_tanh_and_sat_channels():
     assert np.abs(got.x).max() > 1.0  # the saturation is active (|C x| > 1 somewhere)
 
 
-def test_blow_up_is_detected_per_trajectory_as_in_numpy_path():
+@pytest.mark.parametrize("copies", [1, 4])  # 3 trajectories (one lane each); 12 (8 lanes, a padded second chunk)
+def test_blow_up_is_detected_per_trajectory_as_in_numpy_path(copies):
     design = state_feedback(pendulum(1.0), linear_controller(PENDULUM_ALPHA), d=2.0, L_f=19.0, gain=20.0, m=4)
-    xh = np.array([[1.0, 0.0], [0.0, 0.0], [0.5, 0.1]])  # the zero history stays at 0 and never blows up
+    xh = np.tile([[1.0, 0.0], [0.0, 0.0], [0.5, 0.1]], (copies, 1))  # the zero history stays at 0
     ref = simulate(design, xh, 0.0, T=10.0)
     got = fast.simulate_fast(design, xh, 0.0, T=10.0)
-    np.testing.assert_array_equal(got.blown_up, [True, False, True])
+    np.testing.assert_array_equal(got.blown_up, [True, False, True] * copies)
     np.testing.assert_array_equal(got.blown_up, ref.blown_up)
     np.testing.assert_array_equal(got.raw.t_blowup, ref.raw.t_blowup)
     assert got.raw.t_blowup[0] == pytest.approx(3.62)
     np.testing.assert_array_equal(np.isnan(got.x), np.isnan(ref.x))
-    assert got.status == 1 and not got.success and "2 of 3 trajectories blew up" in got.message
+    assert got.status == 1 and not got.success and f"{2 * copies} of {3 * copies} trajectories blew up" in got.message
     fin = np.isfinite(ref.x)
     assert np.abs(ref.x[fin]).max() > 1e4  # the comparison covers the growth up to the threshold
     assert (np.abs(ref.x - got.x)[fin] / np.maximum(1.0, np.abs(ref.x[fin]))).max() <= TOL
-    assert np.all(got.x[1] == 0.0)
+    assert np.all(got.x[1::3] == 0.0)
 
 
 def _nonlinear_controller_design():
@@ -206,3 +209,72 @@ def test_horizon_shorter_than_output_delay():
     np.testing.assert_array_equal(got.y, ref.y)
     np.testing.assert_array_equal(got.y[0, :, 0], np.ones(got.t.size))  # x_1 = 1 on the history
     assert max(_max_diff(ref, got).values()) <= TOL
+
+
+def test_lane_sin_split_and_accuracy():
+    """The kernel's vectorisable sin: the three-part pi/2 and the result against mpmath (correctly rounded)."""
+    mpmath = pytest.importorskip("mpmath")
+    from seqpred_verify import _lanes
+
+    mpmath.mp.prec = 200
+    p1, p2, p3 = _lanes._PIO2
+    assert abs(mpmath.mpf(p1) + p2 + p3 - mpmath.pi / 2) < 1e-36
+    for part in (p1, p2):  # 33 significant bits: q * part is exact for |q| < 2^20
+        mant = int(abs(part).hex().split("p")[0].split(".")[1].rstrip("0") or "0", 16)
+        assert mant.bit_length() <= 52 - 20
+    rng = np.random.default_rng(11)
+    xs = np.concatenate([rng.uniform(-4, 4, 3000), rng.uniform(-1e5, 1e5, 3000), np.arange(-200, 201) * math.pi / 4,
+                         np.ldexp(1.0, np.arange(-60, 0)), [0.0, -0.0, 1e5, -1e5]])
+    ulps = []
+    for x in xs:
+        exact = mpmath.sin(mpmath.mpf(float(x)))
+        ulps.append(float(abs(_lanes._sin1(float(x)) - exact)) / (math.ulp(float(exact)) if exact != 0 else 5e-324))
+    # measured: max 1.84 ulp (at |x| ~ 2e4, where the reduced argument's own rounding shows), mean 0.31;
+    # libm is within 0.51 ulp: the two differ by at most a few ulp, which the trajectory tests absorb
+    assert max(ulps) <= 2.0 and np.mean(ulps) <= 0.4, (max(ulps), np.mean(ulps))
+
+
+def test_batches_agree_with_single_runs_and_any_thread_count():
+    """8-lane chunks (B >= 4, a padded last chunk) against one-lane runs, and 1 thread against the default."""
+    numba = pytest.importorskip("numba")
+    rng = np.random.default_rng(5)
+    ex = get_example("pendulum-s1")
+    x0 = rng.normal(scale=0.5, size=(9, 2))
+    batch = fast.simulate_fast(ex.design, x0, 0.0, T=10.0)
+    for b in (0, 4, 8):
+        alone = fast.simulate_fast(ex.design, x0[b:b + 1], 0.0, T=10.0)
+        assert np.abs(batch.x[b] - alone.x[0]).max() <= 1e-12  # sin differs by <= 1 ulp between the two kernels
+    saved = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        serial = fast.simulate_fast(ex.design, x0, 0.0, T=10.0)
+    finally:
+        numba.set_num_threads(saved)
+    np.testing.assert_array_equal(serial.x, batch.x)
+    np.testing.assert_array_equal(serial.z, batch.z)
+
+
+_FORK_AFTER_BATCH = """
+import multiprocessing, numpy, numba
+from seqpred_verify import get_example
+from seqpred_verify.fast import simulate_fast
+ex = get_example("pendulum-s1")
+simulate_fast(ex.design, numpy.zeros((20, 2)), 0.0, T=1.0)  # the parallel (16-lane) kernel has run
+with multiprocessing.get_context("fork").Pool(2) as pool:
+    print(numba.threading_layer(), sum(pool.map(abs, [-1, -2])))
+"""
+
+
+def test_fork_after_a_batch_run_is_safe():
+    """numba's default GNU OpenMP layer aborts a process that forks after a parallel run: the kernel asks for
+    a fork-safe layer (TBB or numba's workqueue)."""
+    import subprocess
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.dirname(os.path.dirname(__file__)),
+                                                        os.environ.get("PYTHONPATH", "")]))
+    env.pop("NUMBA_THREADING_LAYER", None)
+    out = subprocess.run([sys.executable, "-c", _FORK_AFTER_BATCH], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    layer, total = out.stdout.split()
+    assert layer in ("tbb", "workqueue") and total == "3"

@@ -20,7 +20,7 @@ from seqpred_verify.certificates.lyapunov import (
 from seqpred_verify.certificates.spectral import scalar_roots_lambertw
 from seqpred_verify.design import linear_controller, luenberger
 from seqpred_verify.errors import InputError
-from seqpred_verify.examples import PENDULUM_ALPHA, pendulum
+from seqpred_verify.examples import PENDULUM_ALPHA, pendulum, random_lure_system
 from seqpred_verify.history import ConstantHistory
 from seqpred_verify.integrate import Lag, solve_dde
 from seqpred_verify.system import Nonlinearity, lure_system
@@ -241,3 +241,135 @@ def test_bounds_hold_on_simulated_trajectories():
     err = np.linalg.norm(res.y[:, :, :2] - res.y[:, :, 2:], axis=-1)
     assert np.all(err <= cert2.c * err0[:, None] * np.exp(-cert2.rate * res.t))
     assert np.all(err[:, -1] < 0.05 * err0)  # the error decays much faster than certified (0.028)
+
+
+# --------------------------------------------------------------------------------------------------
+# The rate search: interpolation (two concurrent probes a round) against bisection
+# --------------------------------------------------------------------------------------------------
+
+
+def random_lure_dde(seed: int):
+    """The n = 10 Lur'e closed loop of benchmarks/bench_certificates.py: delays 0.5, 1, 4 tanh, K = 0."""
+    return closed_loop_dde(random_lure_system(seed), linear_controller(np.zeros((2, 10))))
+
+
+SEARCH_CASES = {
+    "pendulum-loop": lambda: closed_loop_dde(pendulum(1.0), linear_controller(PENDULUM_ALPHA)),
+    "pendulum-observer": lambda: observer_error_dde(pendulum(2.0), luenberger(pendulum(2.0), [1.0, 1.5])),
+    "scalar": lambda: scalar_dde(2.0, 1.0, 1.0),
+    "n10": lambda: random_lure_dde(1),
+}
+
+
+@pytest.mark.parametrize("name", list(SEARCH_CASES))
+def test_interpolated_search_agrees_with_bisection(name):
+    """Same guarantee, fewer rounds: the rates agree to rtol * ceiling and stay below the exact rate.
+
+    Measured rounds (interpolation, 2 solves each): 4, 4, 2, 4; bisection 10 (1 solve each). For the scalar
+    loop the exact rate is the Lambert-W root 0.442854 and the LK rate reaches it within the tolerance.
+    """
+    dde = SEARCH_CASES[name]()
+    rates = linearisation_rates(dde)
+    new = krasovskii_certificate(dde, rates=rates)
+    old = krasovskii_certificate(dde, rates=rates, search="bisection")
+    tol = 1e-3 * rates.ceiling
+    assert new.verdict == old.verdict == "holds"
+    assert abs(new.rate - old.rate) <= tol
+    assert new.rate <= rates.linearised and new.rate <= rates.ceiling
+    assert old.rounds == old.solves == 10 and new.rounds <= 5 and new.solves <= 2 * new.rounds + 2
+    if name == "scalar":
+        exact = exact_scalar_rate(2.0, 1.0, 1.0)
+        assert rates.linearised == pytest.approx(exact, rel=1e-9)
+        assert exact - tol <= new.rate <= exact
+    assert new.to_check("a").evidence["rounds"] == new.rounds
+
+
+def _recording_probes(dde, calls):
+    """The two probes of the search on their own LMIs, recording (rate, certified, solution)."""
+    from seqpred_verify.certificates.lyapunov import _Lmi, _probe
+
+    def wrap(probe):
+        def recorded(rate):
+            out = probe(rate)
+            calls.append((rate, out[1] is not None, out[1]))
+            return out
+        return recorded
+
+    lmis = [_Lmi(dde, "krasovskii", "CLARABEL", True, {}) for _ in range(2)]
+    return lmis, [wrap(_probe(lmi, "krasovskii")) for lmi in lmis]
+
+
+@pytest.mark.parametrize("name", ["pendulum-loop", "pendulum-observer"])
+def test_search_bracket_guarantee_and_determinism(name):
+    """The returned rate is a certified probe whose solution re-checks, a failed probe lies within rtol * ceiling
+    above it, and the probes do not depend on the pool (1 thread or 2) or on the run."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from seqpred_verify.certificates.lyapunov import _search
+
+    dde = SEARCH_CASES[name]()
+    ceiling = linearisation_rates(dde).ceiling
+    runs = []
+    for workers in (2, 1, 2):
+        calls: list = []
+        lmis, probes = _recording_probes(dde, calls)
+        with ThreadPoolExecutor(workers) as pool:
+            rate, sol, status, rounds = _search(probes, ceiling, 1e-3, pool)
+        runs.append((sorted((x, ok) for x, ok, _ in calls), rate, rounds))  # threads append in any order
+        assert status.endswith("optimal") and sol is not None and 2 * rounds == len(calls)
+        assert any(x == rate and ok for x, ok, _ in calls)
+        failed = [x for x, ok, _ in calls if not ok and x > rate]
+        assert min(failed, default=ceiling) - rate <= 1e-3 * ceiling
+        assert all(x < rate for x, ok, _ in calls if ok and x != rate)  # rate is the largest certified probe
+        w = np.exp(-2 * rate * np.asarray(dde.delays))
+        assert lmis[0].recheck(sol["P"], sol["Q"], sol["R"], sol["t"], 2 * rate, w) is not None
+    assert runs[0] == runs[1] == runs[2]
+
+
+def test_search_is_deterministic_on_the_n10_system():
+    dde = random_lure_dde(1)
+    rates = linearisation_rates(dde)
+    a, b = krasovskii_certificate(dde, rates=rates), krasovskii_certificate(dde, rates=rates)
+    assert (a.rate, a.rounds, a.solves, a.c) == (b.rate, b.rounds, b.solves, b.c)
+    np.testing.assert_array_equal(a.P, b.P)
+
+
+def test_margin_slope_matches_finite_differences():
+    """The envelope-theorem slope ds/dmu of the probes (_Lmi.sensitivity) against central differences of s, on both
+    sides of the root (certified and not) of the pendulum loop and the n = 10 system."""
+    from seqpred_verify.certificates.lyapunov import _Lmi, _probe
+
+    for dde in (SEARCH_CASES["pendulum-loop"](), random_lure_dde(1)):
+        ceiling = linearisation_rates(dde).ceiling
+        probe = _probe(_Lmi(dde, "krasovskii", "CLARABEL", True, {}), "krasovskii")
+        for frac in (0.3, 0.7, 0.95):
+            mu, h = frac * ceiling, 1e-4 * ceiling
+            slope = probe(mu)[3]
+            fd = (probe(mu + h)[2] - probe(mu - h)[2]) / (2 * h)
+            assert slope < 0 and slope == pytest.approx(fd, rel=1e-3)
+
+
+def test_infeasible_everywhere_is_inconclusive():
+    """x' = -x - 1.5 x(t - 0.5): exponentially stable (Lambert W), but the delay-independent functional needs
+    1.5 e^{mu tau} < 1 - mu, impossible for every mu >= 0: no certificate, whichever search."""
+    dde = scalar_dde(1.0, -1.5, 0.5)
+    rates = linearisation_rates(dde)
+    assert rates.linearised == pytest.approx(exact_scalar_rate(1.0, -1.5, 0.5), rel=1e-9) and rates.linearised > 0
+    for search in ("interpolate", "bisection"):
+        cert = krasovskii_certificate(dde, rates=rates, search=search)
+        assert cert.verdict == "inconclusive" and cert.rate == 0.0 and cert.P is None
+        assert cert.to_check("assumption1").verdict == "inconclusive"
+    assert cert.rounds == cert.solves == 10
+    with pytest.raises(InputError):
+        krasovskii_certificate(dde, search="golden")
+
+
+def test_halanay_probe_through_the_interpolated_search():
+    """The Halanay method (golden section on log b inside each probe) gives the bisection's rate to the tolerance."""
+    dde = SEARCH_CASES["pendulum-loop"]()
+    rates = linearisation_rates(dde)
+    new = halanay_lmi_certificate(dde, rates=rates)
+    old = halanay_lmi_certificate(dde, rates=rates, search="bisection")
+    assert new.verdict == old.verdict == "holds" and new.rounds < old.rounds == 10
+    assert abs(new.rate - old.rate) <= 2e-3 * rates.ceiling and new.rate <= rates.ceiling
+    assert new.halanay is not None and new.halanay.residual + new.halanay.residual_bound <= 0

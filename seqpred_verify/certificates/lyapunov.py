@@ -45,7 +45,8 @@ import itertools
 import math
 import time
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -65,6 +66,7 @@ __all__ = ["KNOWN_SECTORS", "LureDDE", "LinearisationRates", "StabilityCertifica
            "stability_certificate"]
 
 Method = Literal["krasovskii", "halanay"]
+Search = Literal["interpolate", "bisection"]
 _SOLVERS = ("CLARABEL", "SCS")
 _MARGIN = 1e-9  # required -lambda_max of the LMI (and lambda_min of P), relative to the size of its terms
 _SLOPE_STEP = 1e-6  # central-difference step for phi'(0)
@@ -76,6 +78,10 @@ KNOWN_SECTORS: tuple[tuple[Nonlinearity, tuple[float, float]], ...] = (
     (SIN, (-0.2172336283, 1.0)), (TANH, (0.0, 1.0)), (SAT, (0.0, 1.0)))
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 _GOLDEN_STEPS = 16  # golden-section steps on log b (Halanay), from [1e-4, 10] times ||[A E]||
+# rate search (_search): an interpolation round that shrinks the bracket less than _SHRINK times is followed by a
+# trisection; a far tangent estimate is probed with a second rate _WIDEN * step beyond it (tuned on 11 systems)
+_SHRINK = 2.0
+_WIDEN = 0.25
 
 
 @dataclass(frozen=True, eq=False)
@@ -344,27 +350,50 @@ class _Lmi:
             out = out + t[i] * sig
         return out
 
-    def solve(self, c: float, w: np.ndarray) -> tuple[str, dict[str, Any] | None, float]:
-        """Solve at the parameters; return the status, the re-checked values (None if not certified) and ``s``."""
+    def solve(self, c: float, w: np.ndarray) -> tuple[str, dict[str, Any] | None, float, np.ndarray]:
+        """Solve at the parameters.
+
+        Returns
+        -------
+        status : str
+        values : dict or None
+            The re-checked values (None if not certified).
+        s : float
+            The maximised margin (``-inf`` when no solver reached ``optimal``).
+        gradient : ndarray, shape (k + 1,)
+            ``(ds/dc, ds/dw_1, ..., ds/dw_k)`` (:meth:`sensitivity`; nan when not solved).
+        """
         self.c.value, self.w.value = c, np.asarray(w, dtype=float)
         status = "not run"
         for name in self.solvers:
             self.solves += 1
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    self.problem.solve(solver=name, **(self.options if name == self.solvers[0] else {}))
+            try:  # solver warnings are silenced by the caller (_certificate): catch_warnings is not thread-safe
+                self.problem.solve(solver=name, **(self.options if name == self.solvers[0] else {}))
                 status = f"{name}: {self.problem.status}"
             except cp.error.SolverError as exc:
                 status = f"{name}: solver error ({exc})"
                 continue
             if self.problem.status == "optimal" and self.s.value is not None:
-                if self.s.value <= 0:
-                    return status, None, float(self.s.value)
                 t = self.t.value if self.t is not None else np.zeros(0)
-                values = self.recheck(self.P.value, [q.value for q in self.Q], [q.value for q in self.R], t, c, w)
-                return status, values, float(self.s.value)
-        return status, None, -math.inf
+                found = (self.P.value, [q.value for q in self.Q], [q.value for q in self.R], t)
+                gradient = self.sensitivity(*found)
+                if self.s.value <= 0:
+                    return status, None, float(self.s.value), gradient
+                return status, self.recheck(*found, c, w), float(self.s.value), gradient
+        return status, None, -math.inf, np.full(self.k + 1, math.nan)
+
+    def sensitivity(self, P: np.ndarray, Q: list[np.ndarray], R: list[np.ndarray], t: np.ndarray) -> np.ndarray:
+        """``(ds/dc, ds/dw_1, ..., ds/dw_k)`` of the optimal margin at the solution just found.
+
+        ``Theta`` is affine in ``c`` and in each ``w_j``, so by the envelope theorem ``ds/dp = -<Z, dTheta/dp>``
+        with ``Z`` the multiplier of ``Theta <= -s I`` (exact where the solution is unique; nan without ``Z``).
+        """
+        Z = self.problem.constraints[0].dual_value
+        if Z is None:
+            return np.full(self.k + 1, math.nan)
+        unit = np.eye(self.k + 1)
+        base = self.theta(P, Q, R, t, 0.0, unit[0, 1:])
+        return np.array([-np.sum(Z * (self.theta(P, Q, R, t, e[0], e[1:]) - base)) for e in unit])
 
     def recheck(self, P: np.ndarray, Q: list[np.ndarray], R: list[np.ndarray], t: np.ndarray, c: float,
                 w: np.ndarray) -> dict[str, Any] | None:
@@ -438,6 +467,9 @@ class StabilityCertificate:
         ``rate / rates.linearised``.
     solves : int
         Number of SDP solves.
+    rounds : int
+        Rounds of the rate search (:func:`_search`): one solve each by bisection, two concurrent ones by
+        interpolation (Halanay: more per probe, see :func:`_probe`).
     seconds : float
         Wall time.
     message : str
@@ -461,6 +493,7 @@ class StabilityCertificate:
     rates: LinearisationRates
     ratio: float
     solves: int
+    rounds: int
     seconds: float
     message: str
 
@@ -482,6 +515,7 @@ class StabilityCertificate:
             "exact_rate_linearised": r.linearised, "slope0": self.dde.slope0, "ratio": self.ratio,
             "vertex_slopes": r.vertex_slopes, "vertex_rates": r.vertex_rates, "ceiling": r.ceiling,
             "spectral_converged": r.converged, "solver_status": self.solver_status, "solves": self.solves,
+            "rounds": self.rounds,
             "seconds": self.seconds, "lambda_max_theta": self.lambda_max_theta, "lambda_min_P": self.lambda_min_P,
             "recheck_margin": self.margin, "P": self.P, "Q": list(self.Q), "R": list(self.R), "t": self.t,
             "statement": self.statement,
@@ -511,22 +545,148 @@ def _options(solver: str, solver_options: Mapping[str, Any] | None) -> tuple[str
     return solver, dict(solver_options or {})
 
 
-def _search(probe: Any, ceiling: float, rtol: float) -> tuple[float, Any, str]:
-    """Largest rate in ``(0, ceiling)`` with a certified solution, by bisection; ``(0, None, status)`` if none.
+Probe = Callable[[float], tuple[str, Any, float, float]]
+Point = tuple[float, float, float, bool]  # (rate, s, ds/drate, certified)
 
-    ``probe(rate) -> (status, solution or None, s)``; the LMI only gets harder as the rate grows, so
-    the certified rates form an interval. (Regula falsi on the margin ``s`` was tried: ``s`` is far
-    from linear near its root and the search took more solves.) Stops at a bracket of ``rtol * ceiling``.
+
+def _estimate(points: Sequence[Point], lo: float, hi: float) -> tuple[float, float, int] | None:
+    """Where the margin ``s`` of the LMI crosses 0: ``(estimate, step, side)``, or None.
+
+    ``s`` is smooth on each side of its root (certified rates below, uncertified above) with a slope that
+    jumps at it, so each side is extrapolated on its own: the tangent at the probe nearest to the bracket
+    ``(lo, hi)`` on each side (value and slope, :meth:`_Lmi.sensitivity`); of the tangent roots in the
+    bracket the one with the shorter ``step`` from its probe is taken. ``side`` is where the root likely is
+    relative to it: ``+1`` (above) when ``s`` is convex on that side (the slopes of its two nearest probes
+    increase, or with one probe there, the slopes of the nearest probes of both sides), ``-1`` when
+    concave, 0 when unknown.
     """
+    below = sorted(((x, s, g) for x, s, g, ok in points if ok and x <= lo and 0 < s < math.inf and g < 0),
+                   reverse=True)
+    above = sorted((x, s, g) for x, s, g, ok in points if not ok and x >= hi and -math.inf < s < 0 and g < 0)
+    best = None
+    for near, other in ((below, above), (above, below)):
+        if near and lo < near[0][0] - near[0][1] / near[0][2] < hi:
+            (x, s, g), step = near[0], abs(near[0][1] / near[0][2])
+            second = near[1] if len(near) > 1 else other[0] if other else (x, s, g)
+            side = int(np.sign((second[2] - g) * (second[0] - x)))
+            if best is None or step < best[1]:
+                best = (x - s / g, step, side)
+    return best
+
+
+def _search(probes: Sequence[Probe], ceiling: float, rtol: float,
+            pool: ThreadPoolExecutor) -> tuple[float, Any, str, int]:
+    """Largest certified rate in ``(0, ceiling)``, to a bracket of ``rtol * ceiling``; ``(0, None, status, rounds)``
+    if none.
+
+    ``probe(rate) -> (status, solution or None, s, ds/drate)`` with ``s`` the maximised margin of the LMI (finite
+    also where it is infeasible, ``-inf`` on a solver failure) and its slope (:meth:`_Lmi.sensitivity`). The
+    LMI only gets harder as the rate grows, so the certified rates form an interval ``(0, rate*)``; the search
+    keeps ``lo`` = the largest certified probe (with its solution; 0 before any) and ``hi`` = the smallest
+    uncertified probe above it (``ceiling`` before any, where no certificate can hold) and stops when
+    ``hi - lo <= rtol * ceiling``: the returned rate is certified and within ``rtol * ceiling`` of a rate that
+    failed, the guarantee of a bisection.
+
+    One probe: bisection, one solve per round, ``ceil(log2(1 / rtol))`` rounds (10 for ``rtol = 1e-3``).
+    Two probes (each with its own LMI instance, run concurrently on ``pool``; each probe always gets the
+    same slot, so the probes and the result do not depend on timing or on the number of cores): a round
+    places two rates in the bracket, by
+
+    * trisection in the first round, when :func:`_estimate` has no root in the bracket, after an
+      interpolation round that shrank the bracket less than ``_SHRINK`` times, and once
+      ``hi - lo <= 3 rtol ceiling`` (where it closes the bracket);
+    * otherwise interpolation around the tangent estimate ``e`` of the root (:func:`_estimate`): ``e`` and
+      ``e -+ spread`` on the side where the root likely is (a pair centred on ``e`` when unknown), clipped
+      inside the bracket, with ``spread = _WIDEN * step`` (the tangent's error was 5-20 % of its step) or
+      ``0.99 rtol ceiling`` when that is below ``3 rtol ceiling``: such a pair closes the bracket when ``e``
+      is within ``0.99 rtol ceiling`` of the root (centred: ``0.495``).
+
+    A trisection round shrinks the bracket 3 times, an interpolation round either ``_SHRINK = 2`` times or
+    is followed by a trisection, so the bracket shrinks at least ``sqrt(3)`` times a round on average and at
+    most ``1 + ceil(2 log3(1 / rtol))`` rounds are run (14 for ``rtol = 1e-3``; bisection: 10 serial solves).
+    Measured (Krasovskii, ``rtol = 1e-3``): 3-4 rounds on the n = 10 Lur'e systems of
+    ``benchmarks/bench_certificates.py``, 2-4 on the pendulum, observer and scalar systems of
+    ``tests/test_lyapunov.py``.
+    """
+    tol = rtol * ceiling
+    half = 0.495 * tol  # a pair 0.99 tol apart: within tol in floating point
     lo, hi, best, best_status, status = 0.0, ceiling, None, "", "not run"
-    while hi - lo > rtol * ceiling:
-        mid = (lo + hi) / 2
-        status, sol, _ = probe(mid)
-        if sol is not None:
-            lo, best, best_status = mid, sol, status
+    points: list[Point] = []
+    rounds, trust = 0, False
+    while hi - lo > tol:
+        width = hi - lo
+        estimate = _estimate(points, lo, hi) if len(probes) > 1 and trust and width > 3 * tol else None
+        if len(probes) == 1:
+            rates = [lo + width / 2]
+        elif estimate is None:
+            rates = [lo + width / 3, lo + 2 * width / 3]
         else:
-            hi = mid
-    return lo, best, best_status if best is not None else status
+            e, step, side = estimate
+            spread = _WIDEN * step if _WIDEN * step > 3 * tol else 2 * half
+            first = min(max(e - spread * (1 - side) / 2, lo + half), hi - 3 * half)
+            rates = [first, min(max(first + spread, first + 2 * half), hi - half)]
+        results = list(pool.map(lambda probe, rate: probe(rate), probes, rates))
+        rounds += 1
+        for rate, (status_i, sol, margin, slope) in zip(rates, results, strict=True):
+            points.append((rate, margin, slope, sol is not None))
+            status = status_i
+            if sol is not None and rate > lo:
+                lo, best, best_status = rate, sol, status_i
+        hi = min([x for x, _, _, ok in points if not ok and x > lo], default=ceiling)
+        trust = estimate is None or hi - lo <= width / _SHRINK
+    return lo, best, best_status if best is not None else status, rounds
+
+
+def _probe(lmi: _Lmi, method: Method) -> Probe:
+    """The search's probe on one LMI instance: ``rate -> (status, solution or None, s, ds/drate)``.
+
+    Krasovskii: one solve at ``mu = rate`` (``c = 2 mu``, ``w_j = e^{-2 mu delta_j}``). Halanay (norm rate
+    ``rho``, ``lambda = 2 rho``, ``a = lambda + k b e^{lambda r}``): the ``b`` of this probe's last success
+    first, then golden section on ``log b`` in ``[1e-4, 10] ||[A E]||`` maximising ``s`` until a solution is
+    certified (:func:`halanay_lmi_certificate`); the slope is taken at fixed ``b``.
+    """
+    dde = lmi.dde
+    delays = np.asarray(dde.delays, dtype=float)
+    window = float(delays.max(initial=0.0))
+    scale = float(np.linalg.norm(lmi.acat, 2))
+    last = {"log_b": math.log(scale)}
+
+    def lk(mu: float) -> tuple[str, Any, float, float]:
+        w = np.exp(-2 * mu * delays)
+        status, sol, margin, grad = lmi.solve(2 * mu, w)
+        return status, sol, margin, float(2 * grad[0] - grad[1:] @ (2 * delays * w))
+
+    def halanay(rho: float) -> tuple[str, Any, float, float]:
+        lam = 2 * rho  # V decays at twice the norm rate
+
+        def attempt(log_b: float) -> tuple[str, Any, float, float]:
+            b = math.exp(log_b) if dde.k else 0.0
+            grow = dde.k * b * math.exp(lam * window)
+            status, sol, margin, grad = lmi.solve(lam + grow, np.full(dde.k, b))
+            if sol is not None:
+                sol["b"], last["log_b"] = b, log_b
+            return status, sol, margin, float(grad[0] * 2 * (1 + window * grow))
+
+        first = attempt(last["log_b"])  # the b of the last success first
+        if first[1] is not None or not dde.k:
+            return first
+        lo, hi = math.log(1e-4 * scale), math.log(10.0 * scale)  # golden section on log b, maximising s
+        x1, x2 = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
+        r1, r2 = attempt(x1), attempt(x2)
+        for _ in range(_GOLDEN_STEPS):
+            if r1[1] is not None or r2[1] is not None:
+                break
+            if r1[2] >= r2[2]:
+                hi, x2, r2 = x2, x1, r1
+                x1 = hi - _GOLDEN * (hi - lo)
+                r1 = attempt(x1)
+            else:
+                lo, x1, r1 = x1, x2, r2
+                x2 = lo + _GOLDEN * (hi - lo)
+                r2 = attempt(x2)
+        return max((first, r1, r2), key=lambda r: (r[1] is not None, r[2]))
+
+    return lk if method == "krasovskii" else halanay
 
 
 def _overshoot(dde: LureDDE, sol: Mapping[str, Any], mu: float) -> float:
@@ -552,85 +712,55 @@ def _overshoot(dde: LureDDE, sol: Mapping[str, Any], mu: float) -> float:
 
 
 def _certificate(dde: LureDDE, method: Method, rates: LinearisationRates | None, rtol: float, solver: str,
-                 fallback: bool, solver_options: Mapping[str, Any] | None,
-                 delay_dependent: bool = False) -> StabilityCertificate:
+                 fallback: bool, solver_options: Mapping[str, Any] | None, delay_dependent: bool,
+                 search: Search) -> StabilityCertificate:
     if not isinstance(dde, LureDDE):
         raise InputError("dde", dde, "must be a LureDDE", "build it with closed_loop_dde or observer_error_dde")
     rtol = positive("rtol", rtol)
     solver, opts = _options(solver, solver_options)
+    if search not in ("interpolate", "bisection"):
+        raise InputError("search", search, "must be 'interpolate' or 'bisection'", "pick one")
     start = time.perf_counter()
     rates = linearisation_rates(dde) if rates is None else rates
-    lmi = _Lmi(dde, method, solver, fallback, opts, bool(delay_dependent) and dde.k > 0)
-    delays = np.asarray(dde.delays, dtype=float)
-    window = float(delays.max(initial=0.0))
-    scale = float(np.linalg.norm(lmi.acat, 2))
-    last = {"log_b": math.log(scale)}
-
-    def lk(mu: float) -> tuple[str, Any, float]:
-        return lmi.solve(2 * mu, np.exp(-2 * mu * delays))
-
-    def halanay(rho: float) -> tuple[str, Any, float]:
-        lam = 2 * rho  # V decays at twice the norm rate
-
-        def attempt(log_b: float) -> tuple[str, Any, float]:
-            b = math.exp(log_b) if dde.k else 0.0
-            status, sol, margin = lmi.solve(lam + dde.k * b * math.exp(lam * window), np.full(dde.k, b))
-            if sol is not None:
-                sol["b"], last["log_b"] = b, log_b
-            return status, sol, margin
-
-        status, sol, f0 = attempt(last["log_b"])  # the b of the last success first
-        if sol is not None or not dde.k:
-            return status, sol, f0
-        lo, hi = math.log(1e-4 * scale), math.log(10.0 * scale)  # golden section on log b, maximising s
-        x1, x2 = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
-        (status, sol, f1), (_, sol2, f2) = attempt(x1), attempt(x2)
-        for _ in range(_GOLDEN_STEPS):
-            if sol is not None or sol2 is not None:
-                return status, sol if sol is not None else sol2, max(f1, f2)
-            if f1 >= f2:
-                hi, x2, f2 = x2, x1, f1
-                x1 = hi - _GOLDEN * (hi - lo)
-                status, sol, f1 = attempt(x1)
-            else:
-                lo, x1, f1 = x1, x2, f2
-                x2 = lo + _GOLDEN * (hi - lo)
-                status, sol2, f2 = attempt(x2)
-        return status, sol if sol is not None else sol2, max(f0, f1, f2)
-
+    workers = 1 if search == "bisection" else 2
+    lmis = [_Lmi(dde, method, solver, fallback, opts, bool(delay_dependent) and dde.k > 0) for _ in range(workers)]
     if rates.ceiling <= 0:
-        rate, sol, status = 0.0, None, "not run"
+        rate, sol, status, rounds = 0.0, None, "not run", 0
         why = f"the frozen slope class contains a system that is not exponentially stable (rate {rates.ceiling:.6g})"
     else:
-        rate, sol, status = _search(lk if method == "krasovskii" else halanay, rates.ceiling, rtol)
+        with warnings.catch_warnings(), ThreadPoolExecutor(workers) as pool:
+            warnings.simplefilter("ignore")  # the statuses say what the solvers' warnings would
+            rate, sol, status, rounds = _search([_probe(lmi, method) for lmi in lmis], rates.ceiling, rtol, pool)
         why = f"no solver-optimal solution passed the numpy re-check ({status})"
     seconds = time.perf_counter() - start
+    solves = sum(lmi.solves for lmi in lmis)
     if sol is None:
         return StabilityCertificate(dde, method, "inconclusive", 0.0, math.inf, 0.0, None, None, (), (), None,
-                                    math.nan, math.nan, math.nan, status, rates, 0.0, lmi.solves, seconds, why)
+                                    math.nan, math.nan, math.nan, status, rates, 0.0, solves, rounds, seconds, why)
     hcert = None
     if method == "krasovskii":
         c, mu = _overshoot(dde, sol, rate), rate
     else:
-        lam = 2 * rate
+        lam, window = 2 * rate, max(dde.delays, default=0.0)
         hcert = halanay_certificate(lam + dde.k * sol["b"] * math.exp(lam * window), dde.k * sol["b"], window)
         ev = np.linalg.eigvalsh(sol["P"])
         rate, c, mu = hcert.norm_rate, math.sqrt(ev[-1] / ev[0]), 0.0
     ratio = rate / rates.linearised if rates.linearised > 0 else math.nan
     return StabilityCertificate(dde, method, "holds", rate, c, mu, hcert, sol["P"], tuple(sol["Q"]), tuple(sol["R"]),
                                 sol["t"], sol["lambda_max_theta"],
-                                sol["lambda_min_P"], sol["margin"], status, rates, ratio, lmi.solves, seconds,
+                                sol["lambda_min_P"], sol["margin"], status, rates, ratio, solves, rounds, seconds,
                                 f"{method} certificate re-checked in numpy")
 
 
 def krasovskii_certificate(dde: LureDDE, *, rates: LinearisationRates | None = None, rtol: float = 1e-3,
                            solver: str = "CLARABEL", fallback: bool = True,
                            solver_options: Mapping[str, Any] | None = None,
-                           delay_dependent: bool = False) -> StabilityCertificate:
+                           delay_dependent: bool = False, search: Search = "interpolate") -> StabilityCertificate:
     """Largest certified ``mu`` of the exponentially weighted Lyapunov-Krasovskii functional (module docstring).
 
     The LMI ``Theta <= 0`` with ``c = 2 mu``, ``Y_j = e^{-2 mu delta_j} Q_j`` gives ``V' + 2 mu V <= 0``;
-    ``mu`` is bisected on ``(0, rates.ceiling)`` to a relative ``rtol``.
+    the largest certified ``mu`` in ``(0, rates.ceiling)`` is searched to a bracket of ``rtol * rates.ceiling``
+    (:func:`_search`).
 
     Parameters
     ----------
@@ -639,7 +769,8 @@ def krasovskii_certificate(dde: LureDDE, *, rates: LinearisationRates | None = N
     rates : LinearisationRates, optional
         Precomputed :func:`linearisation_rates`.
     rtol : float
-        Relative tolerance of the bisection.
+        Relative tolerance of the search: ``rate`` is certified and ``rate + rtol * rates.ceiling`` is not
+        (or is the ceiling).
     solver : {"CLARABEL", "SCS"}
         Primary solver; ``fallback`` retries with the other one when the status is not ``optimal``.
     solver_options : mapping, optional
@@ -649,32 +780,37 @@ def krasovskii_certificate(dde: LureDDE, *, rates: LinearisationRates | None = N
         to ``V`` (Jensen's inequality bounds its derivative). This helps where the delayed terms
         stabilise (e.g. ``x' = -a x + b x(t - tau)`` with ``b < 0``); ``c`` then carries the growth factor
         of :func:`_overshoot` because ``V(0)`` involves ``x'`` on the initial segment.
+    search : {"interpolate", "bisection"}
+        How the rate is searched (:func:`_search`): two concurrent solves a round placed by interpolation of
+        the LMI's margin (4-5 rounds measured), or one solve a round by bisection (10 rounds for
+        ``rtol = 1e-3``). Same guarantee; the rates agree to ``rtol * rates.ceiling``.
     """
-    return _certificate(dde, "krasovskii", rates, rtol, solver, fallback, solver_options, delay_dependent)
+    return _certificate(dde, "krasovskii", rates, rtol, solver, fallback, solver_options, delay_dependent, search)
 
 
 def halanay_lmi_certificate(dde: LureDDE, *, rates: LinearisationRates | None = None, rtol: float = 1e-3,
                             solver: str = "CLARABEL", fallback: bool = True,
-                            solver_options: Mapping[str, Any] | None = None) -> StabilityCertificate:
+                            solver_options: Mapping[str, Any] | None = None,
+                            search: Search = "interpolate") -> StabilityCertificate:
     """Largest certified Halanay rate of a single quadratic ``V = x^T P x`` (Lemma 1, module docstring).
 
-    For a target norm rate ``rho`` (bisected) the LMI is tried with ``a = 2 rho + k b e^{2 rho r}``,
-    ``b`` first that of the last success, then by golden section on ``log b`` maximising the margin
+    For a target norm rate ``rho`` (searched by :func:`_search`) the LMI is tried with ``a = 2 rho + k b e^{2 rho r}``,
+    ``b`` first that of the probe's last success, then by golden section on ``log b`` maximising the margin
     ``s``, so that the root of ``lambda + k b e^{lambda r} = a`` is
     ``lambda = 2 rho``; the reported rate is :func:`halanay_certificate`'s (never above the root).
     Arguments as in :func:`krasovskii_certificate`.
     """
-    return _certificate(dde, "halanay", rates, rtol, solver, fallback, solver_options)
+    return _certificate(dde, "halanay", rates, rtol, solver, fallback, solver_options, False, search)
 
 
 def stability_certificate(dde: LureDDE, method: Method = "krasovskii", *, rates: LinearisationRates | None = None,
                           rtol: float = 1e-3, solver: str = "CLARABEL", fallback: bool = True,
                           solver_options: Mapping[str, Any] | None = None,
-                          delay_dependent: bool = False) -> StabilityCertificate:
+                          delay_dependent: bool = False, search: Search = "interpolate") -> StabilityCertificate:
     """Dispatch to :func:`krasovskii_certificate` or :func:`halanay_lmi_certificate` by ``method``."""
     if method not in ("krasovskii", "halanay"):
         raise InputError("method", method, "must be 'krasovskii' or 'halanay'", "pick one")
     if delay_dependent and method != "krasovskii":
         raise InputError("delay_dependent", delay_dependent, "applies to the Krasovskii functional only",
                          "use method='krasovskii' or delay_dependent=False")
-    return _certificate(dde, method, rates, rtol, solver, fallback, solver_options, delay_dependent)
+    return _certificate(dde, method, rates, rtol, solver, fallback, solver_options, delay_dependent, search)

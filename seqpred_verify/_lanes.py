@@ -1,0 +1,409 @@
+"""The compiled closed-loop kernel of :mod:`seqpred_verify.fast` (imported only when numba is installed).
+
+Classical RK4 on the half-step grid of :func:`seqpred_verify.integrate.solve_dde`, for ``lanes``
+trajectories at a time, one per SIMD lane: while it is computed, every per-trajectory number is a
+tuple of ``lanes`` floats, and the arrays that hold the state carry the lane as their last,
+contiguous axis. Tuples live in registers, so LLVM's SLP vectoriser turns each lane-wise operation
+into vector instructions. numba switches that vectoriser off by default (after miscompilations
+reported in 2023, numba PR 8852); :func:`compiled` switches it on while, and only while, the
+kernel compiles (and, on AVX-512 machines, lets it use 512-bit registers). A miscompilation would
+show as a difference from the numpy path, against which ``tests/test_fast.py`` checks every
+structure the kernel covers, in both widths.
+
+One source, two widths: :func:`_build` compiles this module's functions over lane-wise helpers
+generated for ``LANES`` lanes (batches of ``LANES // 2`` trajectories or more; the last chunk is
+padded) or for one lane (smaller batches, one trajectory at a time). The widths differ in one
+place: sin is a vectorisable polynomial (:func:`_sin1`) in lanes, libm's in one lane, so a
+trajectory run alone and in a batch agree to a few ulp of sin, not bit for bit (tested: 1e-12).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import types
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import llvmlite.binding as llvm  # numba's own dependency
+import numba
+import numpy as np
+
+__all__ = ["LANES", "compiled"]
+
+#: Trajectories integrated side by side, one per SIMD lane, in batches.
+LANES = 16
+
+#: pi/2 = _PIO2[0] + _PIO2[1] + _PIO2[2] to 1e-37 (Cody and Waite's split): the first two have 33
+#: significant bits, so ``q * _PIO2[0]`` and ``q * _PIO2[1]`` are exact for integers ``|q| < 2^20``
+#: (tests/test_fast.py re-derives them with mpmath).
+_PIO2 = (float.fromhex("0x1.921fb544p+0"), float.fromhex("0x1.0b4611a6p-34"),
+         float.fromhex("0x1.3198a2e037073p-69"))
+_TWO_OVER_PI = 0.6366197723675814
+#: |x| up to which :func:`_sin1` is used (its reduction is exact far beyond: up to 2^20 pi / 2).
+_SIN_REDUCED = 1e5
+#: Taylor coefficients of ``(sin r - r) / r^3`` and ``(cos r - 1 + r^2 / 2) / r^4`` in powers of ``r^2``
+#: for ``|r| <= pi / 4``: the truncation errors are below 1e-19, far under half an ulp.
+_S3, _S5, _S7, _S9, _S11, _S13, _S15, _S17 = ((-1.0) ** k / math.factorial(2 * k + 1) for k in range(1, 9))
+_C4, _C6, _C8, _C10, _C12, _C14, _C16 = ((-1.0) ** k / math.factorial(2 * k) for k in range(2, 9))
+
+
+@contextlib.contextmanager
+def _slp() -> Iterator[None]:
+    """numba's SLP vectoriser on (``numba.config.SLP_VECTORIZE``) for what compiles inside the block.
+
+    On hosts with AVX-512 the vectoriser may also use 512-bit registers (LLVM's ``slp-max-reg-size``;
+    it otherwise stops at the 256 bits that LLVM prefers on these CPUs): measured 1.3x on the
+    pendulum loops. That LLVM option is process-wide but read only by the SLP vectoriser, which
+    numba leaves off everywhere else.
+    """
+    if "+avx512f" in llvm.get_host_cpu_features().flatten():
+        llvm.set_option("", "-slp-max-reg-size=512")
+    saved = numba.config.SLP_VECTORIZE
+    numba.config.SLP_VECTORIZE = 1
+    try:
+        yield
+    finally:
+        numba.config.SLP_VECTORIZE = saved
+
+
+def _sin1(x: float) -> float:
+    """sin(x) for ``|x| <= 1e5`` in arithmetic that vectorises (no library call).
+
+    Reduction ``x = q pi/2 + r`` (``|r| <= pi/4``) with the three-part split of pi/2, then the Taylor
+    series of sin or cos of ``r`` by the quadrant ``q mod 4``; within 2 ulp of the exact sine (tested
+    against mpmath: max 1.84, mean 0.31; libm's ``sin`` is within 0.51).
+    """
+    q = math.floor(x * _TWO_OVER_PI + 0.5)
+    r = ((x - q * _PIO2[0]) - q * _PIO2[1]) - q * _PIO2[2]
+    r2 = r * r
+    sn = r + r * r2 * (_S3 + r2 * (_S5 + r2 * (_S7 + r2 * (_S9 + r2 * (_S11 + r2 * (_S13 + r2 * (_S15 + r2 * _S17)))))))
+    hz = 0.5 * r2
+    one_hz = 1.0 - hz  # and its rounding error, added back below
+    cs = one_hz + (((1.0 - one_hz) - hz)
+                   + r2 * r2 * (_C4 + r2 * (_C6 + r2 * (_C8 + r2 * (_C10 + r2 * (_C12 + r2 * (_C14 + r2 * _C16)))))))
+    k = int(q) & 3
+    res = cs if k & 1 else sn
+    return -res if k & 2 else res
+
+
+#: The lane-wise helpers: name -> (parameters, value in lane ``{w}``). :func:`_lanewise` makes each a
+#: function returning the tuple of its values in lanes 0, 1, ..., e.g. ``_axpy(acc, a, arr, slot, row)
+#: = acc + a * arr[slot, row, :]``, ``_combine(y, h, c, k1, .., k4) = y + h (c0 k1 + .. + c3 k4)``
+#: (the RK4 update and its dense-output midpoint), ``_coupling(acc, gain, ahead, prev) = acc - gain
+#: (ahead - prev)`` (the predictor coupling of (sq'), (sqo')), ``_within(x) = all |x| <= 1e5``.
+_LANEWISE: dict[str, tuple[str, str]] = {
+    "_zero": ("", "0.0"),
+    "_load": ("arr, slot, row", "arr[slot, row, {w}]"),
+    "_axpy": ("acc, a, arr, slot, row", "acc[{w}] + a * arr[slot, row, {w}]"),
+    "_add": ("x, y", "x[{w}] + y[{w}]"),
+    "_coupling": ("acc, gain, ahead, prev", "acc[{w}] - gain * (ahead[{w}] - prev[{w}])"),
+    "_combine": ("y, h, c, k1, k2, k3, k4", "y[{w}] + h * (c[0] * k1[{w}] + c[1] * k2[{w}] + c[2] * k3[{w}] "
+                 "+ c[3] * k4[{w}])"),
+    "_sin_poly": ("x", "_sin1(x[{w}])"),
+    "_sin_libm": ("x", "math.sin(x[{w}])"),
+    "_tanh": ("x", "math.tanh(x[{w}])"),
+    "_sat": ("x", "min(max(x[{w}], -1.0), 1.0)"),
+}
+
+
+def _lanewise(lanes: int, space: dict[str, Any]) -> tuple[Callable[..., Any], ...]:
+    """The helpers of :data:`_LANEWISE`, then ``_store`` and ``_within``, for ``lanes`` lanes (Python
+    functions whose globals are ``space``)."""
+    lines = []
+    for name, (params, value) in _LANEWISE.items():
+        lines += [f"def {name}({params}):", f"    return ({', '.join(value.format(w=w) for w in range(lanes))},)"]
+    lines += ["def _store(arr, slot, row, x):"] + [f"    arr[slot, row, {w}] = x[{w}]" for w in range(lanes)]
+    lines += ["def _within(x):", "    return " + " and ".join(f"abs(x[{w}]) <= {_SIN_REDUCED!r}" for w in range(lanes))]
+    made: dict[str, Any] = {}
+    exec(compile("\n".join(lines), f"<seqpred_verify._lanes helpers, {lanes} lanes>", "exec"), space, made)
+    return tuple(made[name] for name in (*_LANEWISE, "_store", "_within"))
+
+
+#: The helpers for ``LANES`` lanes as plain Python (what :func:`_build` compiles is made the same way).
+(_zero, _load, _axpy, _add, _coupling, _combine, _sin_poly, _sin_libm, _tanh, _sat, _store,
+ _within) = _lanewise(LANES, globals())
+
+
+def _phi(code: int, x: tuple[float, ...]) -> tuple[float, ...]:
+    """The nonlinearity with kernel code ``code`` (``fast.COMPILED_PHI``: 0 sin, 1 tanh, 2 sat) lane-wise.
+
+    sin is :func:`_sin1` in lanes (libm's when a lane has ``|x| > 1e5`` or is not finite) and libm's
+    in one lane.
+    """
+    if code == 0:
+        if LANES > 1 and _within(x):
+            return _sin_poly(x)
+        return _sin_libm(x)
+    if code == 1:
+        return _tanh(x)
+    return _sat(x)
+
+
+def _positions(now: int, step: int, L: int, Kin: np.ndarray, Kd: np.ndarray, Ks: int, Ktau: int,
+               pos: np.ndarray) -> None:
+    """Ring slots of the delayed reads at a stage node of ``step`` whose own slot is ``now``.
+
+    A read ``t - D`` (``D = K h``) at half-step slot ``now`` is slot ``now - 2 K`` (mod ``L``). ``pos``
+    gets the input reads of the blocks (-1 where the read lies before t = 0 from inside the step:
+    u = 0 there), then the state delays, the predictor spacing and the output delay.
+    """
+    nb, k = Kin.shape[0], Kd.shape[0]
+    for b in range(nb):
+        pos[b] = _back(now, Kin[b], L) if step >= Kin[b] else -1
+    for j in range(k):
+        pos[nb + j] = _back(now, Kd[j], L)
+    pos[nb + k] = _back(now, Ks, L)
+    pos[nb + k + 1] = _back(now, Ktau, L)
+
+
+def _back(now: int, K: int, L: int) -> int:
+    """The ring slot ``K`` steps (``2 K`` half steps) before slot ``now``, for ``0 <= 2 K < L`` (no division)."""
+    s = now - 2 * K
+    return s + L if s < 0 else s
+
+
+def _ahead(now: int, half_steps: int, L: int) -> int:
+    """The ring slot ``half_steps`` (0, 1 or 2) after slot ``now``."""
+    s = now + half_steps
+    return s - L if s >= L else s
+
+
+def _rhs(st: np.ndarray, slot: int, ring: np.ndarray, pos: np.ndarray, n: int, Kin: np.ndarray,
+         A: np.ndarray, Bm: np.ndarray, E: np.ndarray, C: np.ndarray, phic: np.ndarray, Kc: np.ndarray,
+         Hm: np.ndarray, Lg: np.ndarray, c0: int, gain: float, obs_blk: int, u: np.ndarray, v: np.ndarray,
+         innov: np.ndarray) -> None:
+    """The closed-loop right-hand side at one stage for ``LANES`` trajectories, delayed reads at ring slots ``pos``.
+
+    The stage value is ``st[1]`` and the slope goes to ``st[slot]`` (``st`` is (6, N, LANES): y, the
+    stage value, k1 .. k4); ``ring`` is (L, N, LANES); ``u``, ``v``, ``innov`` are scratch. Block
+    ``b`` of the state (``n`` components) obeys, as in :mod:`seqpred_verify.closedloop`,
+    ``X_b' = f(X_b, X_b(t - delta), u(t - D_b)) [+ L (H x(t - tau) - H X_b)]
+    - gain (X_b(t - spacing) - X_{b-1}(t))`` with ``u = K z_m`` (``K zhat_m``); the bracket only for the
+    observer block ``zhat_0`` ((sqo')), the last term only for the coupled blocks ``b >= c0``. Every
+    sum is formed in the order of the numpy path (``LureStructure.f``) so that both agree to rounding;
+    terms with a zero coefficient are skipped (they add exactly nothing to finite values; the
+    pendulum's matrices are two-thirds zeros).
+    """
+    nb, k = Kin.shape[0], A.shape[0] - 1
+    p, r, q = Bm.shape[1], E.shape[1], Hm.shape[0]
+    zs = (nb - 1) * n  # the input schedule reads the last block (z_m, resp. zhat_m)
+    ps, pt = pos[nb + k], pos[nb + k + 1]
+    zero = _zero()
+    for b in range(nb):
+        base = b * n
+        pu = pos[b]
+        for c in range(p):
+            acc = zero
+            if Kin[b] == 0:
+                for i in range(n):
+                    if Kc[c, i] != 0.0:
+                        acc = _axpy(acc, Kc[c, i], st, 1, zs + i)
+            elif pu >= 0:
+                for i in range(n):
+                    if Kc[c, i] != 0.0:
+                        acc = _axpy(acc, Kc[c, i], ring, pu, zs + i)
+            _store(u, 0, c, acc)
+        for ri in range(r):
+            acc = zero
+            for i in range(n):
+                if C[0, ri, i] != 0.0:
+                    acc = _axpy(acc, C[0, ri, i], st, 1, base + i)
+            for j in range(k):
+                for i in range(n):
+                    if C[j + 1, ri, i] != 0.0:
+                        acc = _axpy(acc, C[j + 1, ri, i], ring, pos[nb + j], base + i)
+            _store(v, 0, ri, _phi(phic[ri], acc))
+        if b == obs_blk:
+            for qq in range(q):
+                acc, acc2 = zero, zero
+                for i in range(n):
+                    if Hm[qq, i] != 0.0:
+                        acc = _axpy(acc, Hm[qq, i], ring, pt, i)
+                        acc2 = _axpy(acc2, -Hm[qq, i], st, 1, base + i)  # -(H X_b), summed exactly as H X_b
+                _store(innov, 0, qq, _add(acc, acc2))
+        for i in range(n):
+            acc = zero
+            for c in range(n):
+                if A[0, i, c] != 0.0:
+                    acc = _axpy(acc, A[0, i, c], st, 1, base + c)
+            acc2 = zero
+            for c in range(p):
+                if Bm[i, c] != 0.0:
+                    acc2 = _axpy(acc2, Bm[i, c], u, 0, c)
+            acc = _add(acc, acc2)
+            for j in range(k):
+                acc2 = zero
+                for c in range(n):
+                    if A[j + 1, i, c] != 0.0:
+                        acc2 = _axpy(acc2, A[j + 1, i, c], ring, pos[nb + j], base + c)
+                acc = _add(acc, acc2)
+            if r:
+                acc2 = zero
+                for ri in range(r):
+                    if E[i, ri] != 0.0:
+                        acc2 = _axpy(acc2, E[i, ri], v, 0, ri)
+                acc = _add(acc, acc2)
+            if b == obs_blk:
+                acc2 = zero
+                for qq in range(q):
+                    if Lg[i, qq] != 0.0:
+                        acc2 = _axpy(acc2, Lg[i, qq], innov, 0, qq)
+                acc = _add(acc, acc2)
+            if b >= c0:
+                acc = _coupling(acc, gain, _load(ring, ps, base + i), _load(st, 1, base - n + i))
+            _store(st, slot, base + i, acc)
+
+
+def _chunk(first: int, y_out: np.ndarray, blown: np.ndarray, t_blow: np.ndarray, shared: np.ndarray,
+           varying: np.ndarray, col: np.ndarray, nsteps: int, save_every: int, h: float, L: int, n: int,
+           A: np.ndarray, Bm: np.ndarray, E: np.ndarray, C: np.ndarray, phic: np.ndarray, Kc: np.ndarray,
+           Hm: np.ndarray, Lg: np.ndarray, Kin: np.ndarray, Kd: np.ndarray, c0: int, Ks: int, gain: float,
+           obs_blk: int, Ktau: int, threshold: float, a: np.ndarray, bw: np.ndarray, mw: np.ndarray) -> None:
+    """RK4 over ``nsteps`` steps for trajectories ``first .. first + LANES - 1`` (those below ``B``).
+
+    Lanes beyond the batch (the last chunk's padding) integrate a copy of trajectory ``B - 1`` and
+    are discarded. The history at the half-step times ``-K_max h .. 0`` is ``shared[0, :, col[c]]``
+    for state component ``c`` when ``col[c] >= 0`` (the same for every trajectory), else
+    ``varying[b, :, -1 - col[c]]``. ``a`` are the tableau's sub-diagonal coefficients (a21, a32,
+    a43), ``bw`` its weights, ``mw`` its dense-output weights at the midpoint. A lane that blows up
+    gets NaN from its first save after the blow-up, and is zeroed and carried on, ignored.
+    """
+    B, N = y_out.shape[0], Kin.shape[0] * n
+    back2 = shared.shape[1] - 1
+    ring = np.empty((L, N, LANES))
+    st = np.empty((6, N, LANES))  # y, the stage value, k1, k2, k3, k4
+    u, v = np.empty((1, Bm.shape[1], LANES)), np.empty((1, E.shape[1], LANES))
+    innov = np.empty((1, Hm.shape[0], LANES))
+    pos = np.empty(Kin.shape[0] + Kd.shape[0] + 2, dtype=np.int64)
+    live = np.zeros(LANES, dtype=np.bool_)
+    for w in range(LANES):
+        live[w] = first + w < B
+        hb = min(first + w, B - 1) if varying.shape[0] > 1 else 0
+        for s in range(back2 + 1):
+            for c in range(N):
+                ring[(s - back2) % L, c, w] = shared[0, s, col[c]] if col[c] >= 0 else varying[hb, s, -1 - col[c]]
+    st[0] = ring[0]
+    st[1] = ring[0]
+    ha1, ha2, ha3 = h * a[0], h * a[1], h * a[2]
+    cur = 0  # the ring slot of t = step h: 2 step mod L
+    for step in range(nsteps + 1):
+        if step % save_every == 0:
+            for w in range(LANES):
+                if live[w]:
+                    for c in range(N):
+                        y_out[first + w, step // save_every, c] = st[0, c, w]
+        if step == nsteps:
+            break
+        for stage in range(4):  # RK4 stages at c = 0, 1/2, 1/2, 1: ring nodes 0, 1, 1, 2
+            if stage != 2:
+                _positions(_ahead(cur, (stage + 1) // 2, L), step, L, Kin, Kd, Ks, Ktau, pos)
+            _rhs(st, 2 + stage, ring, pos, n, Kin, A, Bm, E, C, phic, Kc, Hm, Lg, c0, gain, obs_blk, u, v, innov)
+            if stage < 3:
+                hs = ha1 if stage == 0 else (ha2 if stage == 1 else ha3)
+                for i in range(N):
+                    _store(st, 1, i, _axpy(_load(st, 0, i), hs, st, 2 + stage, i))
+        pm, pe = _ahead(cur, 1, L), _ahead(cur, 2, L)
+        for i in range(N):
+            y0, s1, s2, s3, s4 = _load(st, 0, i), _load(st, 2, i), _load(st, 3, i), _load(st, 4, i), _load(st, 5, i)
+            _store(ring, pm, i, _combine(y0, h, mw, s1, s2, s3, s4))
+            y1 = _combine(y0, h, bw, s1, s2, s3, s4)
+            _store(st, 0, i, y1)
+            _store(st, 1, i, y1)
+            _store(ring, pe, i, y1)
+        cur = pe
+        for w in range(LANES):
+            if live[w]:
+                bad = False
+                for i in range(N):
+                    bad = bad or not abs(st[0, i, w]) <= threshold  # as ~(max|y| <= threshold): NaN counts as bad
+                if bad:
+                    live[w], blown[first + w], t_blow[first + w] = False, True, (step + 1) * h
+                    y_out[first + w, (step + save_every) // save_every:, :] = np.nan
+                    ring[:, :, w] = 0.0
+                    st[:, :, w] = 0.0
+        if not live.any():
+            break
+
+
+def _integrate(shared: np.ndarray, varying: np.ndarray, col: np.ndarray, B: int, nsteps: int, save_every: int,
+               h: float, L: int, n: int, A: np.ndarray, Bm: np.ndarray, E: np.ndarray, C: np.ndarray,
+               phic: np.ndarray, Kc: np.ndarray, Hm: np.ndarray, Lg: np.ndarray, Kin: np.ndarray, Kd: np.ndarray,
+               c0: int, Ks: int, gain: float, obs_blk: int, Ktau: int, threshold: float, a: np.ndarray,
+               bw: np.ndarray, mw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """RK4 over ``nsteps`` steps for ``B`` trajectories, ``LANES`` at a time (:func:`_chunk`).
+
+    The chunks are shared out over numba's threads (``numba.prange``; ``NUMBA_NUM_THREADS``, by
+    default one per core). Lanes and chunks do not interact, so the results do not depend on the
+    number of threads. Returns the saved states (B, S, N) (NaN from the first save after a blow-up),
+    the blow-up flags and times.
+    """
+    y_out = np.empty((B, nsteps // save_every + 1, Kin.shape[0] * n))
+    blown = np.zeros(B, dtype=np.bool_)
+    t_blow = np.full(B, np.nan)
+    for chunk in numba.prange((B + LANES - 1) // LANES):
+        _chunk(np.int64(chunk) * LANES, y_out, blown, t_blow, shared, varying, col, nsteps, save_every, h, L, n, A,
+               Bm, E, C, phic, Kc, Hm, Lg, Kin, Kd, c0, Ks, gain, obs_blk, Ktau, threshold, a, bw, mw)
+    return y_out, blown, t_blow
+
+
+def _build(lanes: int) -> Any:
+    """The kernel (:func:`_integrate`) for ``lanes`` lanes: this module's functions compiled over that width's helpers.
+
+    Each function is re-created over a copy of the module's globals in which ``LANES`` and the
+    helpers are those of the width, under its own name (``_rhs_16``, ``_rhs_1``, ...) so that numba
+    caches the widths apart. The generated helpers (:func:`_lanewise`) are not cached themselves:
+    they are compiled into their callers, which are.
+    """
+    space = dict(globals(), LANES=lanes)
+
+    def jit(name: str, **options: Any) -> Any:
+        func = space[name]
+        clone = types.FunctionType(func.__code__, space, f"{name}_{lanes}", func.__defaults__)
+        clone.__qualname__, clone.__doc__ = f"{name}_{lanes}", func.__doc__
+        space[name] = numba.njit(**options)(clone)
+        return space[name]
+
+    jit("_sin1")
+    for name, func in zip((*_LANEWISE, "_store", "_within"), _lanewise(lanes, space), strict=True):
+        space[name] = numba.njit(func)
+    for name in ("_phi", "_back", "_ahead", "_positions"):
+        jit(name)
+    jit("_rhs", cache=True)
+    jit("_chunk", cache=True)
+    return jit("_integrate", cache=True, parallel=lanes > 1)
+
+
+def _fork_safe_threads() -> None:
+    """Ask numba for a fork-safe threading layer (TBB, else its own workqueue), unless one was chosen or started.
+
+    numba's default prefers GNU OpenMP where it is installed, and a process that forks after using it
+    aborts ("fork() called from a process already using GNU OpenMP"): a multiprocessing pool started
+    after a batch simulation would kill the program. The kernel holds the GIL, so the workqueue
+    layer's lack of thread safety (concurrent launches from two Python threads) does not arise from it.
+    """
+    from numba.np.ufunc import parallel
+
+    if not getattr(parallel, "_is_initialized", False) and numba.config.THREADING_LAYER == "default":
+        numba.config.THREADING_LAYER = "forksafe"
+
+
+#: Kernels by lane count, built on first use.
+_KERNELS: dict[int, Any] = {}
+
+
+def compiled(*args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Run the kernel on :func:`_integrate`'s arguments: ``LANES`` lanes for a batch of at least
+    ``LANES // 2`` trajectories (padding costs less than running them one by one), else one lane.
+
+    A kernel's first call compiles it (or loads it from numba's cache) with the SLP vectoriser on.
+    """
+    lanes = LANES if args[3] >= LANES // 2 else 1
+    if lanes not in _KERNELS:
+        _fork_safe_threads()
+        _KERNELS[lanes] = _build(lanes)
+    kernel = _KERNELS[lanes]
+    if kernel.signatures:
+        return kernel(*args)
+    with _slp():
+        return kernel(*args)
