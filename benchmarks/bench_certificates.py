@@ -8,7 +8,7 @@ former bisection (``search="bisection"``, one solve a round) in the same run, be
 
 Systems (fixed seeds):
 
-* ``n10-<seed>``, seeds 1..5: ``seqpred_verify.examples.random_lure_system(seed)`` (n = 10, delays 0.5 and 1,
+* ``n10-<seed>``, seeds 1..10: ``seqpred_verify.examples.random_lure_system(seed)`` (n = 10, delays 0.5 and 1,
   4 tanh channels; its docstring gives the draws) with ``K = 0`` (the open loop is the closed loop (s2));
 * ``pendulum-loop``: the pendulum (delta = 1) with ``alpha = -25 (x1 + x2)``;
 * ``pendulum-observer``: its Luenberger observer error (Assumption 2, L = [1, 1.5]^T; LipSDP of (LF')).
@@ -107,10 +107,10 @@ def measure(case: Case, repeat: int) -> dict[str, tuple[list[float], list[float]
 
 def run(quick: bool, repeat: int = 3) -> str:
     """The markdown section (``quick``: seeds 1, 2 only)."""
-    cases = [n10_case(seed) for seed in ((1, 2) if quick else (1, 2, 3, 4, 5))] + pendulum_cases()
+    cases = [n10_case(seed) for seed in ((1, 2) if quick else range(1, 11))] + pendulum_cases()
     for _, search, solver in VARIANTS:
         pipeline(cases[-1], search, solver)  # import and first-solve costs out of the timings
-    rows, speedups = [], []
+    rows, speedups, rounds = [], [], []
     late: dict[str, list[float]] = {"interpolate": [], "barrier": []}  # n = 10: median - goal
     for case in cases:
         runs = measure(case, repeat)
@@ -118,6 +118,7 @@ def run(quick: bool, repeat: int = 3) -> str:
         old_t, _, _, old = runs["bisection"]
         bar_t, bar_lip, bar_bound, _ = runs["barrier"]
         speedups.append(statistics.median(old_t) / statistics.median(new_t))
+        rounds.append(new.rounds)
         if case.name.startswith("n10"):
             for name in late:
                 late[name].append(statistics.median(runs[name][0]) - GOAL)
@@ -152,14 +153,15 @@ def run(quick: bool, repeat: int = 3) -> str:
             f"{table}\n\n{verdict('interpolate', 'Defaults (Clarabel)')} "
             f"{verdict('barrier', 'LipSDP by BARRIER')} Where the time goes: the LipSDP solve (Clarabel factors "
             "the dense scaling of its 34 x 34 PSD cone at every iteration; the barrier method needs only a "
-            "7 x 7 Newton system for its 7 multipliers) and 3-4 search rounds of two concurrent Krasovskii LMI "
-            "solves (34 x 34 PSD cone, ~0.14 s each on an idle core; when the other core is busy the two solves "
-            "share one and a round costs twice that). Speed-up of the default pipeline over the bisection: "
-            f"{min(speedups):.2f}x to {max(speedups):.2f}x (load average at the end {os.getloadavg()[0]:.2f}).\n")
+            f"7 x 7 Newton system for its 7 multipliers) and {min(rounds)}-{max(rounds)} search rounds of two "
+            "concurrent Krasovskii LMI solves (34 x 34 PSD cone, ~0.14 s each on an idle core; when the other "
+            "core is busy the two solves share one and a round costs twice that). Speed-up of the default "
+            f"pipeline over the bisection: {min(speedups):.2f}x to {max(speedups):.2f}x (load average at the end "
+            f"{os.getloadavg()[0]:.2f}).\n")
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    command_line(__doc__, run, "n = 10 seeds 1, 2 instead of 1..5", argv, repeat=(3, "runs per search and system"))
+    command_line(__doc__, run, "n = 10 seeds 1, 2 instead of 1..10", argv, repeat=(3, "runs per search and system"))
 
 
 if __name__ == "__main__":
