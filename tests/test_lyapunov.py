@@ -373,3 +373,14 @@ def test_halanay_probe_through_the_interpolated_search():
     assert new.verdict == old.verdict == "holds" and new.rounds < old.rounds == 10
     assert abs(new.rate - old.rate) <= 2e-3 * rates.ceiling and new.rate <= rates.ceiling
     assert new.halanay is not None and new.halanay.residual + new.halanay.residual_bound <= 0
+
+
+def test_tangent_estimate_aims_at_the_level_a_failed_positive_probe_shows():
+    """A probe that failed the numpy re-check with s > 0 shows the margin certification needs: the tangent
+    root is taken at that level, not at s = 0 (n10-6 of the benchmark: 6 rounds without this, 5 with it)."""
+    from seqpred_verify.certificates.lyapunov import _estimate
+
+    certified = (0.1, 1e-4, -0.1, True)  # tangent root at s = 0: 0.101
+    assert _estimate([certified, (0.2, -1e-3, -0.01, False)], 0.1, 0.2)[0] == pytest.approx(0.101, rel=1e-12)
+    estimate, step, _ = _estimate([certified, (0.2, 5e-6, -0.1, False)], 0.1, 0.2)
+    assert estimate == pytest.approx(0.1 + (1e-4 - 5e-6) / 0.1, rel=1e-12) and step == pytest.approx(9.5e-4)

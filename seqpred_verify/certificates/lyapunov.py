@@ -550,7 +550,10 @@ Point = tuple[float, float, float, bool]  # (rate, s, ds/drate, certified)
 
 
 def _estimate(points: Sequence[Point], lo: float, hi: float) -> tuple[float, float, int] | None:
-    """Where the margin ``s`` of the LMI crosses 0: ``(estimate, step, side)``, or None.
+    """Where the margin ``s`` of the LMI crosses the level certification needs: ``(estimate, step, side)``, or None.
+
+    The level is 0, or the largest ``s > 0`` of a probe that failed the numpy re-check (the solver's
+    accuracy shows there).
 
     ``s`` is smooth on each side of its root (certified rates below, uncertified above) with a slope that
     jumps at it, so each side is extrapolated on its own: the tangent at the probe nearest to the bracket
@@ -560,9 +563,13 @@ def _estimate(points: Sequence[Point], lo: float, hi: float) -> tuple[float, flo
     increase, or with one probe there, the slopes of the nearest probes of both sides), ``-1`` when
     concave, 0 when unknown.
     """
-    below = sorted(((x, s, g) for x, s, g, ok in points if ok and x <= lo and 0 < s < math.inf and g < 0),
-                   reverse=True)
-    above = sorted((x, s, g) for x, s, g, ok in points if not ok and x >= hi and -math.inf < s < 0 and g < 0)
+    # certification needs s above the solver's accuracy: a probe that failed the numpy re-check with s > 0
+    # shows that level, and the root sought is where s reaches it
+    level = max((s for _, s, _, ok in points if not ok and 0 < s < math.inf), default=0.0)
+    below = sorted(((x, s - level, g) for x, s, g, ok in points
+                    if ok and x <= lo and level < s < math.inf and g < 0), reverse=True)
+    above = sorted((x, s - level, g) for x, s, g, ok in points if not ok and x >= hi and -math.inf < s < level
+                   and g < 0)
     best = None
     for near, other in ((below, above), (above, below)):
         if near and lo < near[0][0] - near[0][1] / near[0][2] < hi:
@@ -604,9 +611,9 @@ def _search(probes: Sequence[Probe], ceiling: float, rtol: float,
     A trisection round shrinks the bracket 3 times, an interpolation round either ``_SHRINK = 2`` times or
     is followed by a trisection, so the bracket shrinks at least ``sqrt(3)`` times a round on average and at
     most ``1 + ceil(2 log3(1 / rtol))`` rounds are run (14 for ``rtol = 1e-3``; bisection: 10 serial solves).
-    Measured (Krasovskii, ``rtol = 1e-3``): 3-4 rounds on the n = 10 Lur'e systems of
-    ``benchmarks/bench_certificates.py``, 2-4 on the pendulum, observer and scalar systems of
-    ``tests/test_lyapunov.py``.
+    Measured (Krasovskii, ``rtol = 1e-3``): 2-5 rounds (mostly 3-4) on the random n = 10 Lur'e systems
+    ``random_lure_system(1..14)`` (``benchmarks/bench_certificates.py`` times seeds 1-10), 2-4 on the
+    pendulum, observer and scalar systems of ``tests/test_lyapunov.py``.
     """
     tol = rtol * ceiling
     half = 0.495 * tol  # a pair 0.99 tol apart: within tol in floating point
