@@ -124,6 +124,9 @@ def test_step_choice_aligns_every_delay():
     assert h == pytest.approx(0.01) and list(K) == [100, 10]
     with pytest.raises(NotCommensurateError, match="pass h explicitly"):
         aligned_step([1.0, math.sqrt(2.0)], 0.01)
+    with pytest.raises(InputError, match="span too many steps") as info:  # 1 / 1e-9 steps: no int64 overflow
+        aligned_step([1e-9, 1.0], 0.01)
+    assert info.value.argument == "delays" and "1e+09" in str(info.value)
 
 
 def test_non_aligned_delays_with_caller_step():

@@ -63,6 +63,11 @@ def aligned_step(delays: Sequence[float], h_max: float) -> tuple[float, np.ndarr
     ok = np.all(np.abs(ratio - np.rint(ratio)) <= ALIGN_RTOL * ratio, axis=0)
     if ok.any():
         h = dmin / n[np.argmax(ok)]
+        steps = float(d.max()) / h
+        if steps > 10**7:
+            raise InputError("delays", tuple(float(v) for v in d), f"span too many steps: the step that fits the "
+                             f"smallest delay is h = {h:.3g}, so the largest delay is {steps:.3g} > 1e7 steps",
+                             "pass delays of comparable size (or rescale time)")
         return h, np.rint(d / h).astype(np.int64)
     raise NotCommensurateError(
         "delays", tuple(float(v) for v in d),
