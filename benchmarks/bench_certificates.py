@@ -2,9 +2,14 @@
 
 One *pipeline* is what a user runs to certify Assumption 1 of a Lur'e system: ``lipschitz_sdp`` (the certified
 LipSDP bound on (Lf)), ``linearisation_rates`` (the exact rate of the linearisation, the search's ceiling) and
-``krasovskii_certificate`` (the largest certified decay rate, to ``rtol = 1e-3`` of the ceiling). It is timed
-with the rate searched by interpolation (two concurrent Clarabel solves a round, the default) and by the
-former bisection (``search="bisection"``, one solve a round) in the same run, best and median of ``--repeat``.
+``krasovskii_certificate`` (the largest certified decay rate, to ``rtol = 1e-3`` of the ceiling). Timed in the same
+run, best and median of ``--repeat``, interleaved:
+
+* ``default``: the defaults: LipSDP by Clarabel, the certificate's LMIs by ``solver="auto"`` (the package's
+  interior-point method ``margin_ipm`` at n = 10; Clarabel for the pendulum's small LMIs), the interpolated search;
+* ``clarabel``: the certificate's LMIs by Clarabel (two concurrent solves a round: Clarabel releases the GIL);
+* ``bisection``: ``search="bisection"`` (one solve a round);
+* ``barrier``: LipSDP by the package's log-det barrier method (``solver="BARRIER"``), the rest as ``default``.
 
 Systems (fixed seeds):
 
@@ -35,6 +40,7 @@ from seqpred_verify.certificates.lipschitz import LipschitzBound, lipschitz_sdp
 from seqpred_verify.certificates.lyapunov import (
     LureDDE,
     StabilityCertificate,
+    _Lmi,
     closed_loop_dde,
     krasovskii_certificate,
     linearisation_rates,
@@ -77,18 +83,18 @@ def pendulum_cases() -> list[Case]:
                                               variant="observer", solver=solver))]
 
 
-#: The runs timed per system: (name, rate search, LipSDP solver).
-VARIANTS = (("interpolate", "interpolate", "CLARABEL"), ("bisection", "bisection", "CLARABEL"),
-            ("barrier", "interpolate", "BARRIER"))
+#: The runs timed per system: (name, rate search, LipSDP solver, certificate solver).
+VARIANTS = (("default", "interpolate", "CLARABEL", "auto"), ("clarabel", "interpolate", "CLARABEL", "CLARABEL"),
+            ("bisection", "bisection", "CLARABEL", "auto"), ("barrier", "interpolate", "BARRIER", "auto"))
 
 
-def pipeline(case: Case, search: str, solver: str = "CLARABEL"
+def pipeline(case: Case, search: str, solver: str = "CLARABEL", cert_solver: str = "auto"
              ) -> tuple[float, float, LipschitzBound, StabilityCertificate]:
     """Wall time of LipSDP + exact rates + Krasovskii certificate, the LipSDP's share, and the two results."""
     t0 = time.perf_counter()
     bound = case.lipschitz(solver)
     t1 = time.perf_counter()
-    cert = krasovskii_certificate(case.dde, rates=linearisation_rates(case.dde), search=search)
+    cert = krasovskii_certificate(case.dde, rates=linearisation_rates(case.dde), search=search, solver=cert_solver)
     return time.perf_counter() - t0, t1 - t0, bound, cert
 
 
@@ -98,66 +104,91 @@ def measure(case: Case, repeat: int) -> dict[str, tuple[list[float], list[float]
     results."""
     runs: dict[str, tuple[list[float], list[float], LipschitzBound, StabilityCertificate]] = {}
     for _ in range(repeat):
-        for name, search, solver in VARIANTS:
-            sec, lip, bound, cert = pipeline(case, search, solver)
+        for name, search, solver, cert_solver in VARIANTS:
+            sec, lip, bound, cert = pipeline(case, search, solver, cert_solver)
             times, lips = runs.get(name, ([], [], bound, cert))[:2]
             runs[name] = (times + [sec], lips + [lip], bound, cert)
     return runs
 
 
+def per_solve(case: Case, repeat: int = 5) -> dict[str, float]:
+    """Median seconds of one Krasovskii LMI solve at half the ceiling, by the IPM and by Clarabel (cvxpy)."""
+    rate = 0.5 * linearisation_rates(case.dde).ceiling
+    w = np.exp(-2 * rate * np.asarray(case.dde.delays))
+    out = {}
+    for solver in ("IPM", "CLARABEL"):
+        lmi = _Lmi(case.dde, "krasovskii", solver, False, {})
+        lmi.solve(2 * rate, w)  # cvxpy builds its problem on the first solve
+        times = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            lmi.solve(2 * rate, w)
+            times.append(time.perf_counter() - t0)
+        out[solver] = statistics.median(times)
+    return out
+
+
 def run(quick: bool, repeat: int = 3) -> str:
     """The markdown section (``quick``: seeds 1, 2 only)."""
     cases = [n10_case(seed) for seed in ((1, 2) if quick else range(1, 11))] + pendulum_cases()
-    for _, search, solver in VARIANTS:
-        pipeline(cases[-1], search, solver)  # import and first-solve costs out of the timings
-    rows, speedups, rounds = [], [], []
-    late: dict[str, list[float]] = {"interpolate": [], "barrier": []}  # n = 10: median - goal
+    for _, search, solver, cert_solver in VARIANTS:
+        pipeline(cases[0], search, solver, cert_solver)  # import and first-solve costs out of the timings
+    rows, rounds = [], []
+    one = per_solve(cases[0])
+    late: dict[str, list[float]] = {name: [] for name, *_ in VARIANTS}  # n = 10: median - goal
+    speedup: dict[str, list[float]] = {"clarabel": [], "bisection": []}  # n = 10: their median / default's
     for case in cases:
         runs = measure(case, repeat)
-        new_t, lip_t, bound, new = runs["interpolate"]
-        old_t, _, _, old = runs["bisection"]
-        bar_t, bar_lip, bar_bound, _ = runs["barrier"]
-        speedups.append(statistics.median(old_t) / statistics.median(new_t))
+        med = {name: statistics.median(runs[name][0]) for name in runs}
+        times, lip_t, bound, new = runs["default"]
         rounds.append(new.rounds)
         if case.name.startswith("n10"):
             for name in late:
-                late[name].append(statistics.median(runs[name][0]) - GOAL)
+                late[name].append(med[name] - GOAL)
+            for name in speedup:
+                speedup[name].append(med[name] / med["default"])
+        tol = 1e-3 * new.rates.ceiling
         rows.append((case.name, f"{bound.upper:.4f}", f"{new.rate:.5f}", f"{new.rates.ceiling:.5f}",
-                     f"{new.rate / new.rates.ceiling:.3f}", f"{new.rounds} / {new.solves}",
-                     f"{min(new_t):.3f} / {statistics.median(new_t):.3f}", f"{statistics.median(lip_t):.3f}",
-                     f"{old.solves}", f"{min(old_t):.3f} / {statistics.median(old_t):.3f}", f"{speedups[-1]:.2f}x",
-                     f"{abs(new.rate - old.rate) / (1e-3 * new.rates.ceiling):.2f}",
-                     f"{min(bar_t):.3f} / {statistics.median(bar_t):.3f}", f"{statistics.median(bar_lip):.3f}",
-                     f"{abs(bar_bound.upper - bound.upper) / bound.upper:.0e}"))
-    table = markdown_table(["system", "LipSDP upper", "certified rate", "ceiling", "rate / ceiling",
-                            "rounds / solves", "seconds best / median", "of which LipSDP", "bisection solves",
-                            "bisection seconds best / median", "speed-up (medians)", "|new - old| / tol",
-                            "LipSDP by BARRIER: seconds best / median", "of which LipSDP",
-                            "BARRIER vs Clarabel bound (rel.)"], rows)
+                     f"{new.rate / new.rates.ceiling:.3f}", new.solver_status.split(":")[0],
+                     f"{new.rounds} / {new.solves}", f"{min(times):.3f} / {med['default']:.3f}",
+                     f"{statistics.median(lip_t):.3f}", f"{med['clarabel']:.3f}",
+                     f"{abs(new.rate - runs['clarabel'][3].rate) / tol:.2f}", f"{med['bisection']:.3f}",
+                     f"{abs(new.rate - runs['bisection'][3].rate) / tol:.2f}", f"{med['barrier']:.3f}",
+                     f"{abs(runs['barrier'][2].upper - bound.upper) / bound.upper:.0e}"))
+    table = markdown_table(["system", "LipSDP upper", "certified rate", "ceiling", "rate / ceiling", "LMI solver",
+                            "rounds / solves", "default: seconds best / median", "of which LipSDP",
+                            "clarabel: median", "|default - clarabel| / tol", "bisection: median",
+                            "|default - bisection| / tol", "barrier: median", "BARRIER vs Clarabel LipSDP (rel.)"],
+                           rows)
 
-    def verdict(name: str, label: str) -> str:
+    def verdict(name: str) -> str:
         missed = [x for x in late[name] if x >= 0]
         if not missed:
-            return f"{label}: goal met on all {len(late[name])} n = 10 systems (median < {GOAL:g} s)."
-        return (f"{label}: goal NOT met on {len(missed)} of {len(late[name])} n = 10 systems, by up to "
+            return f"`{name}`: goal met on all {len(late[name])} n = 10 systems (median < {GOAL:g} s)."
+        return (f"`{name}`: goal NOT met on {len(missed)} of {len(late[name])} n = 10 systems, by up to "
                 f"{max(missed):.3f} s (median over {GOAL:g} s).")
+
+    def worst(name: str) -> str:
+        return f"{max(x + GOAL for x in late[name]):.3f} s"
 
     return (heading("Certificates: LipSDP + Krasovskii rate", "bench_certificates.py", quick)
             + "- pipeline: lipschitz_sdp + linearisation_rates + krasovskii_certificate (rtol = 1e-3); best and "
-            f"median of {repeat}, interleaved: the interpolated search (2 concurrent solves a round, the default) "
-            "with LipSDP by Clarabel (the default), the bisection (1 solve a round), and the interpolated search "
-            "with LipSDP by the package's log-det barrier method (`solver=\"BARRIER\"`, same SDP, same numpy "
-            "re-check)\n"
+            f"median of {repeat}, interleaved, of the variants of the module docstring: `default` (LipSDP by "
+            "Clarabel; certificate LMIs by `solver=\"auto\"`, the package's interior-point method at n = 10), "
+            "`clarabel` (certificate LMIs by Clarabel, 2 concurrent solves a round), `bisection` (1 solve a "
+            "round), `barrier` (LipSDP by the package's log-det barrier method); tol = 1e-3 x ceiling\n"
             "- n10-<seed>: random Lur'e systems, n = 10, delays 0.5 and 1, 4 tanh, K = 0 "
             "(`seqpred_verify.examples.random_lure_system`)\n\n"
-            f"{table}\n\n{verdict('interpolate', 'Defaults (Clarabel)')} "
-            f"{verdict('barrier', 'LipSDP by BARRIER')} Where the time goes: the LipSDP solve (Clarabel factors "
-            "the dense scaling of its 34 x 34 PSD cone at every iteration; the barrier method needs only a "
-            f"7 x 7 Newton system for its 7 multipliers) and {min(rounds)}-{max(rounds)} search rounds of two "
-            "concurrent Krasovskii LMI solves (34 x 34 PSD cone, ~0.14 s each on an idle core; when the other "
-            "core is busy the two solves share one and a round costs twice that). Speed-up of the default "
-            f"pipeline over the bisection: {min(speedups):.2f}x to {max(speedups):.2f}x (load average at the end "
-            f"{os.getloadavg()[0]:.2f}).\n")
+            f"{table}\n\n" + " ".join(verdict(name) for name in late)
+            + f" Slowest n = 10 median: default {worst('default')}, clarabel {worst('clarabel')}, barrier "
+            f"{worst('barrier')}. Default against `clarabel`: {min(speedup['clarabel']):.2f}x to "
+            f"{max(speedup['clarabel']):.2f}x faster; against `bisection`: {min(speedup['bisection']):.2f}x to "
+            f"{max(speedup['bisection']):.2f}x. Where the time goes: the LipSDP solve by Clarabel (it factors the "
+            "dense scaling of its 34 x 34 PSD cone at every iteration; the barrier method needs only a 7 x 7 "
+            f"Newton system) and {min(rounds)}-{max(rounds)} search rounds of two Krasovskii LMI solves (34 x 34 "
+            f"on {cases[0].name} at half the ceiling, median of 5: Clarabel {one['CLARABEL']:.3f} s, the "
+            f"interior-point method {one['IPM']:.3f} s, {one['CLARABEL'] / one['IPM']:.1f}x; its two probes run "
+            f"one after the other because it holds the GIL). Load average at the end {os.getloadavg()[0]:.2f}.\n")
 
 
 def main(argv: Sequence[str] | None = None) -> None:

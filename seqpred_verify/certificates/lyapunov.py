@@ -15,9 +15,11 @@ with each ``w_i`` in a sector ``[sector_min_i, sector_max_i]`` of ``v_i`` (:clas
   ``A[0] = A0 - L H`` and ``w = phi(v) - phi(v - Delta v)``, which the slope bounds put in the sector of
   ``Delta v`` for every plant trajectory (``B u`` cancels).
 
-Two certificates, each an LMI feasibility problem (cvxpy + Clarabel, SCS fallback) searched over its
-rate; a solution counts only when the solver reports ``optimal`` AND the matrix inequality re-checks
-in numpy (eigenvalues with a margin), otherwise the verdict is ``inconclusive`` with the status:
+Two certificates, each an LMI feasibility problem searched over its rate (solved by the package's dedicated
+interior-point method :mod:`.margin_ipm` for LMIs of size 16 and more, by Clarabel through cvxpy below, each
+falling back on the others and on SCS); a solution counts only when the solver reports ``optimal`` AND the
+matrix inequality re-checks in numpy (eigenvalues with a margin), otherwise the verdict is ``inconclusive``
+with the status:
 
 * :func:`halanay_lmi_certificate`, the paper's method (Lemma 1): ``V = x^T P x`` with
   ``V' <= -a V + b sum_j V(x(t - delta_j))``, hence ``V' <= -a V + k b max_{[t - r, t]} V``
@@ -59,6 +61,7 @@ from ..errors import InputError
 from ..system import SAT, SIN, TANH, Nonlinearity, RetardedSystem
 from ..verdict import Check, VerdictValue
 from .halanay import HalanayCertificate, halanay_certificate
+from .margin_ipm import MarginLmi, solve_margin
 from .spectral import spectral_abscissa
 
 __all__ = ["KNOWN_SECTORS", "LureDDE", "LinearisationRates", "StabilityCertificate", "closed_loop_dde",
@@ -67,7 +70,11 @@ __all__ = ["KNOWN_SECTORS", "LureDDE", "LinearisationRates", "StabilityCertifica
 
 Method = Literal["krasovskii", "halanay"]
 Search = Literal["interpolate", "bisection"]
-_SOLVERS = ("CLARABEL", "SCS")
+_SOLVERS = ("IPM", "CLARABEL", "SCS")  # IPM: the dedicated interior-point method of margin_ipm (numpy)
+# solver="auto": IPM for LMIs of this size and larger, Clarabel below (per solve, measured with
+# benchmarks/bench_certificates.py's systems: size 16 breaks even; 34 (n = 10, 2 delays) IPM 0.03 s, Clarabel 0.13 s)
+_AUTO_IPM_SIZE = 16
+_THREADED = ("CLARABEL", "SCS")  # solvers that release the GIL: the search's two probes run in two threads
 _MARGIN = 1e-9  # required -lambda_max of the LMI (and lambda_min of P), relative to the size of its terms
 _SLOPE_STEP = 1e-6  # central-difference step for phi'(0)
 _MAX_VERTICES = 10  # at most 2**10 frozen vertex systems
@@ -291,7 +298,8 @@ def linearisation_rates(dde: LureDDE, *, vertices: bool | None = None) -> Linear
 
 
 class _Lmi:
-    """``Theta(P, Q, t) <= -s I``, ``P >= s I``, ``tr P = 1``: one cvxpy problem, re-solved with parameters.
+    """``Theta(P, Q, t) <= -s I``, ``P >= s I``, ``tr P = 1``, maximising ``s``: by the dedicated interior-point
+    method (:mod:`.margin_ipm`, ``"IPM"``) or one cvxpy problem re-solved with parameters (``"CLARABEL"``, ``"SCS"``).
 
     ``Theta = sym(S0^T P Acat) + c S0^T P S0 + sum_j (S0^T X_j S0 - S_j^T Y_j S_j) + sum_i t_i Sigma_i``
     on ``xi = (x, x(t - delta_1), ..., w)``, with ``X_j = Q_j, Y_j = e^{-2 mu delta_j} Q_j, c = 2 mu``
@@ -309,7 +317,7 @@ class _Lmi:
         lo, hi = dde.sector_min[~fold], dde.sector_max[~fold]
         r = E.shape[1]
         self.dde, self.method, self.k, self.n = dde, method, k, n
-        size = n * (k + 1) + r
+        size = self.size = n * (k + 1) + r
         self.acat = np.hstack(list(A) + [E])
         eye = np.eye(size)
         self.sel = [eye[j * n:(j + 1) * n] for j in range(k + 1)]
@@ -317,20 +325,46 @@ class _Lmi:
         wsel = eye[n * (k + 1):]
         self.sigma = [np.outer(wsel[i] - lo[i] * ccat[i], hi[i] * ccat[i] - wsel[i]) for i in range(r)]
         self.sigma = [m + m.T for m in self.sigma]
-        self.P = cp.Variable((n, n), symmetric=True)
-        self.Q = [cp.Variable((n, n), symmetric=True) for _ in range(k)] if method == "krasovskii" else []
-        self.R = [cp.Variable((n, n), symmetric=True) for _ in range(k)] if delay_dependent else []
-        self.t = cp.Variable(r, nonneg=True) if r else None  # cvxpy has no empty variables
-        self.s = cp.Variable()
-        self.c = cp.Parameter(nonneg=True)
-        self.w = cp.Parameter(k, nonneg=True)  # e^{-2 mu delta_j} (Krasovskii) or b (Halanay)
-        theta = self.theta(self.P, self.Q, self.R, self.t, self.c, self.w)
-        cons = [theta << -self.s * eye, self.P >> self.s * np.eye(n), cp.trace(self.P) == 1, self.s <= 1]
-        cons += [q >> 0 for q in self.Q + self.R]
-        self.problem = cp.Problem(cp.Maximize(self.s), cons)
+        self.n_q = k if method == "krasovskii" else 0
+        self.n_r = k if delay_dependent else 0
         self.solvers = (solver,) + tuple(o for o in _SOLVERS if o != solver and fallback)
         self.options = dict(solver_options)
         self.solves = 0
+        self._cvxpy: dict[str, Any] | None = None  # built on the first cvxpy solve
+
+    def cvxpy_problem(self) -> dict[str, Any]:
+        """The parametrised cvxpy problem (built once): its variables, parameters and ``problem``."""
+        if self._cvxpy is None:
+            n, k, r = self.n, self.k, len(self.sigma)
+            P = cp.Variable((n, n), symmetric=True)
+            Q = [cp.Variable((n, n), symmetric=True) for _ in range(self.n_q)]
+            R = [cp.Variable((n, n), symmetric=True) for _ in range(self.n_r)]
+            t = cp.Variable(r, nonneg=True) if r else None  # cvxpy has no empty variables
+            s, c = cp.Variable(), cp.Parameter(nonneg=True)
+            w = cp.Parameter(k, nonneg=True)  # e^{-2 mu delta_j} (Krasovskii) or b (Halanay)
+            size = self.acat.shape[1]
+            cons = [self.theta(P, Q, R, t, c, w) << -s * np.eye(size), P >> s * np.eye(n), cp.trace(P) == 1, s <= 1]
+            cons += [q >> 0 for q in Q + R]
+            self._cvxpy = {"P": P, "Q": Q, "R": R, "t": t, "s": s, "c": c, "w": w,
+                           "problem": cp.Problem(cp.Maximize(s), cons)}
+        return self._cvxpy
+
+    def margin_lmi(self, c: float, w: np.ndarray) -> MarginLmi:
+        """``Theta`` at ``(c, w)`` as congruence terms per variable (``P``, ``Q_j``, ``R_j``) for :mod:`.margin_ipm`."""
+        s0, zero = self.sel[0], np.zeros_like(self.sel[0])
+        if self.method == "krasovskii":
+            terms = [[(s0, self.acat + c / 2 * s0)]]
+            terms += [[(s0, s0 / 2), (self.sel[j + 1], -w[j] / 2 * self.sel[j + 1])] for j in range(self.n_q)]
+            terms += [[(self.acat, self.dde.delays[j] ** 2 / 2 * self.acat),
+                       (s0 - self.sel[j + 1], -w[j] / 2 * (s0 - self.sel[j + 1]))] for j in range(self.n_r)]
+        else:
+            terms = [[(s0, self.acat + c / 2 * s0)] + [(self.sel[j + 1], -w[j] / 2 * self.sel[j + 1])
+                                                        for j in range(self.k)]]
+        most = max(len(v) for v in terms)
+        factors = np.array([[np.array(term) for term in v] + [np.array((zero, zero))] * (most - len(v))
+                            for v in terms])
+        margin = np.arange(len(terms)) == 0
+        return MarginLmi(margin, factors, np.array(self.sigma).reshape(-1, self.size, self.size))
 
     def theta(self, P: Any, Q: list[Any], R: list[Any], t: Any, c: Any, w: Any) -> Any:
         """The matrix ``Theta`` for cvxpy expressions or numpy values (same code for both)."""
@@ -351,7 +385,7 @@ class _Lmi:
         return out
 
     def solve(self, c: float, w: np.ndarray) -> tuple[str, dict[str, Any] | None, float, np.ndarray]:
-        """Solve at the parameters.
+        """Solve at the parameters, with each of :attr:`solvers` in turn until one reports ``optimal``.
 
         Returns
         -------
@@ -363,32 +397,53 @@ class _Lmi:
         gradient : ndarray, shape (k + 1,)
             ``(ds/dc, ds/dw_1, ..., ds/dw_k)`` (:meth:`sensitivity`; nan when not solved).
         """
-        self.c.value, self.w.value = c, np.asarray(w, dtype=float)
+        w = np.asarray(w, dtype=float)
         status = "not run"
         for name in self.solvers:
             self.solves += 1
+            options = self.options if name == self.solvers[0] else {}
             try:  # solver warnings are silenced by the caller (_certificate): catch_warnings is not thread-safe
-                self.problem.solve(solver=name, **(self.options if name == self.solvers[0] else {}))
-                status = f"{name}: {self.problem.status}"
-            except cp.error.SolverError as exc:
-                status = f"{name}: solver error ({exc})"
+                status, found = self._ipm(c, w, options) if name == "IPM" else self._conic(name, c, w, options)
+            except (cp.error.SolverError, np.linalg.LinAlgError, ValueError) as exc:
+                status = f"{name}: solver error ({type(exc).__name__}: {exc})"
                 continue
-            if self.problem.status == "optimal" and self.s.value is not None:
-                t = self.t.value if self.t is not None else np.zeros(0)
-                found = (self.P.value, [q.value for q in self.Q], [q.value for q in self.R], t)
-                gradient = self.sensitivity(*found)
-                if self.s.value <= 0:
-                    return status, None, float(self.s.value), gradient
-                return status, self.recheck(*found, c, w), float(self.s.value), gradient
+            if found is not None:
+                margin, values, Z = found
+                gradient = self.sensitivity(*values, Z)
+                if margin <= 0:
+                    return status, None, margin, gradient
+                return status, self.recheck(*values, c, w), margin, gradient
         return status, None, -math.inf, np.full(self.k + 1, math.nan)
 
-    def sensitivity(self, P: np.ndarray, Q: list[np.ndarray], R: list[np.ndarray], t: np.ndarray) -> np.ndarray:
+    def _ipm(self, c: float, w: np.ndarray, options: Mapping[str, Any]) -> tuple[str, Any]:
+        """``(status, (s, (P, Q, R, t), Z) or None)`` by :func:`~.margin_ipm.solve_margin`."""
+        sol = solve_margin(self.margin_lmi(c, w), **options)
+        if sol.status != "optimal":
+            return f"IPM: {sol.status}", None
+        X = list(sol.X)
+        values = (X[0], X[1:1 + self.n_q], X[1 + self.n_q:], sol.t)
+        return "IPM: optimal", (sol.s, values, sol.Z)
+
+    def _conic(self, name: str, c: float, w: np.ndarray, options: Mapping[str, Any]) -> tuple[str, Any]:
+        """``(status, (s, (P, Q, R, t), Z) or None)`` by cvxpy with solver ``name``."""
+        cvx = self.cvxpy_problem()
+        cvx["c"].value, cvx["w"].value = c, w
+        problem = cvx["problem"]
+        problem.solve(solver=name, **options)
+        status = f"{name}: {problem.status}"
+        if problem.status != "optimal" or cvx["s"].value is None:
+            return status, None
+        t = cvx["t"].value if cvx["t"] is not None else np.zeros(0)
+        values = (cvx["P"].value, [q.value for q in cvx["Q"]], [q.value for q in cvx["R"]], t)
+        return status, (float(cvx["s"].value), values, problem.constraints[0].dual_value)
+
+    def sensitivity(self, P: np.ndarray, Q: list[np.ndarray], R: list[np.ndarray], t: np.ndarray,
+                    Z: np.ndarray | None) -> np.ndarray:
         """``(ds/dc, ds/dw_1, ..., ds/dw_k)`` of the optimal margin at the solution just found.
 
         ``Theta`` is affine in ``c`` and in each ``w_j``, so by the envelope theorem ``ds/dp = -<Z, dTheta/dp>``
         with ``Z`` the multiplier of ``Theta <= -s I`` (exact where the solution is unique; nan without ``Z``).
         """
-        Z = self.problem.constraints[0].dual_value
         if Z is None:
             return np.full(self.k + 1, math.nan)
         unit = np.eye(self.k + 1)
@@ -537,11 +592,15 @@ class StabilityCertificate:
                      evidence=evidence)
 
 
-def _options(solver: str, solver_options: Mapping[str, Any] | None) -> tuple[str, dict[str, Any]]:
-    if not isinstance(solver, str) or solver not in _SOLVERS:
-        raise InputError("solver", solver, f"must be one of {_SOLVERS}", f"pass one of {_SOLVERS}")
+def _options(solver: str, solver_options: Mapping[str, Any] | None, dde: LureDDE) -> tuple[str, dict[str, Any]]:
+    """The solver (``"auto"`` resolved by the LMI's size, :data:`_AUTO_IPM_SIZE`) and its options, validated."""
+    choices = ("auto",) + _SOLVERS
+    if not isinstance(solver, str) or solver not in choices:
+        raise InputError("solver", solver, f"must be one of {choices}", f"pass one of {choices}")
     if solver_options is not None and not isinstance(solver_options, Mapping):
         raise InputError("solver_options", solver_options, "must be a mapping", "pass e.g. {'max_iter': 100}")
+    if solver == "auto":
+        solver = "IPM" if dde.n * (dde.k + 1) + dde.r >= _AUTO_IPM_SIZE else "CLARABEL"
     return solver, dict(solver_options or {})
 
 
@@ -724,18 +783,19 @@ def _certificate(dde: LureDDE, method: Method, rates: LinearisationRates | None,
     if not isinstance(dde, LureDDE):
         raise InputError("dde", dde, "must be a LureDDE", "build it with closed_loop_dde or observer_error_dde")
     rtol = positive("rtol", rtol)
-    solver, opts = _options(solver, solver_options)
+    solver, opts = _options(solver, solver_options, dde)
     if search not in ("interpolate", "bisection"):
         raise InputError("search", search, "must be 'interpolate' or 'bisection'", "pick one")
     start = time.perf_counter()
     rates = linearisation_rates(dde) if rates is None else rates
-    workers = 1 if search == "bisection" else 2
-    lmis = [_Lmi(dde, method, solver, fallback, opts, bool(delay_dependent) and dde.k > 0) for _ in range(workers)]
+    probes = 1 if search == "bisection" else 2
+    lmis = [_Lmi(dde, method, solver, fallback, opts, bool(delay_dependent) and dde.k > 0) for _ in range(probes)]
     if rates.ceiling <= 0:
         rate, sol, status, rounds = 0.0, None, "not run", 0
         why = f"the frozen slope class contains a system that is not exponentially stable (rate {rates.ceiling:.6g})"
     else:
-        with warnings.catch_warnings(), ThreadPoolExecutor(workers) as pool:
+        # the IPM holds the GIL most of the time: its two probes run one after the other (same results)
+        with warnings.catch_warnings(), ThreadPoolExecutor(probes if solver in _THREADED else 1) as pool:
             warnings.simplefilter("ignore")  # the statuses say what the solvers' warnings would
             rate, sol, status, rounds = _search([_probe(lmi, method) for lmi in lmis], rates.ceiling, rtol, pool)
         why = f"no solver-optimal solution passed the numpy re-check ({status})"
@@ -760,7 +820,7 @@ def _certificate(dde: LureDDE, method: Method, rates: LinearisationRates | None,
 
 
 def krasovskii_certificate(dde: LureDDE, *, rates: LinearisationRates | None = None, rtol: float = 1e-3,
-                           solver: str = "CLARABEL", fallback: bool = True,
+                           solver: str = "auto", fallback: bool = True,
                            solver_options: Mapping[str, Any] | None = None,
                            delay_dependent: bool = False, search: Search = "interpolate") -> StabilityCertificate:
     """Largest certified ``mu`` of the exponentially weighted Lyapunov-Krasovskii functional (module docstring).
@@ -778,8 +838,11 @@ def krasovskii_certificate(dde: LureDDE, *, rates: LinearisationRates | None = N
     rtol : float
         Relative tolerance of the search: ``rate`` is certified and ``rate + rtol * rates.ceiling`` is not
         (or is the ceiling).
-    solver : {"CLARABEL", "SCS"}
-        Primary solver; ``fallback`` retries with the other one when the status is not ``optimal``.
+    solver : {"auto", "IPM", "CLARABEL", "SCS"}
+        Primary solver: ``"IPM"`` the dedicated interior-point method (:mod:`.margin_ipm`), ``"CLARABEL"`` and
+        ``"SCS"`` through cvxpy; ``"auto"`` takes the IPM for LMIs of size 16 and more (``n (k + 1) + r``) and
+        Clarabel for smaller ones, where it is faster. ``fallback`` retries with the others, in the order of
+        ``("IPM", "CLARABEL", "SCS")``, when the status is not ``optimal``.
     solver_options : mapping, optional
         Keyword options for the primary solver.
     delay_dependent : bool
@@ -796,7 +859,7 @@ def krasovskii_certificate(dde: LureDDE, *, rates: LinearisationRates | None = N
 
 
 def halanay_lmi_certificate(dde: LureDDE, *, rates: LinearisationRates | None = None, rtol: float = 1e-3,
-                            solver: str = "CLARABEL", fallback: bool = True,
+                            solver: str = "auto", fallback: bool = True,
                             solver_options: Mapping[str, Any] | None = None,
                             search: Search = "interpolate") -> StabilityCertificate:
     """Largest certified Halanay rate of a single quadratic ``V = x^T P x`` (Lemma 1, module docstring).
@@ -811,7 +874,7 @@ def halanay_lmi_certificate(dde: LureDDE, *, rates: LinearisationRates | None = 
 
 
 def stability_certificate(dde: LureDDE, method: Method = "krasovskii", *, rates: LinearisationRates | None = None,
-                          rtol: float = 1e-3, solver: str = "CLARABEL", fallback: bool = True,
+                          rtol: float = 1e-3, solver: str = "auto", fallback: bool = True,
                           solver_options: Mapping[str, Any] | None = None,
                           delay_dependent: bool = False, search: Search = "interpolate") -> StabilityCertificate:
     """Dispatch to :func:`krasovskii_certificate` or :func:`halanay_lmi_certificate` by ``method``."""
