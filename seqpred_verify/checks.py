@@ -18,7 +18,8 @@ id                  claim
 ``assumption2``     (obs) a global exponential observer: certificate (Luenberger, linear H), else
                     simulation evidence
 ``assumption3``     (Lff) holds with a finite certified constant
-``assumption4``     (s3) ISS w.r.t. a measurement error: from the strict Assumption 1 certificate
+``assumption4``     (s3) ISS w.r.t. a measurement error: an explicit gain (Krasovskii LMI at half the
+                    Assumption 1 rate), else from the strict Assumption 1 certificate
 ``assumption5``     a global asymptotic observer with (LF'): from ``assumption2`` and ``lipschitz.F``
 ``gain``            the design's gain exceeds the Lipschitz constant (so ``eps`` in (0, 1] exists)
 ``bound.stated``    the theorem's condition on m as printed, with certified constants
@@ -53,6 +54,7 @@ from .certificates.lipschitz import (
 from .certificates.lyapunov import (
     StabilityCertificate,
     closed_loop_dde,
+    iss_certificate,
     observer_error_dde,
     stability_certificate,
 )
@@ -186,9 +188,20 @@ def _assumption2(system: RetardedSystem, observer: Observer, controller: Control
     return _simulate_decay(rhs, system, 2, T, seed, "assumption2", "observer error (obs)"), None
 
 
-def _assumption4(cert: StabilityCertificate | None, controller: Controller | None) -> Check:
-    """(s3): ISS with respect to a measurement error, from a strict Assumption 1 certificate."""
+def _assumption4(cert: StabilityCertificate | None, controller: Controller | None,
+                 system: RetardedSystem) -> Check:
+    """(s3): ISS with respect to a measurement error: an explicit gain from a Krasovskii certificate at half the
+    Assumption 1 rate (:func:`iss_certificate`), else qualitatively from the strict Assumption 1 certificate."""
     if cert is not None and cert.verdict == "holds":
+        iss = iss_certificate(cert.dde, system.structure.B @ controller.K, rate=cert.rate / 2)
+        if iss.verdict == "holds":
+            return Check("assumption4", "holds", f"ISS w.r.t. mu in alpha(x + mu) = K x + K mu: {iss.message}; "
+                         f"the LMI margin at that rate is m = {iss.margin:.3g} and the gain is "
+                         "||P B K|| / sqrt(2 rate m lambda_min(P)) (Young's inequality on 2 x^T P B K mu).",
+                         certified=True, margin=iss.margin,
+                         evidence={"rate": iss.rate, "gain": iss.gain, "c": iss.c, "lmi_margin": iss.margin,
+                                   "lambda_min_P": iss.lambda_min_P, "norm_PBK": iss.norm_PG,
+                                   "solver_status": iss.solver_status, "assumption1_rate": cert.rate})
         return Check("assumption4", "holds", "ISS w.r.t. mu in alpha(x + mu) = K x + K mu: the Assumption 1 LMI is "
                      f"strict (lambda_max = {cert.lambda_max_theta:.3g} = -m < 0); the perturbation adds "
                      "2 x^T P B K mu <= (m/2) |x|^2 + (2/m) |P B K mu|^2 to the derivative of V (Young): an ISS gain.",
@@ -319,7 +332,7 @@ def check_assumptions(design_or_system: StateFeedbackDesign | OutputFeedbackDesi
         checks.append(la.to_check("lipschitz.alpha"))
         check1, cert1 = _assumption1(system, controller, method, T, seed)
         checks.append(check1)
-    checks.append(_assumption4(cert1, controller))
+    checks.append(_assumption4(cert1, controller, system))
     if observer is not None:
         lF = _lipschitz_F(system, observer, n_samples, seed)
         checks.append(lF.to_check("lipschitz.F", design.L_F if isinstance(design, OutputFeedbackDesign) else None))

@@ -12,6 +12,7 @@ from scipy.optimize import minimize_scalar
 from seqpred_verify.certificates.lyapunov import (
     closed_loop_dde,
     halanay_lmi_certificate,
+    iss_certificate,
     krasovskii_certificate,
     linearisation_rates,
     observer_error_dde,
@@ -241,6 +242,48 @@ def test_bounds_hold_on_simulated_trajectories():
     err = np.linalg.norm(res.y[:, :, :2] - res.y[:, :, 2:], axis=-1)
     assert np.all(err <= cert2.c * err0[:, None] * np.exp(-cert2.rate * res.t))
     assert np.all(err[:, -1] < 0.05 * err0)  # the error decays much faster than certified (0.028)
+
+
+def test_iss_gain_of_a_positive_scalar_system_bounds_its_exact_gain():
+    """x' = -2 x + x(t - 1) + e: a positive system, so its L-infinity gain from e to x is exactly its DC gain
+    1 / (2 - 1) = 1; the certified gain can only be above it, and the bound holds on a simulated trajectory."""
+    dde = scalar_dde(2.0, 1.0, 1.0)
+    rate = krasovskii_certificate(dde).rate
+    iss = iss_certificate(dde, [[1.0]], rate=rate / 2)
+    assert iss.verdict == "holds" and iss.margin > 1e-3 and 1.0 <= iss.gain < 50.0
+
+    def rhs(t, y, lagged, started):
+        return -2.0 * y + lagged[0][:, 0] + 1.0  # e = 1: x -> 1 = DC gain
+    res = solve_dde(rhs, ConstantHistory(np.array([[3.0]])), 30.0, [Lag((1.0,))], h_max=0.01, save_every=5)
+    bound = iss.c * 3.0 * np.exp(-iss.rate * res.t) + iss.gain * 1.0
+    assert np.all(np.abs(res.y[0, :, 0]) <= bound) and res.y[0, -1, 0] == pytest.approx(1.0, abs=1e-4)
+
+
+def test_iss_bound_holds_on_the_pendulum_with_a_measurement_error():
+    """Assumption 4 (s3) on the pendulum loop (delta = 1): alpha(x + e) with |e| <= 0.3, the certified ISS bound
+    against simulated trajectories; the check carries the gain and a margin far above the solver's accuracy."""
+    from seqpred_verify.checks import check_assumptions
+
+    system, controller = pendulum(1.0), linear_controller(PENDULUM_ALPHA)
+    dde = closed_loop_dde(system, controller)
+    cert = krasovskii_certificate(dde)
+    iss = iss_certificate(dde, system.structure.B @ controller.K, rate=cert.rate / 2)
+    assert iss.verdict == "holds" and np.isfinite(iss.gain) and iss.margin > 1e-4
+    starts = np.array([[1.0, 0.0], [-3.0, 2.0], [0.2, 5.0]])
+
+    def loop(t, y, lagged, started):
+        e = 0.3 * np.array([np.sin(3.0 * t), np.cos(1.7 * t)]) / np.sqrt(2.0)
+        return system.f(y, lagged[0], controller(y + e))
+    res = solve_dde(loop, ConstantHistory(starts), 20.0, [Lag((1.0,))], h_max=0.01, save_every=5)
+    bound = iss.c * np.linalg.norm(starts, axis=1)[:, None] * np.exp(-iss.rate * res.t) + iss.gain * 0.3
+    assert np.all(np.linalg.norm(res.y, axis=-1) <= bound)
+    check = {c.id: c for c in check_assumptions(system, controller=controller)}["assumption4"]
+    assert check.verdict == "holds" and check.certified and check.margin == pytest.approx(iss.margin, rel=1e-9)
+    assert check.evidence["gain"] == pytest.approx(iss.gain, rel=1e-9)
+    with pytest.raises(InputError):
+        iss_certificate(dde, np.ones((3, 1)), rate=0.1)
+    with pytest.raises(InputError):
+        iss_certificate(dde, system.structure.B @ controller.K, rate=0.0)
 
 
 # --------------------------------------------------------------------------------------------------

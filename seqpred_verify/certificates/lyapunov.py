@@ -66,7 +66,7 @@ from .spectral import spectral_abscissa
 
 __all__ = ["KNOWN_SECTORS", "LureDDE", "LinearisationRates", "StabilityCertificate", "closed_loop_dde",
            "observer_error_dde", "linearisation_rates", "halanay_lmi_certificate", "krasovskii_certificate",
-           "stability_certificate"]
+           "stability_certificate", "IssCertificate", "iss_certificate"]
 
 Method = Literal["krasovskii", "halanay"]
 Search = Literal["interpolate", "bisection"]
@@ -884,3 +884,75 @@ def stability_certificate(dde: LureDDE, method: Method = "krasovskii", *, rates:
         raise InputError("delay_dependent", delay_dependent, "applies to the Krasovskii functional only",
                          "use method='krasovskii' or delay_dependent=False")
     return _certificate(dde, method, rates, rtol, solver, fallback, solver_options, delay_dependent, search)
+
+
+@dataclass(frozen=True, eq=False)
+class IssCertificate:
+    """An ISS bound ``||x(t)|| <= c ||x_0||_c e^{-rate t} + gain sup_{[0, t]} |e|`` for the DDE driven by ``G e``.
+
+    For Assumption 4, (s3), ``G = B K``: ``alpha(x + e) = K x + K e`` adds ``B K e`` to the closed loop (s2).
+
+    Attributes
+    ----------
+    verdict : {"holds", "inconclusive"}
+    rate, gain, c : float
+        The bound's constants (``gain = inf``, ``c = inf`` when inconclusive).
+    margin : float
+        ``m = -lambda_max(Theta)`` of the re-checked Krasovskii LMI at ``rate``.
+    lambda_min_P, norm_PG : float
+        ``lambda_min(P)`` and ``||P G||_2`` of that certificate.
+    solver_status, message : str
+    """
+
+    verdict: VerdictValue
+    rate: float
+    gain: float
+    c: float
+    margin: float
+    lambda_min_P: float
+    norm_PG: float
+    solver_status: str
+    message: str
+
+
+def iss_certificate(dde: LureDDE, input_matrix: object, *, rate: float, solver: str = "auto") -> IssCertificate:
+    """Certify ISS of ``dde`` with respect to an input ``e`` entering as ``x' = ... + G e``, with an explicit gain.
+
+    One Krasovskii LMI at ``mu = rate`` with its margin ``s`` maximised (:class:`_Lmi`), re-checked in numpy:
+    ``xi^T Theta xi <= -m |xi|^2``. Along ``x' = ... + G e``, ``V' + 2 mu V <= -m |x|^2 + 2 x^T P G e
+    <= ||P G||^2 |e|^2 / m`` (Young), so ``V(t) <= e^{-2 mu t} V(0) + ||P G||^2 sup|e|^2 / (2 mu m)`` and, with
+    ``lambda_min(P) |x|^2 <= V``, ``||x(t)|| <= c ||x_0||_c e^{-mu t} + gain sup|e|`` where
+    ``gain = ||P G|| / sqrt(2 mu m lambda_min(P))`` and ``c`` is :func:`_overshoot`'s. A rate below the largest
+    certified one (e.g. half of it) leaves a margin ``m`` that makes the gain usable; at the largest, ``m`` is
+    the solver's accuracy and the gain huge.
+
+    Parameters
+    ----------
+    dde : LureDDE
+    input_matrix : array_like, shape (n, p)
+        ``G``.
+    rate : float
+        ``mu > 0``.
+    solver : str
+        As in :func:`krasovskii_certificate`.
+    """
+    if not isinstance(dde, LureDDE):
+        raise InputError("dde", dde, "must be a LureDDE", "build it with closed_loop_dde")
+    rate = positive("rate", rate)
+    G = np.asarray(input_matrix, dtype=float)
+    if G.ndim != 2 or G.shape[0] != dde.n or not np.all(np.isfinite(G)):
+        raise InputError("input_matrix", G.shape, f"must be a finite ({dde.n}, p) matrix", "pass B @ K")
+    name, opts = _options(solver, None, dde)
+    lmi = _Lmi(dde, "krasovskii", name, True, opts)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the status says what the solvers' warnings would
+        status, sol, _, _ = lmi.solve(2 * rate, np.exp(-2 * rate * np.asarray(dde.delays, dtype=float)))
+    if sol is None:
+        return IssCertificate("inconclusive", rate, math.inf, math.inf, math.nan, math.nan, math.nan, status,
+                              f"no Krasovskii certificate at rate {rate:.6g} passed the numpy re-check ({status})")
+    m, low = -sol["lambda_max_theta"], sol["lambda_min_P"]
+    norm = float(np.linalg.norm(sol["P"] @ G, 2))
+    gain = norm / math.sqrt(2 * rate * m * low)
+    return IssCertificate("holds", rate, gain, _overshoot(dde, sol, rate), m, low, norm, status,
+                          f"||x(t)|| <= {_overshoot(dde, sol, rate):.4g} ||x_0||_c e^(-{rate:.4g} t) + {gain:.4g} "
+                          "sup|e| (Krasovskii LMI re-checked in numpy)")
