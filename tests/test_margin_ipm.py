@@ -122,3 +122,11 @@ def test_auto_keeps_clarabel_for_small_lmis():
     """Below size 16 Clarabel is faster per solve (benchmarks/bench_certificates.py), so "auto" takes it."""
     cert = krasovskii_certificate(closed_loop_dde(pendulum(1.0), linear_controller(PENDULUM_ALPHA)))
     assert cert.solver_status.startswith("CLARABEL")
+
+
+@pytest.mark.parametrize("solver,dde", [("IPM", lambda: random_lure_dde(1, n=4)),
+                                        ("CLARABEL", lambda: closed_loop_dde(pendulum(1.0),
+                                                                             linear_controller(PENDULUM_ALPHA)))])
+def test_bad_solver_option_is_inconclusive_not_an_exception(solver, dde):
+    cert = krasovskii_certificate(dde(), solver=solver, solver_options={"no_such_option": 1}, fallback=False)
+    assert cert.verdict == "inconclusive" and cert.P is None and "solver error" in cert.solver_status

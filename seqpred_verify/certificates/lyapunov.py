@@ -404,7 +404,7 @@ class _Lmi:
             options = self.options if name == self.solvers[0] else {}
             try:  # solver warnings are silenced by the caller (_certificate): catch_warnings is not thread-safe
                 status, found = self._ipm(c, w, options) if name == "IPM" else self._conic(name, c, w, options)
-            except (cp.error.SolverError, np.linalg.LinAlgError, ValueError) as exc:
+            except Exception as exc:  # a failing solver (or a bad option) gives "inconclusive", never an exception
                 status = f"{name}: solver error ({type(exc).__name__}: {exc})"
                 continue
             if found is not None:
