@@ -4,8 +4,12 @@ and the certified rates of the search against the same search with Clarabel."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from seqpred_verify.certificates.lyapunov import _Lmi, closed_loop_dde, krasovskii_certificate, linearisation_rates
 from seqpred_verify.certificates.margin_ipm import MarginLmi, _Problem, solve_margin
@@ -130,3 +134,24 @@ def test_auto_keeps_clarabel_for_small_lmis():
 def test_bad_solver_option_is_inconclusive_not_an_exception(solver, dde):
     cert = krasovskii_certificate(dde(), solver=solver, solver_options={"no_such_option": 1}, fallback=False)
     assert cert.verdict == "inconclusive" and cert.P is None and "solver error" in cert.solver_status
+
+
+@settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), n=st.integers(4, 8), r=st.integers(1, 4), frac=st.floats(0.05, 1.2),
+       delay_dependent=st.booleans())
+def test_margin_matches_clarabel_on_random_structured_lmis(seed, n, r, frac, delay_dependent):
+    """Random Lur'e systems (sizes 13 to 28, with and without the delay-dependent R_j terms), rates below and
+    above the ceiling: the IPM reaches an optimal status and Clarabel's margin to its tolerance."""
+    system = random_lure_system(seed, n=n, r=min(r, n))
+    dde = closed_loop_dde(system, linear_controller(np.zeros((2, n))))
+    mu = frac * max(linearisation_rates(dde, vertices=False).linearised, 0.05)
+    w = np.exp(-2 * mu * np.asarray(dde.delays))
+    ipm = _Lmi(dde, "krasovskii", "IPM", False, {}, delay_dependent)
+    sol = solve_margin(ipm.margin_lmi(2 * mu, w))
+    with warnings.catch_warnings():  # an inaccurate Clarabel solve says so in its status
+        warnings.simplefilter("ignore", UserWarning)
+        status, found = _Lmi(dde, "krasovskii", "CLARABEL", False, {}, delay_dependent)._conic("CLARABEL", 2 * mu,
+                                                                                            w, {})
+    assert sol.status == "optimal"
+    if status == "CLARABEL: optimal":
+        assert found[0] - 3e-6 <= sol.s <= found[0] + 1e-6
