@@ -408,7 +408,7 @@ def test_infeasible_everywhere_is_inconclusive():
 
 
 def test_halanay_probe_through_the_interpolated_search():
-    """The Halanay method (golden section on log b inside each probe) gives the bisection's rate to the tolerance."""
+    """The Halanay method (a search on log b inside each probe) gives the bisection's rate to the tolerance."""
     dde = SEARCH_CASES["pendulum-loop"]()
     rates = linearisation_rates(dde)
     new = halanay_lmi_certificate(dde, rates=rates)
@@ -416,6 +416,27 @@ def test_halanay_probe_through_the_interpolated_search():
     assert new.verdict == old.verdict == "holds" and new.rounds < old.rounds == 10
     assert abs(new.rate - old.rate) <= 2e-3 * rates.ceiling and new.rate <= rates.ceiling
     assert new.halanay is not None and new.halanay.residual + new.halanay.residual_bound <= 0
+
+
+@pytest.mark.parametrize("name", ["pendulum-loop", "scalar"])
+def test_halanay_probe_maximises_the_margin_over_b(name):
+    """Above the certified rate a Halanay probe must maximise s over log b before it says "not certified": its s
+    is at least the best of a dense grid of 120 values of log b (an independent, exhaustive reference)."""
+    import math
+
+    from seqpred_verify.certificates.lyapunov import _Lmi, _probe
+
+    dde = SEARCH_CASES[name]()
+    rho = 1.05 * halanay_lmi_certificate(dde).rate
+    lmi = _Lmi(dde, "halanay", "CLARABEL", True, {})
+    status, sol, s, _ = _probe(lmi, "halanay")(rho)
+    assert sol is None and np.isfinite(s)
+    scale, lam = float(np.linalg.norm(lmi.acat, 2)), 2 * rho
+    grid = []
+    for log_b in np.linspace(math.log(1e-4 * scale), math.log(10 * scale), 120):
+        b = math.exp(log_b)
+        grid.append(lmi.solve(lam + dde.k * b * math.exp(lam * max(dde.delays)), np.full(dde.k, b))[2])
+    assert s >= max(grid) - 1e-7
 
 
 def test_tangent_estimate_aims_at_the_level_a_failed_positive_probe_shows():

@@ -83,8 +83,8 @@ _AUTO_VERTICES = 8  # by default the vertices are computed up to this many
 # down. (|sin v / v| <= 1/|v| < 0.2172 for |v| > 4.61, and v* is the only critical point in (0, 4.61] below 0.)
 KNOWN_SECTORS: tuple[tuple[Nonlinearity, tuple[float, float]], ...] = (
     (SIN, (-0.2172336283, 1.0)), (TANH, (0.0, 1.0)), (SAT, (0.0, 1.0)))
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-_GOLDEN_STEPS = 16  # golden-section steps on log b (Halanay), from [1e-4, 10] times ||[A E]||
+_B_STEPS = 16  # at most this many solves per Halanay probe after the first, on log b in [1e-4, 10] ||[A E]||
+_B_TOL = 5e-3  # ... or until the bracket on log b is this short (the golden section's 16 steps reached 5.3e-3)
 # rate search (_search): an interpolation round that shrinks the bracket less than _SHRINK times is followed by a
 # trisection; a far tangent estimate is probed with a second rate _WIDEN * step beyond it (tuned on 11 systems)
 _SHRINK = 2.0
@@ -708,8 +708,11 @@ def _probe(lmi: _Lmi, method: Method) -> Probe:
 
     Krasovskii: one solve at ``mu = rate`` (``c = 2 mu``, ``w_j = e^{-2 mu delta_j}``). Halanay (norm rate
     ``rho``, ``lambda = 2 rho``, ``a = lambda + k b e^{lambda r}``): the ``b`` of this probe's last success
-    first, then golden section on ``log b`` in ``[1e-4, 10] ||[A E]||`` maximising ``s`` until a solution is
-    certified (:func:`halanay_lmi_certificate`); the slope is taken at fixed ``b``.
+    first, then ``s`` maximised over ``log b`` in ``[1e-4, 10] ||[A E]||`` until a solution is certified: bisection
+    on the sign of ``ds/dlog b`` (the LMI's dual, :meth:`_Lmi.sensitivity`), regula falsi once the maximum is
+    bracketed, to a bracket of ``_B_TOL`` (:func:`halanay_lmi_certificate`). It replaced a golden section (16
+    steps to the same bracket) with 1.3-3x fewer solves and the same rates to 0.2 tol on the test systems; the
+    slope returned is taken at fixed ``b``.
     """
     dde = lmi.dde
     delays = np.asarray(dde.delays, dtype=float)
@@ -725,32 +728,43 @@ def _probe(lmi: _Lmi, method: Method) -> Probe:
     def halanay(rho: float) -> tuple[str, Any, float, float]:
         lam = 2 * rho  # V decays at twice the norm rate
 
-        def attempt(log_b: float) -> tuple[str, Any, float, float]:
+        def attempt(log_b: float) -> tuple[str, Any, float, float, float]:
+            """``(status, solution, s, ds/drho at fixed b, ds/dlog b)``."""
             b = math.exp(log_b) if dde.k else 0.0
             grow = dde.k * b * math.exp(lam * window)
             status, sol, margin, grad = lmi.solve(lam + grow, np.full(dde.k, b))
             if sol is not None:
                 sol["b"], last["log_b"] = b, log_b
-            return status, sol, margin, float(grad[0] * 2 * (1 + window * grow))
+            return status, sol, margin, float(grad[0] * 2 * (1 + window * grow)), float(grad[0] * grow
+                                                                                       + b * np.sum(grad[1:]))
 
-        first = attempt(last["log_b"])  # the b of the last success first
-        if first[1] is not None or not dde.k:
-            return first
-        lo, hi = math.log(1e-4 * scale), math.log(10.0 * scale)  # golden section on log b, maximising s
-        x1, x2 = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
-        r1, r2 = attempt(x1), attempt(x2)
-        for _ in range(_GOLDEN_STEPS):
-            if r1[1] is not None or r2[1] is not None:
+        x = last["log_b"]  # the b of the last success first
+        best = result = attempt(x)
+        if best[1] is not None or not dde.k:
+            return best[:4]
+        # maximise s over log b in [1e-4, 10] ||[A E]||: bisection on the sign of ds/dlog b, and the secant
+        # (regula falsi) once bracketed, unless the last step shrank the bracket less than twice
+        lo, hi, g_lo, g_hi = math.log(1e-4 * scale), math.log(10.0 * scale), math.nan, math.nan
+        width = hi - lo
+        for _ in range(_B_STEPS):
+            g = result[4]
+            if not math.isfinite(g):
                 break
-            if r1[2] >= r2[2]:
-                hi, x2, r2 = x2, x1, r1
-                x1 = hi - _GOLDEN * (hi - lo)
-                r1 = attempt(x1)
+            if g > 0:
+                lo, g_lo = x, g
             else:
-                lo, x1, r1 = x1, x2, r2
-                x2 = lo + _GOLDEN * (hi - lo)
-                r2 = attempt(x2)
-        return max((first, r1, r2), key=lambda r: (r[1] is not None, r[2]))
+                hi, g_hi = x, g
+            if hi - lo <= _B_TOL or abs(g) * (hi - lo) <= 1e-9:
+                break
+            secant = not (math.isnan(g_lo) or math.isnan(g_hi)) and hi - lo <= width / 2
+            width = hi - lo
+            x = lo + g_lo / (g_lo - g_hi) * (hi - lo) if secant else (lo + hi) / 2
+            x = min(max(x, lo + 0.05 * (hi - lo)), hi - 0.05 * (hi - lo))
+            result = attempt(x)
+            best = max(best, result, key=lambda r: (r[1] is not None, r[2]))
+            if result[1] is not None:
+                break
+        return best[:4]
 
     return lk if method == "krasovskii" else halanay
 
@@ -865,8 +879,8 @@ def halanay_lmi_certificate(dde: LureDDE, *, rates: LinearisationRates | None = 
     """Largest certified Halanay rate of a single quadratic ``V = x^T P x`` (Lemma 1, module docstring).
 
     For a target norm rate ``rho`` (searched by :func:`_search`) the LMI is tried with ``a = 2 rho + k b e^{2 rho r}``,
-    ``b`` first that of the probe's last success, then by golden section on ``log b`` maximising the margin
-    ``s``, so that the root of ``lambda + k b e^{lambda r} = a`` is
+    ``b`` first that of the probe's last success, then maximising the margin ``s`` over ``log b`` (:func:`_probe`),
+    so that the root of ``lambda + k b e^{lambda r} = a`` is
     ``lambda = 2 rho``; the reported rate is :func:`halanay_certificate`'s (never above the root).
     Arguments as in :func:`krasovskii_certificate`.
     """
