@@ -95,6 +95,7 @@ class MarginSolution:
     Z : ndarray or None
         The multiplier of ``Theta <= -s I``.
     iterations : int
+        Predictor-corrector iterations taken.
     """
 
     status: str
@@ -106,7 +107,8 @@ class MarginSolution:
 
 
 class _Problem:
-    """The linear map ``y -> A(y)`` of the dual form ``S = C - A(y)``, its adjoint and the Schur complement."""
+    """The linear map ``y -> A(y)`` of the dual form ``S = -A(y)`` (no constant term), its adjoint and the Schur
+    complement; ``y = (x_0, ..., x_{V-1}, t, s)`` with ``x_v`` the upper triangle of ``X_v``."""
 
     def __init__(self, lmi: MarginLmi) -> None:
         self.lmi = lmi
@@ -167,8 +169,7 @@ class _Problem:
         s = float(np.trace(B0)) + float(self.e @ np.trace(Bv, axis1=1, axis2=2))
         return np.concatenate([mat, mult, [s]])
 
-    def schur(self, X: tuple[np.ndarray, np.ndarray, np.ndarray], Si: tuple[np.ndarray, np.ndarray, np.ndarray]
-              ) -> np.ndarray:
+    def schur(self, X: Blocks, Si: Blocks) -> np.ndarray:
         """``M_ij = sum_k tr(A_{k,i} X_k A_{k,j} S_k^{-1})`` (module docstring), symmetric positive definite."""
         V, T, n, m, mx = self.V, self.T, self.n, self.m, self.mx
         (X0, Xv, xt), (S0i, Svi, sti) = X, Si
