@@ -111,13 +111,13 @@ def measure(case: Case, repeat: int) -> dict[str, tuple[list[float], list[float]
     return runs
 
 
-def per_solve(case: Case, repeat: int = 5) -> dict[str, float]:
+def per_solve(dde: LureDDE, repeat: int = 5) -> dict[str, float]:
     """Median seconds of one Krasovskii LMI solve at half the ceiling, by the IPM and by Clarabel (cvxpy)."""
-    rate = 0.5 * linearisation_rates(case.dde).ceiling
-    w = np.exp(-2 * rate * np.asarray(case.dde.delays))
+    rate = 0.5 * linearisation_rates(dde).ceiling
+    w = np.exp(-2 * rate * np.asarray(dde.delays))
     out = {}
     for solver in ("IPM", "CLARABEL"):
-        lmi = _Lmi(case.dde, "krasovskii", solver, False, {})
+        lmi = _Lmi(dde, "krasovskii", solver, False, {})
         lmi.solve(2 * rate, w)  # cvxpy builds its problem on the first solve
         times = []
         for _ in range(repeat):
@@ -134,7 +134,15 @@ def run(quick: bool, repeat: int = 3) -> str:
     for _, search, solver, cert_solver in VARIANTS:
         pipeline(cases[0], search, solver, cert_solver)  # import and first-solve costs out of the timings
     rows, rounds = [], []
-    one = per_solve(cases[0])
+    one = per_solve(cases[0].dde)
+    sizes = []  # solver="auto"'s crossover: per-solve times against the LMI's size n (k + 1) + r
+    for n in (2, 3, 4, 6, 8, 10):
+        dde = closed_loop_dde(random_lure_system(1, n=n, r=min(4, n)), linear_controller(np.zeros((2, n))))
+        t = per_solve(dde)
+        sizes.append((str(n), str(dde.n * (dde.k + 1) + dde.r), f"{1e3 * t['IPM']:.1f}", f"{1e3 * t['CLARABEL']:.1f}",
+                      f"{t['CLARABEL'] / t['IPM']:.2f}x"))
+    crossover = markdown_table(["n (random_lure_system(1, n))", "LMI size", "IPM ms", "Clarabel ms",
+                                "Clarabel / IPM"], sizes)
     late: dict[str, list[float]] = {name: [] for name, *_ in VARIANTS}  # n = 10: median - goal
     speedup: dict[str, list[float]] = {"clarabel": [], "bisection": []}  # n = 10: their median / default's
     for case in cases:
@@ -188,7 +196,9 @@ def run(quick: bool, repeat: int = 3) -> str:
             f"Newton system) and {min(rounds)}-{max(rounds)} search rounds of two Krasovskii LMI solves (34 x 34 "
             f"on {cases[0].name} at half the ceiling, median of 5: Clarabel {one['CLARABEL']:.3f} s, the "
             f"interior-point method {one['IPM']:.3f} s, {one['CLARABEL'] / one['IPM']:.1f}x; its two probes run "
-            f"one after the other because it holds the GIL). Load average at the end {os.getloadavg()[0]:.2f}.\n")
+            f"one after the other because it holds the GIL). Load average at the end {os.getloadavg()[0]:.2f}.\n\n"
+            "One Krasovskii LMI solve at half the ceiling (median of 5) by size, the basis of `solver=\"auto\"` "
+            "(the IPM from size 18 on):\n\n" + crossover + "\n")
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -123,7 +123,7 @@ def test_certified_rate_matches_the_clarabel_search(seed):
 
 
 def test_auto_keeps_clarabel_for_small_lmis():
-    """Below size 16 Clarabel is faster per solve (benchmarks/bench_certificates.py), so "auto" takes it."""
+    """Below size 18 Clarabel is as fast or faster per solve (benchmarks/RESULTS.md), so "auto" takes it."""
     cert = krasovskii_certificate(closed_loop_dde(pendulum(1.0), linear_controller(PENDULUM_ALPHA)))
     assert cert.solver_status.startswith("CLARABEL")
 

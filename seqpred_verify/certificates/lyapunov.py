@@ -16,7 +16,7 @@ with each ``w_i`` in a sector ``[sector_min_i, sector_max_i]`` of ``v_i`` (:clas
   ``Delta v`` for every plant trajectory (``B u`` cancels).
 
 Two certificates, each an LMI feasibility problem searched over its rate (solved by the package's dedicated
-interior-point method :mod:`.margin_ipm` for LMIs of size 16 and more, by Clarabel through cvxpy below, each
+interior-point method :mod:`.margin_ipm` for LMIs of size 18 and more, by Clarabel through cvxpy below, each
 falling back on the others and on SCS); a solution counts only when the solver reports ``optimal`` AND the
 matrix inequality re-checks in numpy (eigenvalues with a margin), otherwise the verdict is ``inconclusive``
 with the status:
@@ -71,9 +71,9 @@ __all__ = ["KNOWN_SECTORS", "LureDDE", "LinearisationRates", "StabilityCertifica
 Method = Literal["krasovskii", "halanay"]
 Search = Literal["interpolate", "bisection"]
 _SOLVERS = ("IPM", "CLARABEL", "SCS")  # IPM: the dedicated interior-point method of margin_ipm (numpy)
-# solver="auto": IPM for LMIs of this size and larger, Clarabel below (per solve, measured with
-# benchmarks/bench_certificates.py's systems: size 16 breaks even; 34 (n = 10, 2 delays) IPM 0.03 s, Clarabel 0.13 s)
-_AUTO_IPM_SIZE = 16
+# solver="auto": IPM for LMIs of this size and larger, Clarabel below (per solve; benchmarks/RESULTS.md's table from
+# bench_certificates.py: size 16 about even (0.8-1.1x between runs), 22 IPM 2.6x faster, 34 (n = 10) 6x)
+_AUTO_IPM_SIZE = 18
 _THREADED = ("CLARABEL", "SCS")  # solvers that release the GIL: the search's two probes run in two threads
 _MARGIN = 1e-9  # required -lambda_max of the LMI (and lambda_min of P), relative to the size of its terms
 _SLOPE_STEP = 1e-6  # central-difference step for phi'(0)
@@ -854,7 +854,7 @@ def krasovskii_certificate(dde: LureDDE, *, rates: LinearisationRates | None = N
         (or is the ceiling).
     solver : {"auto", "IPM", "CLARABEL", "SCS"}
         Primary solver: ``"IPM"`` the dedicated interior-point method (:mod:`.margin_ipm`), ``"CLARABEL"`` and
-        ``"SCS"`` through cvxpy; ``"auto"`` takes the IPM for LMIs of size 16 and more (``n (k + 1) + r``) and
+        ``"SCS"`` through cvxpy; ``"auto"`` takes the IPM for LMIs of size 18 and more (``n (k + 1) + r``) and
         Clarabel for smaller ones, where it is faster. ``fallback`` retries with the others, in the order of
         ``("IPM", "CLARABEL", "SCS")``, when the status is not ``optimal``.
     solver_options : mapping, optional
