@@ -134,13 +134,13 @@ def run(quick: bool, repeat: int = 3) -> str:
     for _, search, solver, cert_solver in VARIANTS:
         pipeline(cases[0], search, solver, cert_solver)  # import and first-solve costs out of the timings
     rows, rounds = [], []
-    one = per_solve(cases[0].dde)
-    sizes = []  # solver="auto"'s crossover: per-solve times against the LMI's size n (k + 1) + r
+    sizes, timed = [], {}  # solver="auto"'s crossover: per-solve times against the LMI's size n (k + 1) + r
     for n in (2, 3, 4, 6, 8, 10):
         dde = closed_loop_dde(random_lure_system(1, n=n, r=min(4, n)), linear_controller(np.zeros((2, n))))
-        t = per_solve(dde)
+        t = timed[n] = per_solve(dde)
         sizes.append((str(n), str(dde.n * (dde.k + 1) + dde.r), f"{1e3 * t['IPM']:.1f}", f"{1e3 * t['CLARABEL']:.1f}",
                       f"{t['CLARABEL'] / t['IPM']:.2f}x"))
+    one = timed[10]  # random_lure_system(1) is n10-1, cases[0]
     crossover = markdown_table(["n (random_lure_system(1, n))", "LMI size", "IPM ms", "Clarabel ms",
                                 "Clarabel / IPM"], sizes)
     late: dict[str, list[float]] = {name: [] for name, *_ in VARIANTS}  # n = 10: median - goal

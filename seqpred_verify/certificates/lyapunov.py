@@ -72,7 +72,7 @@ Method = Literal["krasovskii", "halanay"]
 Search = Literal["interpolate", "bisection"]
 _SOLVERS = ("IPM", "CLARABEL", "SCS")  # IPM: the dedicated interior-point method of margin_ipm (numpy)
 # solver="auto": IPM for LMIs of this size and larger, Clarabel below (per solve; benchmarks/RESULTS.md's table from
-# bench_certificates.py: size 16 about even (0.8-1.1x between runs), 22 IPM 2.6x faster, 34 (n = 10) 6x)
+# bench_certificates.py: size 16 about even (0.8-1.1x between runs), 22 IPM 2.3x faster, 34 (n = 10) 4.2x)
 _AUTO_IPM_SIZE = 18
 _THREADED = ("CLARABEL", "SCS")  # solvers that release the GIL: the search's two probes run in two threads
 _MARGIN = 1e-9  # required -lambda_max of the LMI (and lambda_min of P), relative to the size of its terms
@@ -710,9 +710,8 @@ def _probe(lmi: _Lmi, method: Method) -> Probe:
     ``rho``, ``lambda = 2 rho``, ``a = lambda + k b e^{lambda r}``): the ``b`` of this probe's last success
     first, then ``s`` maximised over ``log b`` in ``[1e-4, 10] ||[A E]||`` until a solution is certified: bisection
     on the sign of ``ds/dlog b`` (the LMI's dual, :meth:`_Lmi.sensitivity`), regula falsi once the maximum is
-    bracketed, to a bracket of ``_B_TOL`` (:func:`halanay_lmi_certificate`). It replaced a golden section (16
-    steps to the same bracket) with 1.3-3x fewer solves and the same rates to 0.2 tol on the test systems; the
-    slope returned is taken at fixed ``b``.
+    bracketed, to a bracket of ``_B_TOL`` (:func:`halanay_lmi_certificate`; a golden section needs 16 steps to
+    that bracket); the slope returned is taken at fixed ``b``.
     """
     dde = lmi.dde
     delays = np.asarray(dde.delays, dtype=float)
@@ -966,7 +965,7 @@ def iss_certificate(dde: LureDDE, input_matrix: object, *, rate: float, solver: 
                               f"no Krasovskii certificate at rate {rate:.6g} passed the numpy re-check ({status})")
     m, low = -sol["lambda_max_theta"], sol["lambda_min_P"]
     norm = float(np.linalg.norm(sol["P"] @ G, 2))
-    gain = norm / math.sqrt(2 * rate * m * low)
-    return IssCertificate("holds", rate, gain, _overshoot(dde, sol, rate), m, low, norm, status,
-                          f"||x(t)|| <= {_overshoot(dde, sol, rate):.4g} ||x_0||_c e^(-{rate:.4g} t) + {gain:.4g} "
+    gain, c = norm / math.sqrt(2 * rate * m * low), _overshoot(dde, sol, rate)
+    return IssCertificate("holds", rate, gain, c, m, low, norm, status,
+                          f"||x(t)|| <= {c:.4g} ||x_0||_c e^(-{rate:.4g} t) + {gain:.4g} "
                           "sup|e| (Krasovskii LMI re-checked in numpy)")
