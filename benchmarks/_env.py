@@ -25,9 +25,11 @@ def machine() -> str:
         jv = version("jitcdde")
     except PackageNotFoundError:
         jv = "not installed"
-    return (f"- machine: {cpu}; load average at start {os.getloadavg()[0]:.2f} (shared machine: other jobs ran "
-            f"at the same time, so times vary by up to about 2x)\n"
-            f"- python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, jitcdde {jv}")
+    return (
+        f"- machine: {cpu}; load average at start {os.getloadavg()[0]:.2f} (shared machine: other jobs ran "
+        f"at the same time, so times vary by up to about 2x)\n"
+        f"- python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, jitcdde {jv}"
+    )
 
 
 def heading(title: str, script: str, quick: bool) -> str:
@@ -35,8 +37,9 @@ def heading(title: str, script: str, quick: bool) -> str:
     return f"## {title} (benchmarks/{script}{' --quick' if quick else ''})\n\n{machine()}\n"
 
 
-def command_line(doc: str, run: Callable[..., str], quick_help: str, argv: Sequence[str] | None,
-                 **options: tuple[int, str]) -> None:
+def command_line(
+    doc: str, run: Callable[..., str], quick_help: str, argv: Sequence[str] | None, **options: tuple[int, str]
+) -> None:
     """A benchmark's ``main``: parse ``--quick`` and the integer ``options`` (name -> (default, help)), then
     print ``run(quick, *options)``."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])

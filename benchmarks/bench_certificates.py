@@ -13,7 +13,7 @@ run, best and median of ``--repeat``, interleaved:
 
 Systems (fixed seeds):
 
-* ``n10-<seed>``, seeds 1..10: ``seqpred_verify.examples.random_lure_system(seed)`` (n = 10, delays 0.5 and 1,
+* ``n10-<seed>``, seeds 1..10: ``seqpred_verify.control.examples.random_lure_system(seed)`` (n = 10, delays 0.5 and 1,
   4 tanh channels; its docstring gives the draws) with ``K = 0`` (the open loop is the closed loop (s2));
 * ``pendulum-loop``: the pendulum (delta = 1) with ``alpha = -25 (x1 + x2)``;
 * ``pendulum-observer``: its Luenberger observer error (Assumption 2, L = [1, 1.5]^T; LipSDP of (LF')).
@@ -36,7 +36,7 @@ from _env import command_line, heading
 from bench_integrator import markdown_table
 
 from seqpred_verify import linear_controller
-from seqpred_verify.certificates.lipschitz import LipschitzBound, lipschitz_sdp
+from seqpred_verify.certificates import LipschitzBound, lipschitz_sdp
 from seqpred_verify.certificates.lyapunov import (
     LureDDE,
     StabilityCertificate,
@@ -46,8 +46,8 @@ from seqpred_verify.certificates.lyapunov import (
     linearisation_rates,
     observer_error_dde,
 )
-from seqpred_verify.design import luenberger
-from seqpred_verify.examples import PENDULUM_ALPHA, pendulum, random_lure_system
+from seqpred_verify.control.design import luenberger
+from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum, random_lure_system
 
 GOAL = 1.0  # seconds, issue #4
 
@@ -62,11 +62,14 @@ class Case:
 
 
 def n10_case(seed: int) -> Case:
-    """The random n = 10 Lur'e system of the module docstring (:func:`seqpred_verify.examples.random_lure_system`)."""
+    """The random n = 10 Lur'e system of the module docstring (:func:`~.examples.random_lure_system`)."""
     system = random_lure_system(seed)
     s = system.structure
-    return Case(f"n10-{seed}", closed_loop_dde(system, linear_controller(np.zeros((2, system.n)))),
-                lambda solver: lipschitz_sdp(s.A, s.C, s.E, s.B, s.slope_min, s.slope_max, solver=solver))
+    return Case(
+        f"n10-{seed}",
+        closed_loop_dde(system, linear_controller(np.zeros((2, system.n)))),
+        lambda solver: lipschitz_sdp(s.A, s.C, s.E, s.B, s.slope_min, s.slope_max, solver=solver),
+    )
 
 
 def pendulum_cases() -> list[Case]:
@@ -76,20 +79,34 @@ def pendulum_cases() -> list[Case]:
     observer = luenberger(system, [1.0, 1.5])
     A_err = s.A.copy()
     A_err[0] = A_err[0] - observer.L @ s.H
-    return [Case("pendulum-loop", closed_loop_dde(system, linear_controller(PENDULUM_ALPHA)),
-                 lambda solver: lipschitz_sdp(s.A, s.C, s.E, s.B, s.slope_min, s.slope_max, solver=solver)),
-            Case("pendulum-observer", observer_error_dde(system, observer),
-                 lambda solver: lipschitz_sdp(A_err, s.C, s.E, observer.L, s.slope_min, s.slope_max,
-                                              variant="observer", solver=solver))]
+    return [
+        Case(
+            "pendulum-loop",
+            closed_loop_dde(system, linear_controller(PENDULUM_ALPHA)),
+            lambda solver: lipschitz_sdp(s.A, s.C, s.E, s.B, s.slope_min, s.slope_max, solver=solver),
+        ),
+        Case(
+            "pendulum-observer",
+            observer_error_dde(system, observer),
+            lambda solver: lipschitz_sdp(
+                A_err, s.C, s.E, observer.L, s.slope_min, s.slope_max, variant="observer", solver=solver
+            ),
+        ),
+    ]
 
 
 #: The runs timed per system: (name, rate search, LipSDP solver, certificate solver).
-VARIANTS = (("default", "interpolate", "CLARABEL", "auto"), ("clarabel", "interpolate", "CLARABEL", "CLARABEL"),
-            ("bisection", "bisection", "CLARABEL", "auto"), ("barrier", "interpolate", "BARRIER", "auto"))
+VARIANTS = (
+    ("default", "interpolate", "CLARABEL", "auto"),
+    ("clarabel", "interpolate", "CLARABEL", "CLARABEL"),
+    ("bisection", "bisection", "CLARABEL", "auto"),
+    ("barrier", "interpolate", "BARRIER", "auto"),
+)
 
 
-def pipeline(case: Case, search: str, solver: str = "CLARABEL", cert_solver: str = "auto"
-             ) -> tuple[float, float, LipschitzBound, StabilityCertificate]:
+def pipeline(
+    case: Case, search: str, solver: str = "CLARABEL", cert_solver: str = "auto"
+) -> tuple[float, float, LipschitzBound, StabilityCertificate]:
     """Wall time of LipSDP + exact rates + Krasovskii certificate, the LipSDP's share, and the two results."""
     t0 = time.perf_counter()
     bound = case.lipschitz(solver)
@@ -98,8 +115,9 @@ def pipeline(case: Case, search: str, solver: str = "CLARABEL", cert_solver: str
     return time.perf_counter() - t0, t1 - t0, bound, cert
 
 
-def measure(case: Case, repeat: int) -> dict[str, tuple[list[float], list[float], LipschitzBound,
-                                                        StabilityCertificate]]:
+def measure(
+    case: Case, repeat: int
+) -> dict[str, tuple[list[float], list[float], LipschitzBound, StabilityCertificate]]:
     """``repeat`` interleaved runs of each of :data:`VARIANTS` (so all see the same load): times, LipSDP times,
     results."""
     runs: dict[str, tuple[list[float], list[float], LipschitzBound, StabilityCertificate]] = {}
@@ -138,11 +156,19 @@ def run(quick: bool, repeat: int = 3) -> str:
     for n in (2, 3, 4, 6, 8, 10):
         dde = closed_loop_dde(random_lure_system(1, n=n, r=min(4, n)), linear_controller(np.zeros((2, n))))
         t = timed[n] = per_solve(dde)
-        sizes.append((str(n), str(dde.n * (dde.k + 1) + dde.r), f"{1e3 * t['IPM']:.1f}", f"{1e3 * t['CLARABEL']:.1f}",
-                      f"{t['CLARABEL'] / t['IPM']:.2f}x"))
+        sizes.append(
+            (
+                str(n),
+                str(dde.n * (dde.k + 1) + dde.r),
+                f"{1e3 * t['IPM']:.1f}",
+                f"{1e3 * t['CLARABEL']:.1f}",
+                f"{t['CLARABEL'] / t['IPM']:.2f}x",
+            )
+        )
     one = timed[10]  # random_lure_system(1) is n10-1, cases[0]
-    crossover = markdown_table(["n (random_lure_system(1, n))", "LMI size", "IPM ms", "Clarabel ms",
-                                "Clarabel / IPM"], sizes)
+    crossover = markdown_table(
+        ["n (random_lure_system(1, n))", "LMI size", "IPM ms", "Clarabel ms", "Clarabel / IPM"], sizes
+    )
     late: dict[str, list[float]] = {name: [] for name, *_ in VARIANTS}  # n = 10: median - goal
     speedup: dict[str, list[float]] = {"clarabel": [], "bisection": []}  # n = 10: their median / default's
     for case in cases:
@@ -156,49 +182,81 @@ def run(quick: bool, repeat: int = 3) -> str:
             for name in speedup:
                 speedup[name].append(med[name] / med["default"])
         tol = 1e-3 * new.rates.ceiling
-        rows.append((case.name, f"{bound.upper:.4f}", f"{new.rate:.5f}", f"{new.rates.ceiling:.5f}",
-                     f"{new.rate / new.rates.ceiling:.3f}", new.solver_status.split(":")[0],
-                     f"{new.rounds} / {new.solves}", f"{min(times):.3f} / {med['default']:.3f}",
-                     f"{statistics.median(lip_t):.3f}", f"{med['clarabel']:.3f}",
-                     f"{abs(new.rate - runs['clarabel'][3].rate) / tol:.2f}", f"{med['bisection']:.3f}",
-                     f"{abs(new.rate - runs['bisection'][3].rate) / tol:.2f}", f"{med['barrier']:.3f}",
-                     f"{abs(runs['barrier'][2].upper - bound.upper) / bound.upper:.0e}"))
-    table = markdown_table(["system", "LipSDP upper", "certified rate", "ceiling", "rate / ceiling", "LMI solver",
-                            "rounds / solves", "default: seconds best / median", "of which LipSDP",
-                            "clarabel: median", "|default - clarabel| / tol", "bisection: median",
-                            "|default - bisection| / tol", "barrier: median", "BARRIER vs Clarabel LipSDP (rel.)"],
-                           rows)
+        rows.append(
+            (
+                case.name,
+                f"{bound.upper:.4f}",
+                f"{new.rate:.5f}",
+                f"{new.rates.ceiling:.5f}",
+                f"{new.rate / new.rates.ceiling:.3f}",
+                new.solver_status.split(":")[0],
+                f"{new.rounds} / {new.solves}",
+                f"{min(times):.3f} / {med['default']:.3f}",
+                f"{statistics.median(lip_t):.3f}",
+                f"{med['clarabel']:.3f}",
+                f"{abs(new.rate - runs['clarabel'][3].rate) / tol:.2f}",
+                f"{med['bisection']:.3f}",
+                f"{abs(new.rate - runs['bisection'][3].rate) / tol:.2f}",
+                f"{med['barrier']:.3f}",
+                f"{abs(runs['barrier'][2].upper - bound.upper) / bound.upper:.0e}",
+            )
+        )
+    table = markdown_table(
+        [
+            "system",
+            "LipSDP upper",
+            "certified rate",
+            "ceiling",
+            "rate / ceiling",
+            "LMI solver",
+            "rounds / solves",
+            "default: seconds best / median",
+            "of which LipSDP",
+            "clarabel: median",
+            "|default - clarabel| / tol",
+            "bisection: median",
+            "|default - bisection| / tol",
+            "barrier: median",
+            "BARRIER vs Clarabel LipSDP (rel.)",
+        ],
+        rows,
+    )
 
     def verdict(name: str) -> str:
         missed = [x for x in late[name] if x >= 0]
         if not missed:
             return f"`{name}`: goal met on all {len(late[name])} n = 10 systems (median < {GOAL:g} s)."
-        return (f"`{name}`: goal NOT met on {len(missed)} of {len(late[name])} n = 10 systems, by up to "
-                f"{max(missed):.3f} s (median over {GOAL:g} s).")
+        return (
+            f"`{name}`: goal NOT met on {len(missed)} of {len(late[name])} n = 10 systems, by up to "
+            f"{max(missed):.3f} s (median over {GOAL:g} s)."
+        )
 
     def worst(name: str) -> str:
         return f"{max(x + GOAL for x in late[name]):.3f} s"
 
-    return (heading("Certificates: LipSDP + Krasovskii rate", "bench_certificates.py", quick)
-            + "- pipeline: lipschitz_sdp + linearisation_rates + krasovskii_certificate (rtol = 1e-3); best and "
-            f"median of {repeat}, interleaved, of the variants of the module docstring: `default` (LipSDP by "
-            "Clarabel; certificate LMIs by `solver=\"auto\"`, the package's interior-point method at n = 10), "
-            "`clarabel` (certificate LMIs by Clarabel, 2 concurrent solves a round), `bisection` (1 solve a "
-            "round), `barrier` (LipSDP by the package's log-det barrier method); tol = 1e-3 x ceiling\n"
-            "- n10-<seed>: random Lur'e systems, n = 10, delays 0.5 and 1, 4 tanh, K = 0 "
-            "(`seqpred_verify.examples.random_lure_system`)\n\n"
-            f"{table}\n\n" + " ".join(verdict(name) for name in late)
-            + f" Slowest n = 10 median: default {worst('default')}, clarabel {worst('clarabel')}, barrier "
-            f"{worst('barrier')}. Default against `clarabel`: {min(speedup['clarabel']):.2f}x to "
-            f"{max(speedup['clarabel']):.2f}x faster; against `bisection`: {min(speedup['bisection']):.2f}x to "
-            f"{max(speedup['bisection']):.2f}x. Where the time goes: the LipSDP solve by Clarabel (it factors the "
-            "dense scaling of its 34 x 34 PSD cone at every iteration; the barrier method needs only a 7 x 7 "
-            f"Newton system) and {min(rounds)}-{max(rounds)} search rounds of two Krasovskii LMI solves (34 x 34 "
-            f"on {cases[0].name} at half the ceiling, median of 5: Clarabel {one['CLARABEL']:.3f} s, the "
-            f"interior-point method {one['IPM']:.3f} s, {one['CLARABEL'] / one['IPM']:.1f}x; its two probes run "
-            f"one after the other because it holds the GIL). Load average at the end {os.getloadavg()[0]:.2f}.\n\n"
-            "One Krasovskii LMI solve at half the ceiling (median of 5) by size, the basis of `solver=\"auto\"` "
-            "(the IPM from size 18 on):\n\n" + crossover + "\n")
+    return (
+        heading("Certificates: LipSDP + Krasovskii rate", "bench_certificates.py", quick)
+        + "- pipeline: lipschitz_sdp + linearisation_rates + krasovskii_certificate (rtol = 1e-3); best and "
+        f"median of {repeat}, interleaved, of the variants of the module docstring: `default` (LipSDP by "
+        'Clarabel; certificate LMIs by `solver="auto"`, the package\'s interior-point method at n = 10), '
+        "`clarabel` (certificate LMIs by Clarabel, 2 concurrent solves a round), `bisection` (1 solve a "
+        "round), `barrier` (LipSDP by the package's log-det barrier method); tol = 1e-3 x ceiling\n"
+        "- n10-<seed>: random Lur'e systems, n = 10, delays 0.5 and 1, 4 tanh, K = 0 "
+        "(`seqpred_verify.control.examples.random_lure_system`)\n\n"
+        f"{table}\n\n"
+        + " ".join(verdict(name) for name in late)
+        + f" Slowest n = 10 median: default {worst('default')}, clarabel {worst('clarabel')}, barrier "
+        f"{worst('barrier')}. Default against `clarabel`: {min(speedup['clarabel']):.2f}x to "
+        f"{max(speedup['clarabel']):.2f}x faster; against `bisection`: {min(speedup['bisection']):.2f}x to "
+        f"{max(speedup['bisection']):.2f}x. Where the time goes: the LipSDP solve by Clarabel (it factors the "
+        "dense scaling of its 34 x 34 PSD cone at every iteration; the barrier method needs only a 7 x 7 "
+        f"Newton system) and {min(rounds)}-{max(rounds)} search rounds of two Krasovskii LMI solves (34 x 34 "
+        f"on {cases[0].name} at half the ceiling, median of 5: Clarabel {one['CLARABEL']:.3f} s, the "
+        f"interior-point method {one['IPM']:.3f} s, {one['CLARABEL'] / one['IPM']:.1f}x; its two probes run "
+        f"one after the other because it holds the GIL). Load average at the end {os.getloadavg()[0]:.2f}.\n\n"
+        'One Krasovskii LMI solve at half the ceiling (median of 5) by size, the basis of `solver="auto"` '
+        "(the IPM from size 18 on):\n\n" + crossover + "\n"
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -30,9 +30,9 @@ import numpy as np
 from bench_integrator import batch_histories, best_time, markdown_table
 
 from seqpred_verify import ConstantHistory, get_example, linear_controller, simulate, state_feedback
-from seqpred_verify.design import OutputFeedbackDesign
-from seqpred_verify.examples import PENDULUM_ALPHA, pendulum
-from seqpred_verify.fast import simulate_fast
+from seqpred_verify.control.design import OutputFeedbackDesign
+from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum
+from seqpred_verify.control.fast import simulate_fast
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers"))
 
@@ -52,8 +52,10 @@ def states(res) -> np.ndarray:
 def reference(name: str) -> tuple[np.ndarray, float]:
     """Our RK4 at h = 1/2560 on the comparison grid, and its difference to h = 1/1280."""
     ex = get_example(name)
-    fine, coarse = (states(simulate_fast(ex.design, ex.x_history, ex.z_history, T=T, h=h, save_dt=GRID))
-                    for h in (GRID / 256, GRID / 128))
+    fine, coarse = (
+        states(simulate_fast(ex.design, ex.x_history, ex.z_history, T=T, h=h, save_dt=GRID))
+        for h in (GRID / 256, GRID / 128)
+    )
     return fine, float(np.abs(fine - coarse).max())
 
 
@@ -64,8 +66,9 @@ def ours_ladder(name: str, ref: np.ndarray) -> list[tuple[float, float]]:
     for h in H_LADDER:
         if h > ex.design.spacing:
             continue
-        err = float(np.abs(states(simulate_fast(ex.design, ex.x_history, ex.z_history, T=T, h=h, save_dt=GRID))
-                           - ref).max())
+        err = float(
+            np.abs(states(simulate_fast(ex.design, ex.x_history, ex.z_history, T=T, h=h, save_dt=GRID)) - ref).max()
+        )
         out.append((h, err))
         if err <= min(TARGETS):
             break
@@ -92,8 +95,9 @@ def time_ours(name: str, h: float, B: int, repeat: int) -> float:
     """Seconds per trajectory of simulate_fast at step h for a batch of B."""
     ex = get_example(name)
     xh = ex.x_history if B == 1 else batch_histories(B, seed=1)
-    return best_time(lambda: simulate_fast(ex.design, xh, ex.z_history, T=T, h=h, save_dt=GRID), repeat,
-                     min_total=0.2) / B
+    return (
+        best_time(lambda: simulate_fast(ex.design, xh, ex.z_history, T=T, h=h, save_dt=GRID), repeat, min_total=0.2) / B
+    )
 
 
 def time_numpy(name: str, h: float) -> float:
@@ -104,8 +108,9 @@ def time_numpy(name: str, h: float) -> float:
 
 def time_jitcdde(name: str, rtol: float, J, repeat: int) -> float:
     """Best integration wall time of JiTCDDE at rtol."""
-    return min(J.run(name, rtol=rtol, atol=rtol * 1e-2, T=T, dt_out=GRID, module_dir=JITCDDE_DIR)[2]
-               for _ in range(repeat))
+    return min(
+        J.run(name, rtol=rtol, atol=rtol * 1e-2, T=T, dt_out=GRID, module_dir=JITCDDE_DIR)[2] for _ in range(repeat)
+    )
 
 
 def sin_cost_ns() -> float:
@@ -142,8 +147,13 @@ def flops_per_trajectory(name: str, h: float) -> float:
     nz = np.count_nonzero
     output = isinstance(design, OutputFeedbackDesign)
     nb = design.m + (2 if output else 1)  # x, (zhat_0,) and the m predictors
-    per_block = (2 * nz(design.controller.K) + 2 * nz(s.C) + SIN_FLOPS * s.E.shape[1]
-                 + 2 * (nz(s.A) + nz(s.B) + nz(s.E)) + n * (s.A.shape[0] + 1))
+    per_block = (
+        2 * nz(design.controller.K)
+        + 2 * nz(s.C)
+        + SIN_FLOPS * s.E.shape[1]
+        + 2 * (nz(s.A) + nz(s.B) + nz(s.E))
+        + n * (s.A.shape[0] + 1)
+    )
     per_stage = nb * per_block + 3 * n * design.m
     if output:
         per_stage += 4 * nz(s.H) + 2 * nz(np.asarray(design.observer.L)) + n
@@ -159,8 +169,10 @@ def peak_gflops() -> tuple[float, str]:
     width = 8 if "avx512f" in open("/proc/cpuinfo").read() else 4
     mhz = max(float(line.split(":")[1]) for line in open("/proc/cpuinfo") if line.startswith("cpu MHz"))
     cores = os.cpu_count() or 1
-    return (cores * 2 * width * 2 * mhz * 1e-3,
-            f"{cores} cores x 2 FMA units x {width} doubles x 2 flops x {mhz / 1e3:.2f} GHz (/proc/cpuinfo)")
+    return (
+        cores * 2 * width * 2 * mhz * 1e-3,
+        f"{cores} cores x 2 FMA units x {width} doubles x 2 flops x {mhz / 1e3:.2f} GHz (/proc/cpuinfo)",
+    )
 
 
 def arithmetic_limit(name: str, h: float, t_batch: float) -> str:
@@ -168,16 +180,18 @@ def arithmetic_limit(name: str, h: float, t_batch: float) -> str:
     flops = flops_per_trajectory(name, h)
     peak, how = peak_gflops()
     rate = flops / t_batch * 1e-9
-    return (f"Arithmetic limit ({name}, h = {h:g}, {round(T / h)} steps): the kernel performs about "
-            f"{flops / 1e6:.1f} Mflop per trajectory (counted from the structure: `flops_per_trajectory` in "
-            f"benchmarks/bench_closed_loop.py). At the measured {t_batch * 1e3:.2f} ms per trajectory (batch) that "
-            f"is {rate:.1f} GFlop/s, {rate / peak:.0%} of the machine's peak of {peak:.0f} GFlop/s ({how}); the "
-            "kernel does not fuse multiply-adds (to keep the numpy path's rounding), so half that peak, "
-            f"{peak / 2:.0f} GFlop/s ({2 * rate / peak:.0%} reached), is its ceiling, where a trajectory would take "
-            f"{2 * flops / peak * 1e-6:.2f} ms. Why the rest is not reached (an assessment, not a profile): the "
-            "pendulum's blocks are tiny (n = 2, one sin), so every block-stage runs a handful of short loops "
-            "whose control and the index arithmetic of the delayed reads cost about as much as the arithmetic; "
-            "the batch kernel amortises them over 16 lanes, a single trajectory cannot.")
+    return (
+        f"Arithmetic limit ({name}, h = {h:g}, {round(T / h)} steps): the kernel performs about "
+        f"{flops / 1e6:.1f} Mflop per trajectory (counted from the structure: `flops_per_trajectory` in "
+        f"benchmarks/bench_closed_loop.py). At the measured {t_batch * 1e3:.2f} ms per trajectory (batch) that "
+        f"is {rate:.1f} GFlop/s, {rate / peak:.0%} of the machine's peak of {peak:.0f} GFlop/s ({how}); the "
+        "kernel does not fuse multiply-adds (to keep the numpy path's rounding), so half that peak, "
+        f"{peak / 2:.0f} GFlop/s ({2 * rate / peak:.0%} reached), is its ceiling, where a trajectory would take "
+        f"{2 * flops / peak * 1e-6:.2f} ms. Why the rest is not reached (an assessment, not a profile): the "
+        "pendulum's blocks are tiny (n = 2, one sin), so every block-stage runs a handful of short loops "
+        "whose control and the index arithmetic of the delayed reads cost about as much as the arithmetic; "
+        "the batch kernel amortises them over 16 lanes, a single trajectory cannot."
+    )
 
 
 def scaling(quick: bool) -> str:
@@ -192,17 +206,40 @@ def scaling(quick: bool) -> str:
         fb = best_time(lambda d=design, x=xb: simulate_fast(d, x, [0.2, 0.1], T=T, h=0.01), 1) / Bb
         npy = best_time(lambda d=design, x=xh: simulate(d, x, [0.2, 0.1], T=10.0, h=0.01), 1) * 3
         stages = 4 * 3000 * (m + 1)
-        rows.append((m, 2 * (m + 1), f"{f1 * 1e3:.2f}", f"{fb * 1e3:.2f}", f"{fb / stages * 1e9:.1f}",
-                     f"{npy * 1e3:.0f}", f"{npy / stages * 1e9:.0f}"))
-        print(f"  m={m}: fast {f1 * 1e3:.2f} ms (B=1), {fb * 1e3:.2f} ms/traj (B={Bb}); numpy {npy * 1e3:.0f} ms",
-              flush=True)
-    return ("Scaling in m (S1 loop: d = 2, delta = 1, gain 1.3; h = 0.01, 3000 steps of T = 30; numpy path timed on "
-            f"T = 10 and scaled by 3; batch B = {Bb}). 'per block-stage' = time per trajectory / (4 stages x "
-            "3000 steps x (m + 1) blocks): constant means cost linear in m. For scale: one compiled libm math.sin "
-            f"costs {sin_cost_ns():.1f} ns here, and each block-stage of the pendulum evaluates one (the batch "
-            "kernel evaluates a vectorised polynomial sin instead, 16 lanes at a time).\n\n"
-            + markdown_table(["m", "N", "fast B=1 [ms]", f"fast B={Bb} [ms/traj]", "fast per block-stage [ns]",
-                              "numpy B=1 [ms]", "numpy per block-stage [ns]"], rows))
+        rows.append(
+            (
+                m,
+                2 * (m + 1),
+                f"{f1 * 1e3:.2f}",
+                f"{fb * 1e3:.2f}",
+                f"{fb / stages * 1e9:.1f}",
+                f"{npy * 1e3:.0f}",
+                f"{npy / stages * 1e9:.0f}",
+            )
+        )
+        print(
+            f"  m={m}: fast {f1 * 1e3:.2f} ms (B=1), {fb * 1e3:.2f} ms/traj (B={Bb}); numpy {npy * 1e3:.0f} ms",
+            flush=True,
+        )
+    return (
+        "Scaling in m (S1 loop: d = 2, delta = 1, gain 1.3; h = 0.01, 3000 steps of T = 30; numpy path timed on "
+        f"T = 10 and scaled by 3; batch B = {Bb}). 'per block-stage' = time per trajectory / (4 stages x "
+        "3000 steps x (m + 1) blocks): constant means cost linear in m. For scale: one compiled libm math.sin "
+        f"costs {sin_cost_ns():.1f} ns here, and each block-stage of the pendulum evaluates one (the batch "
+        "kernel evaluates a vectorised polynomial sin instead, 16 lanes at a time).\n\n"
+        + markdown_table(
+            [
+                "m",
+                "N",
+                "fast B=1 [ms]",
+                f"fast B={Bb} [ms/traj]",
+                "fast per block-stage [ns]",
+                "numpy B=1 [ms]",
+                "numpy per block-stage [ns]",
+            ],
+            rows,
+        )
+    )
 
 
 def run(quick: bool = False) -> tuple[str, list[tuple[str, float, float, float]]]:
@@ -221,18 +258,26 @@ def run(quick: bool = False) -> tuple[str, list[tuple[str, float, float, float]]
         t0 = time.perf_counter()
         J.build(case, JITCDDE_DIR)
         info = J.BUILD_INFO[(case, False)]
-        build = (f"compiled in {info['compile_s']:.1f} s" if "compile_s" in info else "loaded from "
-                 f"{JITCDDE_DIR}") + f" ({time.perf_counter() - t0:.1f} s)"
+        build = (
+            f"compiled in {info['compile_s']:.1f} s" if "compile_s" in info else f"loaded from {JITCDDE_DIR}"
+        ) + f" ({time.perf_counter() - t0:.1f} s)"
         ours = ours_ladder(name, ref)
         jit = jitcdde_ladder(case, ref, J, quick)
-        print(f"{case}: reference diff {conv:.2e}; ours {[(f'{h:.4g}', f'{e:.1e}') for h, e in ours]}; "
-              f"jitcdde {[(f'{r:.0e}', f'{e:.1e}') for r, e, _ in jit]}", flush=True)
-        details.append(f"**{case}** ({name}): reference h = 1/2560 vs 1/1280 differ by {conv:.2e} (so the reference "
-                       f"is within about {conv / 15:.1e}); {t_ref:.1f} s. JiTCDDE module {build}.\n\n"
-                       + markdown_table(["our h", "max error"], [(f"{h:.5g}", f"{e:.2e}") for h, e in ours])
-                       + "\n\n"
-                       + markdown_table(["JiTCDDE rtol", "max error", "time [ms]"],
-                                        [(f"{r:.0e}", f"{e:.2e}", f"{w * 1e3:.1f}") for r, e, w in jit]))
+        print(
+            f"{case}: reference diff {conv:.2e}; ours {[(f'{h:.4g}', f'{e:.1e}') for h, e in ours]}; "
+            f"jitcdde {[(f'{r:.0e}', f'{e:.1e}') for r, e, _ in jit]}",
+            flush=True,
+        )
+        details.append(
+            f"**{case}** ({name}): reference h = 1/2560 vs 1/1280 differ by {conv:.2e} (so the reference "
+            f"is within about {conv / 15:.1e}); {t_ref:.1f} s. JiTCDDE module {build}.\n\n"
+            + markdown_table(["our h", "max error"], [(f"{h:.5g}", f"{e:.2e}") for h, e in ours])
+            + "\n\n"
+            + markdown_table(
+                ["JiTCDDE rtol", "max error", "time [ms]"],
+                [(f"{r:.0e}", f"{e:.2e}", f"{w * 1e3:.1f}") for r, e, w in jit],
+            )
+        )
         for target in TARGETS:
             o, j = cheapest(ours, target), cheapest(jit, target)
             if o is None:
@@ -250,20 +295,49 @@ def run(quick: bool = False) -> tuple[str, list[tuple[str, float, float, float]]
             goals.append((case, target, jt / t1, jt / tb))
             if case == "O1" and target == TARGETS[0]:
                 limit = arithmetic_limit(name, h, tb)
-            summary.append((case, f"{target:.0e}", f"{h:.4g} ({round(T / h)} steps)", f"{o[1]:.1e}",
-                            f"{t1 * 1e3:.2f}", f"{tb * 1e6:.0f}", f"{tn * 1e3:.0f}", *jcol,
-                            f"{jt / t1:.0f}x" if np.isfinite(jt) else "-",
-                            f"{jt / tb:.0f}x" if np.isfinite(jt) else "-"))
-            print(f"  target {target:.0e}: ours h={h:.4g} {t1 * 1e3:.2f} ms single, {tb * 1e6:.0f} us/traj B={B}; "
-                  f"jitcdde {jcol}", flush=True)
+            summary.append(
+                (
+                    case,
+                    f"{target:.0e}",
+                    f"{h:.4g} ({round(T / h)} steps)",
+                    f"{o[1]:.1e}",
+                    f"{t1 * 1e3:.2f}",
+                    f"{tb * 1e6:.0f}",
+                    f"{tn * 1e3:.0f}",
+                    *jcol,
+                    f"{jt / t1:.0f}x" if np.isfinite(jt) else "-",
+                    f"{jt / tb:.0f}x" if np.isfinite(jt) else "-",
+                )
+            )
+            print(
+                f"  target {target:.0e}: ours h={h:.4g} {t1 * 1e3:.2f} ms single, {tb * 1e6:.0f} us/traj B={B}; "
+                f"jitcdde {jcol}",
+                flush=True,
+            )
     sections.append(
         f"Matched accuracy, T = 30, per-trajectory times; B = {B} for the batch column. Speed-up = JiTCDDE time / "
         "our time (ratio ours/JiTCDDE = 1/speed-up).\n\n"
-        + markdown_table(["case", "target", "our h", "our error", "ours B=1 [ms]", f"ours B={B} [us/traj]",
-                          "numpy path B=1 [ms]", "JiTCDDE rtol", "JiTCDDE error", "JiTCDDE [ms/traj]",
-                          "speed-up B=1", f"speed-up B={B}"], summary))
-    sections.append("Ladders (error against the reference, max over all states at t = 0, 0.1, ..., 30):\n\n"
-                    + "\n\n".join(details))
+        + markdown_table(
+            [
+                "case",
+                "target",
+                "our h",
+                "our error",
+                "ours B=1 [ms]",
+                f"ours B={B} [us/traj]",
+                "numpy path B=1 [ms]",
+                "JiTCDDE rtol",
+                "JiTCDDE error",
+                "JiTCDDE [ms/traj]",
+                "speed-up B=1",
+                f"speed-up B={B}",
+            ],
+            summary,
+        )
+    )
+    sections.append(
+        "Ladders (error against the reference, max over all states at t = 0, 0.1, ..., 30):\n\n" + "\n\n".join(details)
+    )
     sections.append(limit)
     sections.append(scaling(quick))
     return "\n\n".join(sections), goals

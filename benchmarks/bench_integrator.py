@@ -18,8 +18,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from seqpred_verify import ConstantHistory, linear_controller, simulate, state_feedback
-from seqpred_verify.examples import PENDULUM_ALPHA, pendulum
-from seqpred_verify.fast import simulate_fast
+from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum
+from seqpred_verify.control.fast import simulate_fast
 
 H = 0.01
 
@@ -75,9 +75,22 @@ def run(quick: bool = False) -> str:
             tf, sf = throughput("fast", m, B, seconds, repeat)
             rows.append((m, 2 * (m + 1), B, f"{tn:.3g}", sn, f"{tf:.3g}", sf, f"{tf / tn:.1f}"))
             print(f"  m={m:3d} B={B:4d}: numpy {tn:.3g}/s, fast {tf:.3g}/s", flush=True)
-    return ("State-steps per second (B N steps / wall time), h = 0.01, pendulum S1 loop with m predictors.\n\n"
-            + markdown_table(["m", "N", "B", "numpy [state-steps/s]", "numpy steps", "fast [state-steps/s]",
-                              "fast steps", "fast / numpy"], rows))
+    return (
+        "State-steps per second (B N steps / wall time), h = 0.01, pendulum S1 loop with m predictors.\n\n"
+        + markdown_table(
+            [
+                "m",
+                "N",
+                "B",
+                "numpy [state-steps/s]",
+                "numpy steps",
+                "fast [state-steps/s]",
+                "fast steps",
+                "fast / numpy",
+            ],
+            rows,
+        )
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> None:

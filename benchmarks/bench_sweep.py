@@ -1,4 +1,4 @@
-"""Sweep throughput: grid points and trajectories per second of ``seqpred_verify.sweep.run_sweep``.
+"""Sweep throughput: grid points and trajectories per second of ``seqpred_verify.verify.sweep.run_sweep``.
 
 A small pendulum-s1 grid (d = 1, 2, 3; m = 2, 4, ..., 12; gain 1.3, delta = 1; N random histories per point,
 T = 10 (d + delta), h = 0.01, the compiled engine) is swept from an empty results file: in this process
@@ -21,14 +21,15 @@ from collections.abc import Sequence
 from _env import command_line, heading
 from bench_integrator import markdown_table
 
-from seqpred_verify.sweep import SweepSpec, evaluate_point, run_sweep
+from seqpred_verify.verify.sweep import SweepSpec, evaluate_point, run_sweep
 
 
 def spec(quick: bool, n_histories: int) -> SweepSpec:
     """The benchmark grid (``quick``: d = 1, 2 and m = 2, 4, 6, 8)."""
     ms = (2, 4, 6, 8) if quick else (2, 4, 6, 8, 10, 12)
-    return SweepSpec("pendulum-s1", m=ms, d=(1.0, 2.0) if quick else (1.0, 2.0, 3.0), n_histories=n_histories,
-                     engine="fast")
+    return SweepSpec(
+        "pendulum-s1", m=ms, d=(1.0, 2.0) if quick else (1.0, 2.0, 3.0), n_histories=n_histories, engine="fast"
+    )
 
 
 def timed(s: SweepSpec, executor: str, workers: int, repeat: int) -> tuple[float, float]:
@@ -38,8 +39,13 @@ def timed(s: SweepSpec, executor: str, workers: int, repeat: int) -> tuple[float
     for _ in range(repeat):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            result = run_sweep(s, os.path.join(tmp, "sweep.jsonl"), executor=executor,  # type: ignore[arg-type]
-                               workers=workers, progress=False)
+            result = run_sweep(
+                s,
+                os.path.join(tmp, "sweep.jsonl"),
+                executor=executor,  # type: ignore[arg-type]
+                workers=workers,
+                progress=False,
+            )
             best = min(best, (time.perf_counter() - t0, sum(r.seconds for r in result.records)))
         assert result.complete and result.computed == len(s.points())
     return best
@@ -53,20 +59,49 @@ def run(quick: bool, n_histories: int, repeat: int) -> str:
     rows = []
     for executor, workers in (("serial", 1), ("process", 1), ("process", 2)):
         sec, point_sec = timed(s, executor, workers, repeat)
-        rows.append((executor, workers, points, points * n_histories, f"{sec:.2f}", f"{point_sec:.2f}",
-                     f"{points / sec:.1f}", f"{points * n_histories / sec:.0f}"))
+        rows.append(
+            (
+                executor,
+                workers,
+                points,
+                points * n_histories,
+                f"{sec:.2f}",
+                f"{point_sec:.2f}",
+                f"{points / sec:.1f}",
+                f"{points * n_histories / sec:.0f}",
+            )
+        )
     serial, two = float(rows[0][4]), float(rows[2][4])
-    table = markdown_table(["executor", "workers", "points", "trajectories", "seconds", "sum of point seconds",
-                            "points/s", "trajectories/s"], rows)
-    return (heading("Sweep throughput", "bench_sweep.py", quick)
-            + f"- grid: pendulum-s1, d in {s.d}, m in {s.m}, N = {n_histories} histories per point, "
-            f"T = 10 (d + delta), h = 0.01, engine fast; best of {repeat}\n\n{table}\n\n"
-            f"2 workers against serial: {serial / two:.2f}x (load average at the end {os.getloadavg()[0]:.2f})\n")
+    table = markdown_table(
+        [
+            "executor",
+            "workers",
+            "points",
+            "trajectories",
+            "seconds",
+            "sum of point seconds",
+            "points/s",
+            "trajectories/s",
+        ],
+        rows,
+    )
+    return (
+        heading("Sweep throughput", "bench_sweep.py", quick)
+        + f"- grid: pendulum-s1, d in {s.d}, m in {s.m}, N = {n_histories} histories per point, "
+        f"T = 10 (d + delta), h = 0.01, engine fast; best of {repeat}\n\n{table}\n\n"
+        f"2 workers against serial: {serial / two:.2f}x (load average at the end {os.getloadavg()[0]:.2f})\n"
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    command_line(__doc__, run, "8 points instead of 18", argv, N=(32, "histories per point"),
-                 repeat=(2, "runs per setting, best kept"))
+    command_line(
+        __doc__,
+        run,
+        "8 points instead of 18",
+        argv,
+        N=(32, "histories per point"),
+        repeat=(2, "runs per setting, best kept"),
+    )
 
 
 if __name__ == "__main__":

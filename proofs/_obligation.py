@@ -26,12 +26,26 @@ import numpy as np
 
 from seqpred_verify.verdict import Check, jsonable
 
-__all__ = ["ObligationVerdict", "Finding", "Obligation", "ObligationResult", "obligation", "run_obligation",
-           "verified", "refuted", "unchecked", "fmt"]
+__all__ = [
+    "ObligationVerdict",
+    "Finding",
+    "Obligation",
+    "ObligationResult",
+    "obligation",
+    "run_obligation",
+    "verified",
+    "refuted",
+    "unchecked",
+    "fmt",
+]
 
 ObligationVerdict = Literal["verified", "refuted", "not mechanically checkable", "error"]
-_TO_CHECK = {"verified": "holds", "refuted": "violated", "not mechanically checkable": "inconclusive",
-             "error": "inconclusive"}
+_TO_CHECK = {
+    "verified": "holds",
+    "refuted": "violated",
+    "not mechanically checkable": "inconclusive",
+    "error": "inconclusive",
+}
 
 
 def fmt(value: Any) -> str:
@@ -62,14 +76,21 @@ class Finding:
     certified: bool = False
 
 
-def verified(reason: str, evidence: Mapping[str, Any] | None = None, *, certified: bool,
-             corrected: str | None = None) -> Finding:
+def verified(
+    reason: str, evidence: Mapping[str, Any] | None = None, *, certified: bool, corrected: str | None = None
+) -> Finding:
     """A verified finding; ``certified`` when symbolic/exact, False when it rests on numerics or simulation."""
     return Finding("verified", reason, dict(evidence or {}), None, corrected, certified)
 
 
-def refuted(reason: str, counterexample: Mapping[str, Any], corrected: str | None,
-            evidence: Mapping[str, Any] | None = None, *, certified: bool = True) -> Finding:
+def refuted(
+    reason: str,
+    counterexample: Mapping[str, Any],
+    corrected: str | None,
+    evidence: Mapping[str, Any] | None = None,
+    *,
+    certified: bool = True,
+) -> Finding:
     """A refuted finding with the counterexample that shows it and the corrected statement."""
     return Finding("refuted", reason, dict(evidence or {}), dict(counterexample), corrected, certified)
 
@@ -126,8 +147,13 @@ class ObligationResult:
             ev["counterexample"] = self.counterexample
         if self.corrected is not None:
             ev["corrected"] = self.corrected
-        return Check(f"proofs.{self.id}", _TO_CHECK[self.verdict], self.reason, certified=self.certified,  # type: ignore[arg-type]
-                     evidence=ev)
+        return Check(
+            f"proofs.{self.id}",
+            _TO_CHECK[self.verdict],
+            self.reason,
+            certified=self.certified,  # type: ignore[arg-type]
+            evidence=ev,
+        )
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-serialisable dict."""
@@ -136,8 +162,10 @@ class ObligationResult:
 
 def obligation(id: str, source: str, claim: str, method: str) -> Callable[[Callable[[], Finding]], Obligation]:
     """Decorator: turn a check function into an :class:`Obligation`."""
+
     def wrap(check: Callable[[], Finding]) -> Obligation:
         return Obligation(id, source, claim, method, check)
+
     return wrap
 
 
@@ -153,5 +181,15 @@ def run_obligation(ob: Obligation) -> ObligationResult:
     except Exception as exc:  # noqa: BLE001 - every failure of a check is reported, none aborts the run
         last = traceback.format_exception_only(type(exc), exc)[-1].strip()
         found = Finding("error", f"the check raised {last}")
-    return ObligationResult(ob.id, ob.source, ob.claim, ob.method, found.verdict, found.reason, found.certified,
-                            jsonable(found.evidence), jsonable(found.counterexample), found.corrected)
+    return ObligationResult(
+        ob.id,
+        ob.source,
+        ob.claim,
+        ob.method,
+        found.verdict,
+        found.reason,
+        found.certified,
+        jsonable(found.evidence),
+        jsonable(found.counterexample),
+        found.corrected,
+    )

@@ -8,7 +8,7 @@ import mpmath
 import numpy as np
 import sympy as sp
 
-from seqpred_verify.certificates.halanay import halanay_rate
+from seqpred_verify.certificates import halanay_rate
 
 from ._obligation import Finding, Obligation, obligation, unchecked, verified
 
@@ -17,8 +17,9 @@ __all__ = ["OBLIGATIONS", "max_delay_euler"]
 SRC = "Lemma 1 (Halanay 1966)"
 
 
-def max_delay_euler(a: float, b: float, delay: float, history: np.ndarray, T: float, dt: float,
-                    slack: np.ndarray) -> np.ndarray:
+def max_delay_euler(
+    a: float, b: float, delay: float, history: np.ndarray, T: float, dt: float, slack: np.ndarray
+) -> np.ndarray:
     """Forward Euler for ``w' = -a w + b max_{[t-delay, t]} w - slack(t)`` (slack >= 0) on a uniform grid.
 
     ``history`` holds the values on ``[-delay, 0]`` (``delay/dt + 1`` points); returns ``w`` on ``[0, T]``.
@@ -28,13 +29,17 @@ def max_delay_euler(a: float, b: float, delay: float, history: np.ndarray, T: fl
     w = np.empty(lag + steps + 1)
     w[: lag + 1] = history
     for j in range(lag, lag + steps):
-        w[j + 1] = w[j] + dt * (-a * w[j] + b * w[j - lag: j + 1].max() - slack[j - lag])
+        w[j + 1] = w[j] + dt * (-a * w[j] + b * w[j - lag : j + 1].max() - slack[j - lag])
     return w[lag:]
 
 
-@obligation("lemma1.rate", SRC, "for a > b >= 0 there is a (unique) lambda > 0 with lambda + b e^{lambda delta} = a",
-            "sympy: g(lambda) = lambda + b e^{lambda delta} - a has g(0) = b - a < 0, g' = 1 + b delta e^{lambda "
-            "delta} > 0, g(a) = b e^{a delta} >= 0; halanay_rate compared with mpmath.findroot (50 digits)")
+@obligation(
+    "lemma1.rate",
+    SRC,
+    "for a > b >= 0 there is a (unique) lambda > 0 with lambda + b e^{lambda delta} = a",
+    "sympy: g(lambda) = lambda + b e^{lambda delta} - a has g(0) = b - a < 0, g' = 1 + b delta e^{lambda "
+    "delta} > 0, g(a) = b e^{a delta} >= 0; halanay_rate compared with mpmath.findroot (50 digits)",
+)
 def lemma1_rate() -> Finding:
     lam, a, b, dl = sp.symbols("lambda a b delta", nonnegative=True)
     g = lam + b * sp.exp(lam * dl) - a
@@ -51,10 +56,13 @@ def lemma1_rate() -> Finding:
     return unchecked("the rate equation check failed", ev)
 
 
-@obligation("lemma1.bound", SRC, "w' <= -a w + b max_{[t-delta, t]} w implies w(t) <= max_{[t0-delta, t0]} w "
-            "e^{-lambda (t - t0)}",
-            "sympy: w = M e^{-lambda t} solves the max-equation with equality (the rate cannot be improved); "
-            "forward Euler (dt = 5e-4) of w' = -a w + b max w - r(t), r >= 0 random, 4 parameter sets x 3 histories")
+@obligation(
+    "lemma1.bound",
+    SRC,
+    "w' <= -a w + b max_{[t-delta, t]} w implies w(t) <= max_{[t0-delta, t0]} w e^{-lambda (t - t0)}",
+    "sympy: w = M e^{-lambda t} solves the max-equation with equality (the rate cannot be improved); "
+    "forward Euler (dt = 5e-4) of w' = -a w + b max w - r(t), r >= 0 random, 4 parameter sets x 3 histories",
+)
 def lemma1_bound() -> Finding:
     t, lam, a, b, dl, M = sp.symbols("t lambda a b delta M", positive=True)
     w = M * sp.exp(-lam * t)
@@ -72,9 +80,12 @@ def lemma1_bound() -> Finding:
             worst = max(worst, float(np.max(sol / bound)))
     ev = {"extremal_residual": str(extremal), "max_ratio_w_over_bound": worst}
     if extremal == 0 and worst <= 1 + 2e-3:
-        return verified("the exponential with the Halanay rate is the extremal solution, and every simulated "
-                        f"solution stays below the bound (max ratio {worst:.6f}, Euler error O(dt))", ev,
-                        certified=False)
+        return verified(
+            "the exponential with the Halanay rate is the extremal solution, and every simulated "
+            f"solution stays below the bound (max ratio {worst:.6f}, Euler error O(dt))",
+            ev,
+            certified=False,
+        )
     return unchecked("a simulated solution exceeded the Halanay bound", ev)
 
 

@@ -31,13 +31,22 @@ from seqpred_verify import (
     simulate,
     state_feedback,
 )
-from seqpred_verify.certificates.spectral import spectral_abscissa
-from seqpred_verify.theorems import state_bounds, state_stage_constants
+from seqpred_verify.certificates import spectral_abscissa
+from seqpred_verify.control.theorems import state_bounds, state_stage_constants
 
 from ._obligation import Finding, Obligation, obligation, refuted, unchecked, verified
 
-__all__ = ["OBLIGATIONS", "DerivativeInstance", "HalanayInstance", "derivative_instance", "halanay_instance",
-           "simulated_derivative_integral", "first_crossing", "sympy_chain", "random_chain"]
+__all__ = [
+    "OBLIGATIONS",
+    "DerivativeInstance",
+    "HalanayInstance",
+    "derivative_instance",
+    "halanay_instance",
+    "simulated_derivative_integral",
+    "first_crossing",
+    "sympy_chain",
+    "random_chain",
+]
 
 SRC = "Theorem 1, proof"
 
@@ -69,12 +78,12 @@ def derivative_instance(L: float, k: float, h: float, printed_factor: float) -> 
     integral = (L + k) * (-math.expm1(-L * h)) / L
     e_h = -k / L + (1 + k / L) * math.exp(-L * h)
     window_max = max(1.0, abs(e_h))  # e is monotone on [0, h] and the history is 1
-    return DerivativeInstance(L, k, h, integral, window_max, h * printed_factor * window_max,
-                              h * (L + k) * window_max)
+    return DerivativeInstance(L, k, h, integral, window_max, h * printed_factor * window_max, h * (L + k) * window_max)
 
 
-def simulated_derivative_integral(design: StateFeedbackDesign | OutputFeedbackDesign, z_history: object,
-                                  block: int) -> float:
+def simulated_derivative_integral(
+    design: StateFeedbackDesign | OutputFeedbackDesign, z_history: object, block: int
+) -> float:
     """``int_0^h |e'|`` with ``e(t) = Y_block(t) - Y_(block-1)(t + h)`` on a simulated scalar closed loop.
 
     ``Y`` are the blocks of the closed-loop state (``[x, z_1..z_m]`` or ``[x, zhat_0..zhat_m]``), ``h`` the
@@ -82,13 +91,12 @@ def simulated_derivative_integral(design: StateFeedbackDesign | OutputFeedbackDe
     derivatives, an independent check of the closed form of :func:`derivative_instance`.
     """
     hp = design.spacing
-    T = 3 * hp + getattr(design, "tau", 0.0)  # output loops need T >= tau (closedloop builds y on [0, tau])
-    res = simulate(design, ConstantHistory([0.0]), z_history, T=T, h=hp / 400, save_dt=hp / 400,
-                   save_derivative=True)
+    T = 3 * hp + design.tau  # output loops need T >= tau (closedloop builds y on [0, tau])
+    res = simulate(design, ConstantHistory([0.0]), z_history, T=T, h=hp / 400, save_dt=hp / 400, save_derivative=True)
     dt = res.t[1] - res.t[0]
     shift = int(round(hp / dt))
     full = res.dy[0].reshape(res.dy.shape[1], -1)
-    de = full[: shift + 1, block] - full[shift: 2 * shift + 1, block - 1]
+    de = full[: shift + 1, block] - full[shift : 2 * shift + 1, block - 1]
     return float(np.trapezoid(np.abs(de), dx=dt))
 
 
@@ -129,8 +137,15 @@ def halanay_instance(A: float, k: float, h: float, a: float, b: float, eta: floa
     def hist(s: float) -> float:
         return -1.0 if s <= -eta else -1.0 + (e0 + 1.0) * (s + eta) / eta
 
-    sol = solve_ivp(lambda s, y: [A * y[0] - k * hist(s - h)], (0.0, h), [e0], rtol=1e-12, atol=1e-14,
-                    dense_output=True, max_step=eta / 4)
+    sol = solve_ivp(
+        lambda s, y: [A * y[0] - k * hist(s - h)],
+        (0.0, h),
+        [e0],
+        rtol=1e-12,
+        atol=1e-14,
+        dense_output=True,
+        max_step=eta / 4,
+    )
     grid = np.linspace(0.0, h, 4001)
     values = sol.sol(grid)[0]
     e_h = float(values[-1])
@@ -200,11 +215,15 @@ def _nrm(a: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------------
 
 
-@obligation("e1", SRC, "(e1): e_1' = f(z^1_t, alpha(z_m(t-d+d/m))) - f(x_{t+d/m}, alpha(z_m(t-d+d/m))) "
-            "- (L_f+1) e_1(t-d/m); (ei) likewise with + (L_f+1) e_{i-1}(t). Both f take the same input, so "
-            "only the state Lipschitz constant enters the estimates (observation j).",
-            "symbolic: the inputs of z_i' at t and of z_{i-1}' at t + d/m are u(t - d + i d/m) (sympy); "
-            "numerically: the residual of (e1)/(ei) along the simulated pendulum loop pendulum-s1")
+@obligation(
+    "e1",
+    SRC,
+    "(e1): e_1' = f(z^1_t, alpha(z_m(t-d+d/m))) - f(x_{t+d/m}, alpha(z_m(t-d+d/m))) "
+    "- (L_f+1) e_1(t-d/m); (ei) likewise with + (L_f+1) e_{i-1}(t). Both f take the same input, so "
+    "only the state Lipschitz constant enters the estimates (observation j).",
+    "symbolic: the inputs of z_i' at t and of z_{i-1}' at t + d/m are u(t - d + i d/m) (sympy); "
+    "numerically: the residual of (e1)/(ei) along the simulated pendulum loop pendulum-s1",
+)
 def e1() -> Finding:
     t, d, m, i = sp.symbols("t d m i", positive=True)
     same = sp.simplify((t - d + i * d / m) - ((t + d / m) - d + (i - 1) * d / m)) == 0
@@ -234,15 +253,20 @@ def e1() -> Finding:
     ev = {"input_times_equal": same, "max_residual": worst, "derivative_scale": scale, "stages": mm}
     if not ok:
         return unchecked("the residual of (e1)/(ei) on the simulated loop is not at rounding level", ev)
-    return verified("the inputs cancel exactly (sympy) and (e1)/(ei) hold along pendulum-s1 to rounding", ev,
-                    certified=False)
+    return verified(
+        "the inputs cancel exactly (sympy) and (e1)/(ei) hold along pendulum-s1 to rounding", ev, certified=False
+    )
 
 
-@obligation("dv1", SRC, "(dv1): V_1' <= 2L_f|e_1||e^1_t|_c - 2(L_f+1) e_1^T e_1(t-d/m) <= 2L_f|e^1_t|_c^2 "
-            "- 2(L_f+1)|e_1|^2 + 2(L_f+1)|e_1||e_1 - e_1(t-d/m)| <= ... + 2(L_f+1)|e_1| int |e_1'| "
-            "(the third line prints 2L for 2L_f)",
-            "sympy identity -2k e.e_h = -2k|e|^2 + 2k e.(e - e_h); each line >= the previous on 4000 random "
-            "instances (vectors in R^3, |f-diff| <= L_f |e_t|_c, |e| <= |e_t|_c)")
+@obligation(
+    "dv1",
+    SRC,
+    "(dv1): V_1' <= 2L_f|e_1||e^1_t|_c - 2(L_f+1) e_1^T e_1(t-d/m) <= 2L_f|e^1_t|_c^2 "
+    "- 2(L_f+1)|e_1|^2 + 2(L_f+1)|e_1||e_1 - e_1(t-d/m)| <= ... + 2(L_f+1)|e_1| int |e_1'| "
+    "(the third line prints 2L for 2L_f)",
+    "sympy identity -2k e.e_h = -2k|e|^2 + 2k e.(e - e_h); each line >= the previous on 4000 random "
+    "instances (vectors in R^3, |f-diff| <= L_f |e_t|_c, |e| <= |e_t|_c)",
+)
 def dv1() -> Finding:
     e = sp.Matrix(sp.symbols("e1:4"))
     eh = sp.Matrix(sp.symbols("h1:4"))
@@ -256,9 +280,12 @@ def dv1() -> Finding:
     slack = random_chain(lines, _vec_sampler)
     ev = {"sympy_identity": ident, "min_step_slack": slack, "typo": "third line: 2L -> 2L_f"}
     if ident and slack >= -1e-12:
-        return verified("each line of (dv1) follows (Cauchy-Schwarz, |e_1(t)| <= |e^1_t|_c, the sympy identity); "
-                        "the last line is |e_1 - e_1(t-d/m)| <= int |e_1'| (for t >= d/m). Typo: '2L' is 2L_f",
-                        ev, certified=True)
+        return verified(
+            "each line of (dv1) follows (Cauchy-Schwarz, |e_1(t)| <= |e^1_t|_c, the sympy identity); "
+            "the last line is |e_1 - e_1(t-d/m)| <= int |e_1'| (for t >= d/m). Typo: '2L' is 2L_f",
+            ev,
+            certified=True,
+        )
     return unchecked("a step of (dv1) failed the check", ev)
 
 
@@ -266,33 +293,50 @@ def _e1cs_like(label: str, factor_name: str, stage: int) -> Finding:
     """(e1cs) / (eics): the derivative instance at L_f = 1, k = L_f + 1 = 2, d/m = 0.1 (d = 1, m = 10)."""
     L, k, d, m = 1.0, 2.0, 1.0, 10
     inst = derivative_instance(L, k, d / m, k)
-    design = state_feedback(lure_system(A0=[[-L]], B=[[L]], name="x' = -L x + L u"), linear_controller([[-1.0]]),
-                            d=d, L_f=L, gain=k, m=m)
-    sim = simulated_derivative_integral(design, ConstantHistory([0.0 if j < stage else 1.0 for j in range(1, m + 1)]),
-                                        stage)
-    ce = {"f": "x' = -x + u(t - d) (L_f = 1), alpha = -x, gain L_f + 1 = 2, d = 1, m = 10 (> (L_f+1)^2 d = 4)",
-          "history": f"e_{stage} = 1 on [-delta - 2d/m, 0]" + (", e_1 = 0" if stage == 2 else ""),
-          "t": d / m, **inst.to_json(), "simulated_integral": sim}
+    design = state_feedback(
+        lure_system(A0=[[-L]], B=[[L]], name="x' = -L x + L u"), linear_controller([[-1.0]]), d=d, L_f=L, gain=k, m=m
+    )
+    sim = simulated_derivative_integral(
+        design, ConstantHistory([0.0 if j < stage else 1.0 for j in range(1, m + 1)]), stage
+    )
+    ce = {
+        "f": "x' = -x + u(t - d) (L_f = 1), alpha = -x, gain L_f + 1 = 2, d = 1, m = 10 (> (L_f+1)^2 d = 4)",
+        "history": f"e_{stage} = 1 on [-delta - 2d/m, 0]" + (", e_1 = 0" if stage == 2 else ""),
+        "t": d / m,
+        **inst.to_json(),
+        "simulated_integral": sim,
+    }
     separates = inst.printed_bound < inst.integral <= inst.corrected_bound
     if separates and abs(sim - inst.integral) <= 1e-6:
-        return refuted(f"{label}: on [0, d/m], int |e_{stage}'| = (L+k)(1-e^(-L h))/L = {inst.integral:.6g} > "
-                       f"{factor_name} (d/m) max|e_{stage}| = {inst.printed_bound:.6g} (simulated loop: {sim:.6g}); "
-                       "(e1) gives |e'(s)| <= L_f |e_s|_c + k |e(s - d/m)| <= (L_f + k) max", ce,
-                       f"int_(t-d/m)^t |e_{stage}'| <= (d/m) (L_f + k) max_[-delta-2d/m, 0] |e_{stage}|"
-                       + (" + (d/m) k max_[-d/m, 0] |e_(i-1)|" if stage == 2 else "")
-                       + " with k the gain (k = L_f + 1: factor 2 L_f + 1)")
+        return refuted(
+            f"{label}: on [0, d/m], int |e_{stage}'| = (L+k)(1-e^(-L h))/L = {inst.integral:.6g} > "
+            f"{factor_name} (d/m) max|e_{stage}| = {inst.printed_bound:.6g} (simulated loop: {sim:.6g}); "
+            "(e1) gives |e'(s)| <= L_f |e_s|_c + k |e(s - d/m)| <= (L_f + k) max",
+            ce,
+            f"int_(t-d/m)^t |e_{stage}'| <= (d/m) (L_f + k) max_[-delta-2d/m, 0] |e_{stage}|"
+            + (" + (d/m) k max_[-d/m, 0] |e_(i-1)|" if stage == 2 else "")
+            + " with k the gain (k = L_f + 1: factor 2 L_f + 1)",
+        )
     return unchecked(f"{label}: the instance did not separate the bounds", ce)
 
 
-@obligation("e1cs", SRC, "(e1cs): int_{t-d/m}^t |e_1'(s)| ds <= (d/m)(L_f+1) max_{[-delta-2d/m, 0]} |e_1(t+theta)|",
-            "closed form on the scalar instance e_1' = -e_1 - 2 e_1(t - 0.1) (history 1), cross-checked on the "
-            "simulated closed loop (seqpred_verify.simulate, trapezoidal rule on saved derivatives)")
+@obligation(
+    "e1cs",
+    SRC,
+    "(e1cs): int_{t-d/m}^t |e_1'(s)| ds <= (d/m)(L_f+1) max_{[-delta-2d/m, 0]} |e_1(t+theta)|",
+    "closed form on the scalar instance e_1' = -e_1 - 2 e_1(t - 0.1) (history 1), cross-checked on the "
+    "simulated closed loop (seqpred_verify.simulate, trapezoidal rule on saved derivatives)",
+)
 def e1cs() -> Finding:
     return _e1cs_like("(e1cs)", "(L_f+1)", 1)
 
 
-@obligation("eics", SRC, "(eics): int |e_i'| <= (d/m)(L_f+1) max|e_i| + (d/m)(L_f+1) max_{[-d/m,0]} |e_{i-1}|",
-            "as (e1cs) for stage 2 with e_1 = 0 (z_1 history equal to x(t + d/m)), closed form and simulation")
+@obligation(
+    "eics",
+    SRC,
+    "(eics): int |e_i'| <= (d/m)(L_f+1) max|e_i| + (d/m)(L_f+1) max_{[-d/m,0]} |e_{i-1}|",
+    "as (e1cs) for stage 2 with e_1 = 0 (z_1 history equal to x(t + d/m)), closed form and simulation",
+)
 def eics() -> Finding:
     return _e1cs_like("(eics)", "(L_f+1)", 2)
 
@@ -306,37 +350,57 @@ def _dv_like(label: str, stage: int) -> Finding:
     inst = halanay_instance(L, k, h, stated.a, stated.b)
     young_c = max(corrected.young, 0.0)
     corr = halanay_instance(L, k, h, 2 * (k - young_c), corrected.b)
-    ce = {"f": "x' = x + u(t - d) (L_f = 1), alpha = -2x (GES), gain 2, d = 1, m = 5 > (L_f+1)^2 d = 4",
-          "history": f"e_{stage} = -1 on [-delta-2d/m, -0.001], linear to e_0 at 0" + (", e_1 = 0" if stage == 2
-                                                                                       else ""),
-          "t": h, **inst.to_json(), "corrected_rhs": corr.rhs, "corrected_excess": corr.excess,
-          "young_printed": stated.young}
+    ce = {
+        "f": "x' = x + u(t - d) (L_f = 1), alpha = -2x (GES), gain 2, d = 1, m = 5 > (L_f+1)^2 d = 4",
+        "history": f"e_{stage} = -1 on [-delta-2d/m, -0.001], linear to e_0 at 0" + (", e_1 = 0" if stage == 2 else ""),
+        "t": h,
+        **inst.to_json(),
+        "corrected_rhs": corr.rhs,
+        "corrected_excess": corr.excess,
+        "young_printed": stated.young,
+    }
     if inst.excess > 0 and corr.excess <= 1e-9:
-        return refuted(f"{label}: at t = d/m, V' = {inst.dV:.6g} > -a V + b max V = {inst.rhs:.6g} with the printed "
-                       f"a = {stated.a:.6g}, b = {stated.b:.6g}; with the corrected b = 2(L_f + k(L_f+k)d/m) = "
-                       f"{corrected.b:.6g} the inequality holds ({corr.rhs:.6g})", ce,
-                       "V_i' <= -2(k - eps_0) V_i + 2(L_f + k (L_f + k) d/m) max V_i (+ c_1 max|e_(i-1)|^2), "
-                       "eps_0 = 0 for i = 1, eps_0 = (eps - k(L_f+k) d/m)/2 for i >= 2, k = L_f + eps",
-                       certified=False)
+        return refuted(
+            f"{label}: at t = d/m, V' = {inst.dV:.6g} > -a V + b max V = {inst.rhs:.6g} with the printed "
+            f"a = {stated.a:.6g}, b = {stated.b:.6g}; with the corrected b = 2(L_f + k(L_f+k)d/m) = "
+            f"{corrected.b:.6g} the inequality holds ({corr.rhs:.6g})",
+            ce,
+            "V_i' <= -2(k - eps_0) V_i + 2(L_f + k (L_f + k) d/m) max V_i (+ c_1 max|e_(i-1)|^2), "
+            "eps_0 = 0 for i = 1, eps_0 = (eps - k(L_f+k) d/m)/2 for i >= 2, k = L_f + eps",
+            certified=False,
+        )
     return unchecked(f"{label}: the instance did not violate the printed inequality", ce)
 
 
-@obligation("dv1'", SRC, "(dv1'): V_1' <= -2(L_f+1) V_1 + 2[L_f + (L_f+1)^2 d/m] max_{[-delta-2d/m,0]} V_1",
-            "Halanay instance e' = e - 2 e(t - 0.2) at t = 0.2 (scipy solve_ivp, rtol 1e-12); the corrected "
-            "constants from seqpred_verify.theorems.state_stage_constants")
+@obligation(
+    "dv1'",
+    SRC,
+    "(dv1'): V_1' <= -2(L_f+1) V_1 + 2[L_f + (L_f+1)^2 d/m] max_{[-delta-2d/m,0]} V_1",
+    "Halanay instance e' = e - 2 e(t - 0.2) at t = 0.2 (scipy solve_ivp, rtol 1e-12); the corrected "
+    "constants from seqpred_verify.control.theorems.state_stage_constants",
+)
 def dv1p() -> Finding:
     return _dv_like("(dv1')", 1)
 
 
-@obligation("dvi", SRC, "(dvi): V_i' <= 2L_f|e_i||e^i_t|_c - 2(L_f+1)e_i^T e_i(t-d/m) + 2(L_f+1)e_i^T e_{i-1} <= ... "
-            "+ eps_0|e_i|^2 + (L_f+1)^2/eps_0 |e_{i-1}|^2 <= ... + 2(L_f+1)|e_i| int|e_i'|",
-            "each line >= the previous on 4000 random instances (Young: 2k|a||b| <= eps_0|a|^2 + k^2|b|^2/eps_0)")
+@obligation(
+    "dvi",
+    SRC,
+    "(dvi): V_i' <= 2L_f|e_i||e^i_t|_c - 2(L_f+1)e_i^T e_i(t-d/m) + 2(L_f+1)e_i^T e_{i-1} <= ... "
+    "+ eps_0|e_i|^2 + (L_f+1)^2/eps_0 |e_{i-1}|^2 <= ... + 2(L_f+1)|e_i| int|e_i'|",
+    "each line >= the previous on 4000 random instances (Young: 2k|a||b| <= eps_0|a|^2 + k^2|b|^2/eps_0)",
+)
 def dvi() -> Finding:
     lines = [
         lambda e, eh, ep, g, seg, L, k, young: 2 * _dot(e, g) - 2 * k * _dot(e, eh) + 2 * k * _dot(e, ep),
         lambda e, eh, ep, g, seg, L, k, young: 2 * L * _nrm(e) * seg - 2 * k * _dot(e, eh) + 2 * k * _dot(e, ep),
-        lambda e, eh, ep, g, seg, L, k, young: (2 * L * seg**2 - 2 * k * _nrm(e) ** 2 + 2 * k * _nrm(e) * _nrm(e - eh)
-                                                + young * _nrm(e) ** 2 + k**2 / young * _nrm(ep) ** 2),
+        lambda e, eh, ep, g, seg, L, k, young: (
+            2 * L * seg**2
+            - 2 * k * _nrm(e) ** 2
+            + 2 * k * _nrm(e) * _nrm(e - eh)
+            + young * _nrm(e) ** 2
+            + k**2 / young * _nrm(ep) ** 2
+        ),
     ]
     slack = random_chain(lines, _vec_sampler, seed=1)
     ev = {"min_step_slack": slack}
@@ -345,22 +409,33 @@ def dvi() -> Finding:
     return unchecked("a step of (dvi) failed the check", ev)
 
 
-@obligation("dvi'", SRC, "(dvi'): V_i' <= -2(L_f+1-eps_0) V_i + 2(L_f + (L_f+1)^2 d/m) max V_i + c_1 max|e_{i-1}|^2, "
-            "eps_0 = (1 - (L_f+1)^2 d/m)/2 (prints V_1(e_i) for V_i(e_i); the sentence after it drops the square)",
-            "Halanay instance for stage 2 with e_1 = 0 (so the c_1 term vanishes) at t = d/m")
+@obligation(
+    "dvi'",
+    SRC,
+    "(dvi'): V_i' <= -2(L_f+1-eps_0) V_i + 2(L_f + (L_f+1)^2 d/m) max V_i + c_1 max|e_{i-1}|^2, "
+    "eps_0 = (1 - (L_f+1)^2 d/m)/2 (prints V_1(e_i) for V_i(e_i); the sentence after it drops the square)",
+    "Halanay instance for stage 2 with e_1 = 0 (so the c_1 term vanishes) at t = d/m",
+)
 def dvip() -> Finding:
     found = _dv_like("(dvi')", 2)
     if found.counterexample is None:
         return found
-    ce = {**found.counterexample, "typos": "V_1(e_i(t+theta)) -> V_i(e_i(t+theta)); the sentence after (dvi') "
-          "prints (L_f+1) d/m for (L_f+1)^2 d/m"}
+    ce = {
+        **found.counterexample,
+        "typos": "V_1(e_i(t+theta)) -> V_i(e_i(t+theta)); the sentence after (dvi') "
+        "prints (L_f+1) d/m for (L_f+1)^2 d/m",
+    }
     return refuted(found.reason, ce, found.corrected, certified=False)
 
 
-@obligation("m", "Theorem 1", "(m): m > (L_f+1)^2 d makes the closed loop (s1), (u)-(sq) GAS",
-            "sympy: with the printed constants a - b = 2(1 - (L_f+1)^2 d/m) (so (m) <=> a > b); the corrected "
-            "constants need m > (L_f+1)(2L_f+1) d; exact stability limits of e' = mu e - k e(t-h) over normal "
-            "linear error dynamics (|mu| = L_f) searched for a counterexample to (m)")
+@obligation(
+    "m",
+    "Theorem 1",
+    "(m): m > (L_f+1)^2 d makes the closed loop (s1), (u)-(sq) GAS",
+    "sympy: with the printed constants a - b = 2(1 - (L_f+1)^2 d/m) (so (m) <=> a > b); the corrected "
+    "constants need m > (L_f+1)(2L_f+1) d; exact stability limits of e' = mu e - k e(t-h) over normal "
+    "linear error dynamics (|mu| = L_f) searched for a counterexample to (m)",
+)
 def m_condition() -> Finding:
     L, d, m = sp.symbols("L_f d m", positive=True)
     k = L + 1
@@ -371,20 +446,29 @@ def m_condition() -> Finding:
         kv = Lv + 1
         hs = [first_crossing(Lv * np.exp(1j * phi), kv) for phi in np.linspace(0, np.pi, 721)]
         ratios.append(kv * kv * min(hs))
-    ev = {"printed_chain_gives_a_minus_b": "2(1 - (L_f+1)^2 d/m)", "printed_identity": printed,
-          "min_k2_hstar_by_L": dict(zip(("0.1", "0.5", "1", "2", "5"), ratios, strict=True)),
-          "corrected_bound": "(L_f+1)(2L_f+1) d"}
-    return unchecked("the printed proof establishes (m) only through the refuted (e1cs); the corrected proof needs "
-                     "m > (L_f+1)(2L_f+1)d. No counterexample to (m) exists among normal linear error dynamics: "
-                     f"k^2 h* >= {min(ratios):.4g} > 1 for every |mu| = L_f searched (h* the exact stability limit). "
-                     "Whether (m) suffices for all GLC f is open", ev)
+    ev = {
+        "printed_chain_gives_a_minus_b": "2(1 - (L_f+1)^2 d/m)",
+        "printed_identity": printed,
+        "min_k2_hstar_by_L": dict(zip(("0.1", "0.5", "1", "2", "5"), ratios, strict=True)),
+        "corrected_bound": "(L_f+1)(2L_f+1) d",
+    }
+    return unchecked(
+        "the printed proof establishes (m) only through the refuted (e1cs); the corrected proof needs "
+        "m > (L_f+1)(2L_f+1)d. No counterexample to (m) exists among normal linear error dynamics: "
+        f"k^2 h* >= {min(ratios):.4g} > 1 for every |mu| = L_f searched (h* the exact stability limit). "
+        "Whether (m) suffices for all GLC f is open",
+        ev,
+    )
 
 
-@obligation("m.corrected", "Theorem 1 / 2 (corrected)",
-            "Corrected: with b = 2(L_f + k(L_f+k) d/m) and eps_0 = (eps - k(L_f+k)d/m)/2, Halanay's a > b (and "
-            "eps_0 > 0) for every stage <=> m > k(L_f+k) d/eps, k = L_f + eps; seqpred_verify.theorems agrees",
-            "sympy: a - b = 2(eps - k(L_f+k)d/m) (stage 1), eps - k(L_f+k)d/m (stages >= 2); state_bounds and "
-            "state_stage_constants compared with the sympy expressions on a grid of (L_f, eps, d, m)")
+@obligation(
+    "m.corrected",
+    "Theorem 1 / 2 (corrected)",
+    "Corrected: with b = 2(L_f + k(L_f+k) d/m) and eps_0 = (eps - k(L_f+k)d/m)/2, Halanay's a > b (and "
+    "eps_0 > 0) for every stage <=> m > k(L_f+k) d/eps, k = L_f + eps; seqpred_verify.control.theorems agrees",
+    "sympy: a - b = 2(eps - k(L_f+k)d/m) (stage 1), eps - k(L_f+k)d/m (stages >= 2); state_bounds and "
+    "state_stage_constants compared with the sympy expressions on a grid of (L_f, eps, d, m)",
+)
 def m_corrected() -> Finding:
     L, eps, d, m = sp.symbols("L_f epsilon d m", positive=True)
     k, hp = L + eps, d / m
@@ -408,17 +492,29 @@ def m_corrected() -> Finding:
                         agree &= c.valid == bnd["corrected"].met
                     st_ = state_stage_constants(Lv, ev_, dv, mv, 1.0, 1, "stated")
                     agree &= math.isclose(st_.b, 2 * (Lv + (Lv + ev_) ** 2 * dv / mv))
-    ev = {"stage1_identity": s1, "stage_i_identity": s2, "bound_solves": bound_ok, "theorems_rel_error": worst,
-          "valid_iff_met": agree}
+    ev = {
+        "stage1_identity": s1,
+        "stage_i_identity": s2,
+        "bound_solves": bound_ok,
+        "theorems_rel_error": worst,
+        "valid_iff_met": agree,
+    }
     if s1 and s2 and bound_ok and worst <= 1e-12 and agree:
-        return verified("the corrected chain gives a > b for every stage exactly when m > k(L_f+k)d/eps; "
-                        "seqpred_verify.theorems.state_bounds/state_stage_constants implement it", ev, certified=True)
-    return unchecked("the corrected constants or seqpred_verify.theorems disagree", ev)
+        return verified(
+            "the corrected chain gives a > b for every stage exactly when m > k(L_f+k)d/eps; "
+            "seqpred_verify.control.theorems.state_bounds/state_stage_constants implement it",
+            ev,
+            certified=True,
+        )
+    return unchecked("the corrected constants or seqpred_verify.control.theorems disagree", ev)
 
 
-@obligation("zm", SRC, "(zm): z_m(t) = x(t+d) + sum_{j=0}^{m-1} e_{m-j}(t + j d/m), hence (dx1) with "
-            "v(t) = sum_j e_{m-j}(t - (m-j) d/m)",
-            "sympy telescoping with symbolic functions z_0..z_m for m = 1..8, and the shift t -> t - d")
+@obligation(
+    "zm",
+    SRC,
+    "(zm): z_m(t) = x(t+d) + sum_{j=0}^{m-1} e_{m-j}(t + j d/m), hence (dx1) with v(t) = sum_j e_{m-j}(t - (m-j) d/m)",
+    "sympy telescoping with symbolic functions z_0..z_m for m = 1..8, and the shift t -> t - d",
+)
 def zm() -> Finding:
     t, d = sp.symbols("t d", positive=True)
     ok = True
@@ -434,21 +530,26 @@ def zm() -> Finding:
         v = sum(e(m - j, t - (m - j) * h) for j in range(m))
         ok &= sp.simplify(sp.expand(z[m](t - d) - z[0](t) - v)) == 0
     if ok:
-        return verified("(zm) telescopes and z_m(t - d) = x(t) + v(t) (sympy, m = 1..8)", {"m_checked": 8},
-                        certified=True)
+        return verified(
+            "(zm) telescopes and z_m(t - d) = x(t) + v(t) (sympy, m = 1..8)", {"m_checked": 8}, certified=True
+        )
     return unchecked("(zm) failed", {})
 
 
-@obligation("th1.iss", "Theorem 1, proof", "(bet2): by Assumption 1 and Lemma 2 (Pepe 2008), (dx1) is ISS w.r.t. v; "
-            "(bet), via Lemma 4, gives GAS",
-            "cites Theorem 3.2 of Pepe (2008) for Lemma 2; supported by the exact spectral abscissa of a linear "
-            "instance")
+@obligation(
+    "th1.iss",
+    "Theorem 1, proof",
+    "(bet2): by Assumption 1 and Lemma 2 (Pepe 2008), (dx1) is ISS w.r.t. v; (bet), via Lemma 4, gives GAS",
+    "cites Theorem 3.2 of Pepe (2008) for Lemma 2; supported by the exact spectral abscissa of a linear instance",
+)
 def th1_iss() -> Finding:
     J = np.array([[0.0, 1.0], [-1.0, 0.0]])
     r = spectral_abscissa(J + np.array([[0.0], [1.0]]) @ np.array([[0.0, -2.0]]))
-    return unchecked("Lemma 2 is a cited result (Pepe 2008, Thm 3.2): GLC + GES of the zero-input system => ISS; "
-                     "not re-proved here. The composition through Lemma 4 is checked in proofs.lemma4",
-                     {"example_abscissa_J_plus_BK": r.abscissa})
+    return unchecked(
+        "Lemma 2 is a cited result (Pepe 2008, Thm 3.2): GLC + GES of the zero-input system => ISS; "
+        "not re-proved here. The composition through Lemma 4 is checked in proofs.lemma4",
+        {"example_abscissa_J_plus_BK": r.abscissa},
+    )
 
 
 OBLIGATIONS: tuple[Obligation, ...] = (e1, dv1, e1cs, dv1p, dvi, eics, dvip, m_condition, m_corrected, zm, th1_iss)

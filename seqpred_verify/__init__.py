@@ -3,22 +3,18 @@
 The method is that of Yu & Lin, *Compensation of Input/Output Delays for Retarded Systems by
 Sequential Predictors: a Lyapunov-Halanay Method*. The pipeline is
 
-system (:mod:`.system`, :mod:`.history`) -> checks (:mod:`.certificates`) -> design (:mod:`.design`,
-:mod:`.theorems`) -> closed loop (:mod:`.closedloop`) -> simulation (:mod:`.integrate`) -> analysis
--> report.
+model (:mod:`.model`: systems and histories) -> integrate (:mod:`.integrate`: the DDE solver and its
+compiled kernel) -> control (:mod:`.control`: designs, the paper's bounds, closed loops) -> certificates
+(:mod:`.certificates`) -> analysis (:mod:`.analysis`: stage errors, envelopes) -> verify (:mod:`.verify`:
+assumption checks, GAS evidence, Hypothesis strategies, the pytest plugin, sweeps, counterexamples) ->
+report (:mod:`.report`) -> cli (:mod:`.cli`). Each layer imports only the layers before it.
 
 Every verdict is ``holds`` / ``violated`` / ``inconclusive`` with its evidence (:mod:`.verdict`).
 """
 
-from .checks import check_assumptions, checks_to_json, summarize
-from .closedloop import (
-    ClosedLoopResult,
-    simulate,
-    simulate_no_predictor,
-    simulate_output_feedback,
-    simulate_state_feedback,
-)
-from .design import (
+from ._version import __version__
+from .control.closedloop import simulate_no_predictor, simulate_output_feedback, simulate_state_feedback
+from .control.design import (
     Controller,
     Observer,
     OutputFeedbackDesign,
@@ -28,9 +24,13 @@ from .design import (
     output_feedback,
     state_feedback,
 )
+from .control.examples import EXAMPLES, get_example
+from .control.result import ClosedLoopResult
+from .control.simulate import simulate
+from .control.theorems import MBound, output_bounds, state_bounds
 from .errors import GuaranteeError, InputError, NotCommensurateError, SeqpredError
-from .examples import EXAMPLES, get_example
-from .history import (
+from .integrate import DDEResult, Lag, solve_dde
+from .model.history import (
     CallableHistory,
     ConstantHistory,
     FourierHistory,
@@ -40,22 +40,57 @@ from .history import (
     concat_histories,
     stack_histories,
 )
-from .integrate import DDEResult, Lag, solve_dde
-from .sweep import SweepSpec, run_sweep
-from .system import SAT, SIN, TANH, LureStructure, Nonlinearity, RetardedSystem, lure_system
-from .theorems import MBound, output_bounds, state_bounds
+from .model.system import SAT, SIN, TANH, LureStructure, Nonlinearity, RetardedSystem, lure_system
 from .verdict import Check
-
-__version__ = "0.1.0"
+from .verify.checks import check_assumptions, checks_to_json, summarize
+from .verify.sweep import SweepSpec, run_sweep
 
 __all__ = [
-    "SweepSpec", "run_sweep",
-    "__version__", "CallableHistory", "Check", "check_assumptions", "checks_to_json", "ClosedLoopResult",
-    "concat_histories", "ConstantHistory", "Controller", "DDEResult", "EXAMPLES", "FourierHistory", "get_example",
-    "GuaranteeError", "History", "InputError", "Lag", "linear_controller", "luenberger", "lure_system",
-    "LureStructure", "MBound", "Nonlinearity", "NotCommensurateError", "Observer", "output_bounds",
-    "output_feedback", "OutputFeedbackDesign", "PiecewiseLinearHistory", "PolynomialHistory", "RetardedSystem",
-    "SAT", "SeqpredError", "simulate", "simulate_no_predictor", "simulate_output_feedback",
-    "simulate_state_feedback", "SIN", "solve_dde", "stack_histories", "state_bounds", "state_feedback",
-    "StateFeedbackDesign", "summarize", "TANH",
+    "SweepSpec",
+    "run_sweep",
+    "__version__",
+    "CallableHistory",
+    "Check",
+    "check_assumptions",
+    "checks_to_json",
+    "ClosedLoopResult",
+    "concat_histories",
+    "ConstantHistory",
+    "Controller",
+    "DDEResult",
+    "EXAMPLES",
+    "FourierHistory",
+    "get_example",
+    "GuaranteeError",
+    "History",
+    "InputError",
+    "Lag",
+    "linear_controller",
+    "luenberger",
+    "lure_system",
+    "LureStructure",
+    "MBound",
+    "Nonlinearity",
+    "NotCommensurateError",
+    "Observer",
+    "output_bounds",
+    "output_feedback",
+    "OutputFeedbackDesign",
+    "PiecewiseLinearHistory",
+    "PolynomialHistory",
+    "RetardedSystem",
+    "SAT",
+    "SeqpredError",
+    "simulate",
+    "simulate_no_predictor",
+    "simulate_output_feedback",
+    "simulate_state_feedback",
+    "SIN",
+    "solve_dde",
+    "stack_histories",
+    "state_bounds",
+    "state_feedback",
+    "StateFeedbackDesign",
+    "summarize",
+    "TANH",
 ]

@@ -36,8 +36,10 @@ class Progress:
             elapsed = time.monotonic() - self.start
             eta = elapsed / self.count * (self.total - self.count)
             filled = int(24 * self.count / self.total)
-            self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (24 - filled)}] {self.count}/{self.total} "
-                              f"{elapsed:6.1f} s, ETA {eta:6.1f} s {what[:40]:<40}")
+            self.stream.write(
+                f"\r{self.label} [{'#' * filled}{'.' * (24 - filled)}] {self.count}/{self.total} "
+                f"{elapsed:6.1f} s, ETA {eta:6.1f} s {what[:40]:<40}"
+            )
             self.stream.flush()
 
     def close(self) -> None:

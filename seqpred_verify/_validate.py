@@ -14,8 +14,9 @@ MAX_INT = 10**7
 __all__ = ["as_array", "positive", "nonnegative", "positive_int", "delays_tuple", "finite_array"]
 
 
-def as_array(name: str, value: object, *, ndim: int | None = None,
-             shape: Sequence[int | None] | None = None, fix: str = "") -> np.ndarray:
+def as_array(
+    name: str, value: object, *, ndim: int | None = None, shape: Sequence[int | None] | None = None, fix: str = ""
+) -> np.ndarray:
     """Convert ``value`` to a finite float64 array and check its rank and shape.
 
     ``shape`` may contain ``None`` for a free axis. Raises :class:`InputError` for values that are
@@ -28,19 +29,26 @@ def as_array(name: str, value: object, *, ndim: int | None = None,
     except (TypeError, ValueError, OverflowError) as exc:
         if isinstance(exc, InputError):
             raise
-        raise InputError(name, value, f"must be a real numeric array ({exc})",
-                         fix or "pass a list or numpy array of real numbers (not ragged)") from None
+        raise InputError(
+            name,
+            value,
+            f"must be a real numeric array ({exc})",
+            fix or "pass a list or numpy array of real numbers (not ragged)",
+        ) from None
     if ndim is not None and arr.ndim != ndim:
-        raise InputError(name, value, f"must have {ndim} dimension(s), got {arr.ndim}",
-                         fix or f"reshape it to {ndim} dimension(s)")
+        raise InputError(
+            name, value, f"must have {ndim} dimension(s), got {arr.ndim}", fix or f"reshape it to {ndim} dimension(s)"
+        )
     if shape is not None:
         if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)):
             want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
-            raise InputError(name, value, f"must have shape {want}, got {arr.shape}",
-                             fix or f"pass an array of shape {want}")
+            raise InputError(
+                name, value, f"must have shape {want}, got {arr.shape}", fix or f"pass an array of shape {want}"
+            )
     if not np.all(np.isfinite(arr)):
-        raise InputError(name, value, "must contain only finite numbers (no nan or inf)",
-                         fix or "replace the non-finite entries")
+        raise InputError(
+            name, value, "must contain only finite numbers (no nan or inf)", fix or "replace the non-finite entries"
+        )
     return arr
 
 
@@ -82,11 +90,16 @@ def delays_tuple(name: str, value: object, fix: str = "") -> tuple[float, ...]:
     """Return a tuple of delays, each finite and > 0 (a scalar is accepted as one delay)."""
     arr = np.atleast_1d(as_array(name, value, fix=fix))
     if arr.ndim != 1:
-        raise InputError(name, value, "must be a scalar or a 1-D sequence of delays",
-                         fix or "pass e.g. delays=(1.0, 2.5)")
+        raise InputError(
+            name, value, "must be a scalar or a 1-D sequence of delays", fix or "pass e.g. delays=(1.0, 2.5)"
+        )
     if np.any(arr <= 0):
-        raise InputError(name, value, "every delay must be finite and > 0",
-                         fix or "pass positive delays (a term without delay belongs to the undelayed argument)")
+        raise InputError(
+            name,
+            value,
+            "every delay must be finite and > 0",
+            fix or "pass positive delays (a term without delay belongs to the undelayed argument)",
+        )
     return tuple(float(v) for v in arr)
 
 

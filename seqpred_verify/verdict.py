@@ -78,8 +78,9 @@ class Check:
 
     def __post_init__(self) -> None:
         if not isinstance(self.verdict, str) or self.verdict not in _VERDICTS:
-            raise InputError("verdict", self.verdict, f"must be one of {_VERDICTS}",
-                             "use holds, violated or inconclusive")
+            raise InputError(
+                "verdict", self.verdict, f"must be one of {_VERDICTS}", "use holds, violated or inconclusive"
+            )
         if self.margin is not None and not math.isfinite(self.margin):
             object.__setattr__(self, "margin", None)
 

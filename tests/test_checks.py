@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from seqpred_verify.checks import check_assumptions, checks_to_json, summarize
-from seqpred_verify.design import Controller, Observer, linear_controller, state_feedback
+from seqpred_verify.control.design import Controller, Observer, linear_controller, state_feedback
+from seqpred_verify.control.examples import get_example
 from seqpred_verify.errors import InputError
-from seqpred_verify.examples import get_example
-from seqpred_verify.system import RetardedSystem
+from seqpred_verify.model.system import RetardedSystem
+from seqpred_verify.verify.checks import check_assumptions, checks_to_json, summarize
 
 
 def by_id(checks):
@@ -39,8 +39,9 @@ def test_pendulum_s1():
     assert checks["lipschitz.alpha"].evidence["upper"] == pytest.approx(25 * np.sqrt(2), rel=1e-10)
     # gain 1.3 > 1.03; stated (m') 1.3^2 * 2 = 3.38 < 4; corrected k (L + k) d / eps >= 1.3 * 2.33 * 2 / 0.27
     assert checks["gain"].verdict == "holds" and checks["gain"].margin == pytest.approx(0.27, rel=1e-6)
-    assert checks["bound.stated"].verdict == "holds" and checks["bound.stated"].evidence["value_certified"] == \
-        pytest.approx(3.38)
+    assert checks["bound.stated"].verdict == "holds" and checks["bound.stated"].evidence[
+        "value_certified"
+    ] == pytest.approx(3.38)
     corrected = checks["bound.corrected"]
     assert corrected.verdict == "violated"
     assert corrected.evidence["value_certified"] == pytest.approx(1.3 * 2.33 * 2 / 0.27, rel=1e-6)
@@ -68,6 +69,7 @@ def test_pendulum_o1():
 def user_system(offset: float = 0.0) -> RetardedSystem:
     def f(x, xd, u):
         return -2.0 * x + 0.5 * np.tanh(xd[..., 0, :]) + u + offset
+
     return RetardedSystem(f=f, n=2, p=2, delays=(0.5,), h=lambda x: x[..., :1], q=1, name="user")
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.special import lambertw
 
-from seqpred_verify.cli import main
+from seqpred_verify.cli.main import main
 from seqpred_verify.report import exit_code, validate
 from seqpred_verify.verdict import Check
 
@@ -22,7 +22,7 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 
 FACTORIES = textwrap.dedent("""
     from seqpred_verify import linear_controller, state_feedback
-    from seqpred_verify.examples import PENDULUM_ALPHA, get_example, linear_scalar_system, pendulum
+    from seqpred_verify.control.examples import PENDULUM_ALPHA, get_example, linear_scalar_system, pendulum
 
 
     def good():
@@ -70,8 +70,11 @@ def test_check_paper_design_is_violated(capsys):
     records = {r["id"]: r for r in doc["checks"]}
     assert code == 1 == doc["exit_code"]
     for r in doc["checks"]:
-        assert set(r) >= {"id", "verdict", "message", "certified"} and r["verdict"] in ("holds", "violated",
-                                                                                            "inconclusive")
+        assert set(r) >= {"id", "verdict", "message", "certified"} and r["verdict"] in (
+            "holds",
+            "violated",
+            "inconclusive",
+        )
     lf = records["lipschitz.f"]
     assert lf["verdict"] == "violated" and lf["claimed"] == 1.0
     assert lf["lower"] == pytest.approx(1.03, rel=1e-6) and lf["upper"] == pytest.approx(1.03, rel=1e-6)
@@ -131,33 +134,61 @@ def test_simulate_output_feedback_has_observer_stage(capsys):
 
 
 def test_report_and_reproduce_write_folders(capsys, tmp_path):
-    code, out, _ = run(capsys, "report", "linear-scalar", "--out", str(tmp_path / "one"), "--T", "12", "--random", "2",
-                       "--no-m-search", "--json")
+    code, out, _ = run(
+        capsys,
+        "report",
+        "linear-scalar",
+        "--out",
+        str(tmp_path / "one"),
+        "--T",
+        "12",
+        "--random",
+        "2",
+        "--no-m-search",
+        "--json",
+    )
     doc = json.loads(out)
     assert code == 0 and doc["ok"] and doc["reports"]["linear-scalar"]["status"] == "converged"
     files = doc["reports"]["linear-scalar"]["files"]
     for key in ("data", "markdown", "html", "transient", "prediction", "stages", "property"):
         assert os.path.getsize(files[key]) > 0
     assert validate(json.loads(pathlib.Path(files["data"]).read_text())) == []
-    code, out, _ = run(capsys, "reproduce", "--only", "linear-scalar", "--out", str(tmp_path / "all"), "--T", "12",
-                       "--random", "2", "--no-m-search")
+    code, out, _ = run(
+        capsys,
+        "reproduce",
+        "--only",
+        "linear-scalar",
+        "--out",
+        str(tmp_path / "all"),
+        "--T",
+        "12",
+        "--random",
+        "2",
+        "--no-m-search",
+    )
     assert code == 0 and "linear-scalar" in out
     assert (tmp_path / "all" / "linear-scalar" / "data.json").read_bytes() == pathlib.Path(files["data"]).read_bytes()
 
 
 def test_proofs_subcommand_runs_proofs_main(capsys, monkeypatch):
     seen = []
-    fake = types.ModuleType("proofs.run")
+    fake = types.ModuleType("seqpred_verify._proofs.run")
     fake.main = lambda argv=None: seen.append(argv) or 7
-    monkeypatch.setitem(sys.modules, "proofs.run", fake)
+    monkeypatch.setitem(sys.modules, "seqpred_verify._proofs.run", fake)
     code, _, _ = run(capsys, "proofs", "--quick")
     assert code == 7 and seen == [["--quick"]]
 
 
 def test_entry_point_process_exit_code(factories, tmp_path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), str(tmp_path)]), OPENBLAS_NUM_THREADS="1")
-    proc = subprocess.run([sys.executable, "-m", "seqpred_verify.cli", "check", f"{factories}:bad", "--json"],
-                          capture_output=True, text=True, env=env, timeout=120, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "seqpred_verify.cli", "check", f"{factories}:bad", "--json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 1
     assert json.loads(proc.stdout)["exit_code"] == 1
     assert proc.stderr == ""  # no progress bar or warnings when stderr is not a terminal

@@ -28,8 +28,9 @@ def pendulum_f(x, xd, u):
     return np.array([x[1], 0.1 * u - 0.05 * xd[1] + 0.98 * np.sin(x[0])])
 
 
-def method_of_steps(case: str, T: float, d_plant: float | None = None,
-                    tau_plant: float | None = None) -> tuple[np.ndarray, callable]:
+def method_of_steps(
+    case: str, T: float, d_plant: float | None = None, tau_plant: float | None = None
+) -> tuple[np.ndarray, callable]:
     """Integrate the paper's closed loop (sq')/(sqf) or (psq) by the method of steps with DOP853.
 
     Every delay is a multiple of the prediction step, so on each interval of that length every delayed value
@@ -78,8 +79,7 @@ def method_of_steps(case: str, T: float, d_plant: float | None = None,
                 for i in range(1, m + 1):
                     lag = d + tau - i * step
                     ui = u_at(t - lag, lo - lag) if lag > 1e-12 else float(ALPHA @ B[m + 1])
-                    dX[i + 1] = pendulum_f(B[i + 1], D[i + 1], ui) - k * (
-                        value(t - step).reshape(nb, 2)[i + 1] - B[i])
+                    dX[i + 1] = pendulum_f(B[i + 1], D[i + 1], ui) - k * (value(t - step).reshape(nb, 2)[i + 1] - B[i])
             return dX.ravel()
 
         sol = solve_ivp(rhs, (t0, t0 + step), value(t0), method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True)
@@ -99,8 +99,10 @@ def test_agrees_with_independent_method_of_steps(case, name, T):
     assert err <= 1e-8, err
 
 
-@pytest.mark.parametrize(("case", "name", "plant"), [("S1", "pendulum-s1", {"plant_d": 2.5}),
-                                                     ("O1", "pendulum-o1", {"plant_d": 1.2, "plant_tau": 1.5})])
+@pytest.mark.parametrize(
+    ("case", "name", "plant"),
+    [("S1", "pendulum-s1", {"plant_d": 2.5}), ("O1", "pendulum-o1", {"plant_d": 1.2, "plant_tau": 1.5})],
+)
 def test_delay_mismatch_agrees_with_independent_method_of_steps(case, name, plant):
     """The plant's actual delays may differ from the design's (``plant_d``, ``plant_tau``)."""
     ex = get_example(name)
@@ -124,9 +126,11 @@ def linearised_factors(ex) -> dict[str, float]:
     """
     des, s = ex.design, ex.design.system.structure
     A, A1, dl = s.A[0] + s.E @ s.C[0], s.A[1], des.system.delays[0]
-    out = {"loop": spectral_abscissa(A + s.B @ des.controller.K, [(dl, A1)]),
-           "predictor": spectral_abscissa(A, [(dl, A1), (des.spacing, -des.gain * np.eye(2))])}
-    if hasattr(des, "observer"):
+    out = {
+        "loop": spectral_abscissa(A + s.B @ des.controller.K, [(dl, A1)]),
+        "predictor": spectral_abscissa(A, [(dl, A1), (des.spacing, -des.gain * np.eye(2))]),
+    }
+    if des.observer is not None:
         out["observer"] = spectral_abscissa(A - des.observer.L @ s.H, [(dl, A1)])
     assert all(v.converged for v in out.values())
     return {k: v.abscissa for k, v in out.items()}

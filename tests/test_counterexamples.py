@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 import scipy.special
 
-from seqpred_verify.counterexamples import (
+from seqpred_verify.errors import InputError
+from seqpred_verify.verify.counterexamples import (
     UNSTABLE_TOL,
     known_candidate,
     main,
@@ -21,8 +22,7 @@ from seqpred_verify.counterexamples import (
     search,
     state_trial,
 )
-from seqpred_verify.errors import InputError
-from seqpred_verify.strategies import scaled_linear_field
+from seqpred_verify.verify.strategies import scaled_linear_field
 
 BUDGET = {"trials": 120, "refine": 25}
 
@@ -130,5 +130,5 @@ def test_cli_prints_candidate_and_counterexamples(capsys: pytest.CaptureFixture[
     assert len(results) == 1 and results[0].counterexamples
     trial = results[0].counterexamples[0]
     assert trial.command.startswith('python -c "') and trial.command.endswith('"')
-    exec(trial.command[len('python -c "'):-1], {})  # the printed command recomputes the abscissa
+    exec(trial.command[len('python -c "') : -1], {})  # the printed command recomputes the abscissa
     assert float(capsys.readouterr().out) == pytest.approx(trial.abscissa, abs=1e-12)

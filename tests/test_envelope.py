@@ -87,11 +87,14 @@ def test_t_min_skips_a_transient():
     assert fit.t_start == 5.0 and abs(fit.rate - 1.0) <= 1e-9
 
 
-@pytest.mark.parametrize("t, norm", [
-    (np.array([0.0, 1.0, 1.0, 2.0]), np.ones(4)),
-    (np.linspace(0, 1, 5), -np.ones(5)),
-    (np.linspace(0, 1, 5), np.ones(4)),
-])
+@pytest.mark.parametrize(
+    "t, norm",
+    [
+        (np.array([0.0, 1.0, 1.0, 2.0]), np.ones(4)),
+        (np.linspace(0, 1, 5), -np.ones(5)),
+        (np.linspace(0, 1, 5), np.ones(4)),
+    ],
+)
 def test_bad_input_raises(t, norm):
     with pytest.raises(InputError):
         fit_envelope(t, norm)

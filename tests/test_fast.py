@@ -25,7 +25,6 @@ from seqpred_verify import (  # noqa: E402
     Nonlinearity,
     Observer,
     PiecewiseLinearHistory,
-    fast,  # noqa: E402
     get_example,
     linear_controller,
     lure_system,
@@ -34,8 +33,9 @@ from seqpred_verify import (  # noqa: E402
     stack_histories,
     state_feedback,
 )
+from seqpred_verify.control import fast  # noqa: E402
+from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum  # noqa: E402
 from seqpred_verify.errors import InputError  # noqa: E402
-from seqpred_verify.examples import PENDULUM_ALPHA, pendulum  # noqa: E402
 
 TOL = 1e-11
 
@@ -86,8 +86,12 @@ def test_random_batches_with_nonzero_predictor_histories():
     rng = np.random.default_rng(7)
     s1 = get_example("pendulum-s1").design
     B, m, n = 4, s1.m, 2
-    xh = FourierHistory(mean=rng.normal(size=(B, n)), cos=0.3 * rng.normal(size=(B, 2, n)),
-                        sin=0.3 * rng.normal(size=(B, 2, n)), period=2.0)
+    xh = FourierHistory(
+        mean=rng.normal(size=(B, n)),
+        cos=0.3 * rng.normal(size=(B, 2, n)),
+        sin=0.3 * rng.normal(size=(B, 2, n)),
+        period=2.0,
+    )
     times = np.linspace(-2.0, 0.0, 5)
     zh = stack_histories([PiecewiseLinearHistory(times, rng.normal(size=(5, m * n))) for _ in range(B)])
     ref = simulate(s1, xh, zh, T=12.0)
@@ -115,9 +119,16 @@ def test_chain_with_several_nonlinearities_and_state_delay_in_phi():
 
 def test_tanh_and_sat_channels():
     rng = np.random.default_rng(3)
-    sys_ = lure_system(A0=[[0.0, 1.0], [-1.0, 0.2]], B=[[0.0], [1.0]], delayed=[(0.5, 0.1 * rng.normal(size=(2, 2)))],
-                       E=[[0.3, 0.0], [0.0, 0.8]], C0=[[1.0, 0.0], [0.5, 2.0]],
-                       C_delayed=[[[0.0, 0.3], [0.2, 0.0]]], phi=[TANH, SAT], name="tanh/sat")
+    sys_ = lure_system(
+        A0=[[0.0, 1.0], [-1.0, 0.2]],
+        B=[[0.0], [1.0]],
+        delayed=[(0.5, 0.1 * rng.normal(size=(2, 2)))],
+        E=[[0.3, 0.0], [0.0, 0.8]],
+        C0=[[1.0, 0.0], [0.5, 2.0]],
+        C_delayed=[[[0.0, 0.3], [0.2, 0.0]]],
+        phi=[TANH, SAT],
+        name="tanh/sat",
+    )
     design = state_feedback(sys_, linear_controller([[-2.0, -3.0]]), d=1.0, L_f=2.0, eps=0.5, m=5)
     xh = ConstantHistory(rng.normal(size=(3, 2)))
     ref = simulate(design, xh, 0.3, T=10.0)
@@ -145,15 +156,17 @@ def test_blow_up_is_detected_per_trajectory_as_in_numpy_path(copies):
 
 
 def _nonlinear_controller_design():
-    return state_feedback(pendulum(1.0), Controller(lambda x: -25.0 * np.tanh(x[..., :1] + x[..., 1:])), d=2.0,
-                          L_f=1.0, gain=1.3, m=4)
+    return state_feedback(
+        pendulum(1.0), Controller(lambda x: -25.0 * np.tanh(x[..., :1] + x[..., 1:])), d=2.0, L_f=1.0, gain=1.3, m=4
+    )
 
 
 def _general_observer_design():
     sys_ = pendulum(2.0)
     obs = Observer(F=lambda x, xd, u, y: sys_.f(x, xd, u) + (y - sys_.h(x)) @ np.array([[1.0], [1.5]]).T)
-    return output_feedback(sys_, linear_controller(PENDULUM_ALPHA), obs, d=1.0, tau=1.0, L_F=1.5, L_h=1.0,
-                           gain=3.1, m=20)
+    return output_feedback(
+        sys_, linear_controller(PENDULUM_ALPHA), obs, d=1.0, tau=1.0, L_F=1.5, L_h=1.0, gain=3.1, m=20
+    )
 
 
 def _design_with_phi(phi: Nonlinearity):
@@ -161,16 +174,28 @@ def _design_with_phi(phi: Nonlinearity):
     return state_feedback(sys_, linear_controller([[-1.0, -2.0]]), d=1.0, L_f=1.0, eps=1.0, m=4)
 
 
-@pytest.mark.parametrize("make, reason", [
-    (lambda: get_example("scalar-cubic").design, "has no LureStructure"),
-    (_nonlinear_controller_design, "is not linear"),
-    (lambda: state_feedback(pendulum(1.0), Controller(lambda x: x @ PENDULUM_ALPHA.T * 2.0, K=PENDULUM_ALPHA),
-                            d=2.0, L_f=1.0, gain=1.3, m=4), "does not compute alpha(x) = K x"),
-    (_general_observer_design, "not a Luenberger observer"),
-    (lambda: _design_with_phi(Nonlinearity("atan", np.arctan, 0.0, 1.0)), "has no compiled version"),
-    (lambda: _design_with_phi(Nonlinearity("sin", lambda v: np.sin(v) / 2, -0.5, 0.5)), "does not compute"),
-    (lambda: "pendulum-s1", "is not a StateFeedbackDesign"),
-])
+@pytest.mark.parametrize(
+    "make, reason",
+    [
+        (lambda: get_example("scalar-cubic").design, "has no LureStructure"),
+        (_nonlinear_controller_design, "is not linear"),
+        (
+            lambda: state_feedback(
+                pendulum(1.0),
+                Controller(lambda x: x @ PENDULUM_ALPHA.T * 2.0, K=PENDULUM_ALPHA),
+                d=2.0,
+                L_f=1.0,
+                gain=1.3,
+                m=4,
+            ),
+            "does not compute alpha(x) = K x",
+        ),
+        (_general_observer_design, "not a Luenberger observer"),
+        (lambda: _design_with_phi(Nonlinearity("atan", np.arctan, 0.0, 1.0)), "has no compiled version"),
+        (lambda: _design_with_phi(Nonlinearity("sin", lambda v: np.sin(v) / 2, -0.5, 0.5)), "does not compute"),
+        (lambda: "pendulum-s1", "is not a StateFeedbackDesign"),
+    ],
+)
 def test_unsupported_designs_give_reason_and_input_error(make, reason):
     design = make()
     ok, why = fast.supports(design)
@@ -214,7 +239,7 @@ def test_horizon_shorter_than_output_delay():
 def test_lane_sin_split_and_accuracy():
     """The kernel's vectorisable sin: the three-part pi/2 and the result against mpmath (correctly rounded)."""
     mpmath = pytest.importorskip("mpmath")
-    from seqpred_verify import _lanes
+    from seqpred_verify.integrate import _lanes
 
     mpmath.mp.prec = 200
     p1, p2, p3 = _lanes._PIO2
@@ -223,8 +248,15 @@ def test_lane_sin_split_and_accuracy():
         mant = int(abs(part).hex().split("p")[0].split(".")[1].rstrip("0") or "0", 16)
         assert mant.bit_length() <= 52 - 20
     rng = np.random.default_rng(11)
-    xs = np.concatenate([rng.uniform(-4, 4, 3000), rng.uniform(-1e5, 1e5, 3000), np.arange(-200, 201) * math.pi / 4,
-                         np.ldexp(1.0, np.arange(-60, 0)), [0.0, -0.0, 1e5, -1e5]])
+    xs = np.concatenate(
+        [
+            rng.uniform(-4, 4, 3000),
+            rng.uniform(-1e5, 1e5, 3000),
+            np.arange(-200, 201) * math.pi / 4,
+            np.ldexp(1.0, np.arange(-60, 0)),
+            [0.0, -0.0, 1e5, -1e5],
+        ]
+    )
     ulps = []
     for x in xs:
         exact = mpmath.sin(mpmath.mpf(float(x)))
@@ -242,7 +274,7 @@ def test_batches_agree_with_single_runs_and_any_thread_count():
     x0 = rng.normal(scale=0.5, size=(9, 2))
     batch = fast.simulate_fast(ex.design, x0, 0.0, T=10.0)
     for b in (0, 4, 8):
-        alone = fast.simulate_fast(ex.design, x0[b:b + 1], 0.0, T=10.0)
+        alone = fast.simulate_fast(ex.design, x0[b : b + 1], 0.0, T=10.0)
         assert np.abs(batch.x[b] - alone.x[0]).max() <= 1e-12  # sin differs by <= 1 ulp between the two kernels
     saved = numba.get_num_threads()
     numba.set_num_threads(1)
@@ -257,7 +289,7 @@ def test_batches_agree_with_single_runs_and_any_thread_count():
 _FORK_AFTER_BATCH = """
 import multiprocessing, numpy, numba
 from seqpred_verify import get_example
-from seqpred_verify.fast import simulate_fast
+from seqpred_verify.control.fast import simulate_fast
 ex = get_example("pendulum-s1")
 simulate_fast(ex.design, numpy.zeros((20, 2)), 0.0, T=1.0)  # the parallel (16-lane) kernel has run
 with multiprocessing.get_context("fork").Pool(2) as pool:
@@ -270,11 +302,14 @@ def test_fork_after_a_batch_run_is_safe():
     a fork-safe layer (TBB or numba's workqueue)."""
     import subprocess
 
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.dirname(os.path.dirname(__file__)),
-                                                        os.environ.get("PYTHONPATH", "")]))
+    env = dict(
+        os.environ,
+        PYTHONPATH=os.pathsep.join([os.path.dirname(os.path.dirname(__file__)), os.environ.get("PYTHONPATH", "")]),
+    )
     env.pop("NUMBA_THREADING_LAYER", None)
-    out = subprocess.run([sys.executable, "-c", _FORK_AFTER_BATCH], env=env, capture_output=True, text=True,
-                         timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", _FORK_AFTER_BATCH], env=env, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr
     layer, total = out.stdout.split()
     assert layer in ("tbb", "workqueue") and total == "3"

@@ -132,8 +132,7 @@ def test_residual_certificate() -> None:
     assert f"{cert.rate:.17g}" in cert.statement and "Lemma 1" in cert.statement
     t = np.array([0.0, 1.0, 2.0])
     np.testing.assert_allclose(cert.w_bound(4.0, t), 4.0 * np.exp(-cert.rate * t), rtol=1e-15)
-    np.testing.assert_allclose(cert.norm_bound(2.0, t, t0=1.0), 2.0 * np.exp(-cert.rate * (t - 1) / 2),
-                               rtol=1e-15)
+    np.testing.assert_allclose(cert.norm_bound(2.0, t, t0=1.0), 2.0 * np.exp(-cert.rate * (t - 1) / 2), rtol=1e-15)
     with pytest.raises(AttributeError):
         cert.rate = 1.0  # type: ignore[misc]
 

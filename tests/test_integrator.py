@@ -10,16 +10,17 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 
 from seqpred_verify.errors import InputError, NotCommensurateError
-from seqpred_verify.history import CallableHistory, ConstantHistory, PolynomialHistory
 from seqpred_verify.integrate import Lag, aligned_step, solve_dde
+from seqpred_verify.model.history import CallableHistory, ConstantHistory, PolynomialHistory
 
 
 def exact_minus_delay(t: np.ndarray) -> np.ndarray:
     """Exact solution of x'(t) = -x(t - 1), x = 1 on [-1, 0]: sum_j (-1)^j (t - j + 1)^j / j!."""
     out = np.zeros_like(t)
     for i, tt in enumerate(t):
-        out[i] = sum((-1) ** j * (tt - j + 1) ** j / math.factorial(j)
-                     for j in range(int(math.floor(tt)) + 2) if tt - j + 1 >= 0)
+        out[i] = sum(
+            (-1) ** j * (tt - j + 1) ** j / math.factorial(j) for j in range(int(math.floor(tt)) + 2) if tt - j + 1 >= 0
+        )
     return out
 
 
@@ -80,6 +81,7 @@ def test_input_jump_keeps_fourth_order():
 
 def test_pointwise_jump_handling_would_lose_the_order():
     """Reading the jump pointwise (ignoring `started`, using s >= 0) degrades the order: the one-sided rule matters."""
+
     def naive(t, y, lag, started):
         return -y + (lag[0][:, 0, :] if t - 1.0 >= -1e-12 else 0.0)
 
@@ -145,8 +147,14 @@ def test_non_aligned_delays_with_caller_step():
 
 
 def test_blow_up_is_reported_per_trajectory():
-    r = solve_dde(lambda t, y, lag, st: y**2 + 0.0 * lag[0][:, 0, :], ConstantHistory([[1.0], [-1.0]]), 2.0,
-                  [Lag((0.5,))], h=1e-3, blowup_threshold=1e8)
+    r = solve_dde(
+        lambda t, y, lag, st: y**2 + 0.0 * lag[0][:, 0, :],
+        ConstantHistory([[1.0], [-1.0]]),
+        2.0,
+        [Lag((0.5,))],
+        h=1e-3,
+        blowup_threshold=1e8,
+    )
     assert r.status == 1 and not r.success
     assert list(r.blown_up) == [True, False]
     assert 0.99 < r.t_blowup[0] < 1.01 and np.isnan(r.t_blowup[1])
@@ -157,8 +165,17 @@ def test_blow_up_is_reported_per_trajectory():
 
 def test_history_memory_is_bounded_by_the_delay():
     """The ring of past values holds 2 K + 3 half-step slots for a delay of K steps, whatever the horizon."""
-    slots = [solve_dde(lambda t, y, lag, st: -lag[0][:, 0, :], ConstantHistory(np.ones((3, 2))), T, [Lag((0.5,))],
-                       h=0.01, save_every=10).history_slots for T in (1.0, 50.0)]
+    slots = [
+        solve_dde(
+            lambda t, y, lag, st: -lag[0][:, 0, :],
+            ConstantHistory(np.ones((3, 2))),
+            T,
+            [Lag((0.5,))],
+            h=0.01,
+            save_every=10,
+        ).history_slots
+        for T in (1.0, 50.0)
+    ]
     assert slots == [2 * 50 + 3] * 2
 
 
@@ -183,8 +200,12 @@ def test_callable_history_is_evaluated_exactly_on_the_half_grid():
     ],
 )
 def test_bad_inputs_name_the_argument(kwargs, argument):
-    args = {"rhs": lambda t, y, lag, st: -lag[0][:, 0, :], "history": ConstantHistory([1.0]), "t_end": 1.0,
-            "lags": [Lag((1.0,))]}
+    args = {
+        "rhs": lambda t, y, lag, st: -lag[0][:, 0, :],
+        "history": ConstantHistory([1.0]),
+        "t_end": 1.0,
+        "lags": [Lag((1.0,))],
+    }
     args.update(kwargs)
     with pytest.raises(InputError) as info:
         solve_dde(**args)

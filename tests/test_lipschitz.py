@@ -67,8 +67,14 @@ def _random_system(n: int, k: int, r: int, positive: bool, seed: int, p: int = 1
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(n=st.integers(1, 4), k=st.integers(0, 2), r=st.integers(0, 3), positive=st.booleans(),
-       variant=st.sampled_from(["full", "state"]), seed=st.integers(0, 2**31 - 1))
+@given(
+    n=st.integers(1, 4),
+    k=st.integers(0, 2),
+    r=st.integers(0, 3),
+    positive=st.booleans(),
+    variant=st.sampled_from(["full", "state"]),
+    seed=st.integers(0, 2**31 - 1),
+)
 def test_lower_exact_upper_ordering(n, k, r, positive, variant, seed):
     A, C, E, B, alpha, beta = _random_system(n, k, r, positive, seed)
     sdp = lipschitz_sdp(A, C, E, B, alpha, beta, variant=variant)
@@ -99,14 +105,17 @@ def test_bounds_scale_with_f(factor):
     base = lipschitz_sdp(A, C, E, B, alpha, beta)
     scaled = lipschitz_sdp(factor * A, C, factor * E, factor * B, alpha, beta)
     assert scaled.upper == pytest.approx(factor * base.upper, rel=1e-6)
-    ex, ex_s = (lipschitz_exact_structured(A, C, E, B, alpha, beta),
-                lipschitz_exact_structured(factor * A, C, factor * E, factor * B, alpha, beta))
+    ex, ex_s = (
+        lipschitz_exact_structured(A, C, E, B, alpha, beta),
+        lipschitz_exact_structured(factor * A, C, factor * E, factor * B, alpha, beta),
+    )
     assert ex_s.lower == pytest.approx(factor * ex.lower, rel=1e-6)
     assert ex_s.upper == pytest.approx(factor * ex.upper, rel=1e-6)
     f = structured_map(A, C, E, B, alpha, beta)
     lo = lipschitz_lower(f, n=3, k=2, p=1, variant="full", n_samples=512, n_starts=2)
-    lo_s = lipschitz_lower(lambda x, xd, u: factor * f(x, xd, u), n=3, k=2, p=1, variant="full",
-                           n_samples=512, n_starts=2)
+    lo_s = lipschitz_lower(
+        lambda x, xd, u: factor * f(x, xd, u), n=3, k=2, p=1, variant="full", n_samples=512, n_starts=2
+    )
     assert lo_s.lower == pytest.approx(factor * lo.lower, rel=1e-6)
 
 
@@ -118,8 +127,9 @@ def test_scaled_nonlinearity_argument_is_invariant():
     assert moved.upper == pytest.approx(base.upper, rel=1e-6)
 
 
-@pytest.mark.parametrize("solver,options", [("CLARABEL", {"max_iter": 1}), ("SCS", {"max_iters": 1}),
-                                            ("BARRIER", {"max_iter": 1})])
+@pytest.mark.parametrize(
+    "solver,options", [("CLARABEL", {"max_iter": 1}), ("SCS", {"max_iters": 1}), ("BARRIER", {"max_iter": 1})]
+)
 def test_forced_solver_failure_is_inconclusive(solver, options):
     A, C, E, B, alpha, beta = _random_system(3, 1, 2, False, 11)
     res = lipschitz_sdp(A, C, E, B, alpha, beta, solver=solver, solver_options=options, fallback=False)
@@ -132,8 +142,7 @@ def test_forced_solver_failure_is_inconclusive(solver, options):
 
 def test_bad_solver_option_is_inconclusive_not_an_exception():
     A, C, E, B, alpha, beta = _random_system(2, 0, 1, False, 1)
-    res = lipschitz_sdp(A, C, E, B, alpha, beta, solver="BARRIER", solver_options={"no_such_option": 1},
-                        fallback=False)
+    res = lipschitz_sdp(A, C, E, B, alpha, beta, solver="BARRIER", solver_options={"no_such_option": 1}, fallback=False)
     assert res.verdict == "inconclusive" and "error" in res.solver_status
 
 
@@ -186,17 +195,20 @@ def test_exact_linear():
 # --------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("change,argument", [
-    ({"A": np.zeros((2, 2))}, "A"),
-    ({"A": np.zeros((2, 2, 3))}, "A"),
-    ({"C": np.zeros((1, 1, 2))}, "C"),
-    ({"E": np.array([[0.0], [np.nan]])}, "E"),
-    ({"B": np.zeros((3, 1))}, "B"),
-    ({"alpha": np.array([2.0])}, "alpha"),
-    ({"beta": np.array([1.0, 2.0])}, "beta"),
-    ({"variant": "output"}, "variant"),
-    ({"solver": "MOSEK"}, "solver"),
-])
+@pytest.mark.parametrize(
+    "change,argument",
+    [
+        ({"A": np.zeros((2, 2))}, "A"),
+        ({"A": np.zeros((2, 2, 3))}, "A"),
+        ({"C": np.zeros((1, 1, 2))}, "C"),
+        ({"E": np.array([[0.0], [np.nan]])}, "E"),
+        ({"B": np.zeros((3, 1))}, "B"),
+        ({"alpha": np.array([2.0])}, "alpha"),
+        ({"beta": np.array([1.0, 2.0])}, "beta"),
+        ({"variant": "output"}, "variant"),
+        ({"solver": "MOSEK"}, "solver"),
+    ],
+)
 def test_bad_inputs_raise_input_error(change, argument):
     kwargs = dict(A=PEN_A, C=PEN_C, E=PEN_E, B=PEN_B, alpha=SLOPE[0], beta=SLOPE[1])
     kwargs.update(change)
@@ -264,10 +276,12 @@ def test_pendulum_lf_is_1_03_not_1():
     assert lower.lower >= value * (1 - 1e-5)
     w = lower.witness
     first, second = w["first"], w["second"]
-    num = np.linalg.norm(pendulum(second["x"], second["xd"], second["u"])
-                         - pendulum(first["x"], first["xd"], first["u"]))
-    den = max(np.linalg.norm(second["x"] - first["x"]), np.linalg.norm(second["xd"] - first["xd"])) \
-        + np.linalg.norm(second["u"] - first["u"])
+    num = np.linalg.norm(
+        pendulum(second["x"], second["xd"], second["u"]) - pendulum(first["x"], first["xd"], first["u"])
+    )
+    den = max(np.linalg.norm(second["x"] - first["x"]), np.linalg.norm(second["xd"] - first["xd"])) + np.linalg.norm(
+        second["u"] - first["u"]
+    )
     assert num / den == pytest.approx(lower.lower, rel=1e-10) and num / den > 1.0
 
     check = lower.to_check("lipschitz.f", claimed=1.0)
@@ -290,6 +304,7 @@ def _observer_hand_value() -> float:
     The y part has norm |L| = sqrt(3.25) |Delta y|; for the state part take b2 = -sign(a1), s = 1
     (l2 + 0.98 s in [0.52, 2.48]): L_x^2 = max_t (cos t + sin t)^2 + (2.48 |cos t| + 0.05)^2.
     """
+
     def neg(t: float) -> float:
         return -((math.cos(t) + math.sin(t)) ** 2 + (2.48 * abs(math.cos(t)) + 0.05) ** 2)
 
@@ -340,8 +355,18 @@ def test_result_is_frozen_and_check_logic():
     assert isinstance(res, LipschitzBound)
     with pytest.raises(AttributeError):
         res.upper = 0.0  # type: ignore[misc]
-    between = LipschitzBound(lower=1.0, upper=2.0, gap=1.0, witness=None, multipliers=None,
-                             solver_status="x", certified=True, verdict="holds", variant="full", message="")
+    between = LipschitzBound(
+        lower=1.0,
+        upper=2.0,
+        gap=1.0,
+        witness=None,
+        multipliers=None,
+        solver_status="x",
+        certified=True,
+        verdict="holds",
+        variant="full",
+        message="",
+    )
     assert between.to_check("c", 1.5).verdict == "inconclusive"
     assert between.to_check("c", 2.0).verdict == "holds"
     assert between.to_check("c", 0.5).verdict == "violated"

@@ -19,12 +19,12 @@ from seqpred_verify.certificates.lyapunov import (
     stability_certificate,
 )
 from seqpred_verify.certificates.spectral import scalar_roots_lambertw
-from seqpred_verify.design import linear_controller, luenberger
+from seqpred_verify.control.design import linear_controller, luenberger
+from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum, random_lure_system
 from seqpred_verify.errors import InputError
-from seqpred_verify.examples import PENDULUM_ALPHA, pendulum, random_lure_system
-from seqpred_verify.history import ConstantHistory
 from seqpred_verify.integrate import Lag, solve_dde
-from seqpred_verify.system import Nonlinearity, lure_system
+from seqpred_verify.model.history import ConstantHistory
+from seqpred_verify.model.system import Nonlinearity, lure_system
 
 IDENTITY = Nonlinearity("identity", lambda v: v, 1.0, 1.0)  # a degenerate slope interval: folded into A
 
@@ -65,12 +65,14 @@ def test_scalar_dde_rates_below_lambert_w(a, b, tau):
     assert lk.rate <= independent * (1 + 1e-9) and lk.rate >= 0.99 * independent
     if b > 0:
         assert independent == pytest.approx(exact, rel=1e-9)
+
     def neg_rate(log_w: float) -> float:
         w = math.exp(log_w)
         return -0.5 * _root(lambda lam: lam + w * math.exp(lam * tau) - (2 * a - b * b / w))
 
-    best = minimize_scalar(neg_rate, bounds=(math.log(b * b / (2 * a)) + 1e-9, math.log(2 * a)), method="bounded",
-                           options={"xatol": 1e-10})
+    best = minimize_scalar(
+        neg_rate, bounds=(math.log(b * b / (2 * a)) + 1e-9, math.log(2 * a)), method="bounded", options={"xatol": 1e-10}
+    )
     halanay_best = -best.fun
     assert 0.99 * halanay_best <= hal.rate <= halanay_best * (1 + 1e-6)
     assert hal.halanay is not None and hal.halanay.residual + hal.halanay.residual_bound <= 0
@@ -87,8 +89,9 @@ def _root(g) -> float:
     return lo
 
 
-@pytest.mark.parametrize(("a", "b", "tau", "fraction"), [(3.0, -1.0, 0.5, 0.68), (1.0, -0.5, 1.0, 0.65),
-                                                        (2.0, 1.0, 1.0, 0.998)])
+@pytest.mark.parametrize(
+    ("a", "b", "tau", "fraction"), [(3.0, -1.0, 0.5, 0.68), (1.0, -0.5, 1.0, 0.65), (2.0, 1.0, 1.0, 0.998)]
+)
 def test_delay_dependent_functional(a, b, tau, fraction):
     """The Jensen (double-integral) terms lift the b < 0 rates from 0.477 / 0.285 to 0.68 / 0.65 of the exact
     rate (measured); still below it, and the bound is not contradicted by the exact solution (method of steps)."""
@@ -254,6 +257,7 @@ def test_iss_gain_of_a_positive_scalar_system_bounds_its_exact_gain():
 
     def rhs(t, y, lagged, started):
         return -2.0 * y + lagged[0][:, 0] + 1.0  # e = 1: x -> 1 = DC gain
+
     res = solve_dde(rhs, ConstantHistory(np.array([[3.0]])), 30.0, [Lag((1.0,))], h_max=0.01, save_every=5)
     bound = iss.c * 3.0 * np.exp(-iss.rate * res.t) + iss.gain * 1.0
     assert np.all(np.abs(res.y[0, :, 0]) <= bound) and res.y[0, -1, 0] == pytest.approx(1.0, abs=1e-4)
@@ -262,7 +266,7 @@ def test_iss_gain_of_a_positive_scalar_system_bounds_its_exact_gain():
 def test_iss_bound_holds_on_the_pendulum_with_a_measurement_error():
     """Assumption 4 (s3) on the pendulum loop (delta = 1): alpha(x + e) with |e| <= 0.3, the certified ISS bound
     against simulated trajectories; the check carries the gain and a margin far above the solver's accuracy."""
-    from seqpred_verify.checks import check_assumptions
+    from seqpred_verify.verify.checks import check_assumptions
 
     system, controller = pendulum(1.0), linear_controller(PENDULUM_ALPHA)
     dde = closed_loop_dde(system, controller)
@@ -274,6 +278,7 @@ def test_iss_bound_holds_on_the_pendulum_with_a_measurement_error():
     def loop(t, y, lagged, started):
         e = 0.3 * np.array([np.sin(3.0 * t), np.cos(1.7 * t)]) / np.sqrt(2.0)
         return system.f(y, lagged[0], controller(y + e))
+
     res = solve_dde(loop, ConstantHistory(starts), 20.0, [Lag((1.0,))], h_max=0.01, save_every=5)
     bound = iss.c * np.linalg.norm(starts, axis=1)[:, None] * np.exp(-iss.rate * res.t) + iss.gain * 0.3
     assert np.all(np.linalg.norm(res.y, axis=-1) <= bound)
@@ -336,6 +341,7 @@ def _recording_probes(dde, calls):
             out = probe(rate)
             calls.append((rate, out[1] is not None, out[1]))
             return out
+
         return recorded
 
     lmis = [_Lmi(dde, "krasovskii", "CLARABEL", True, {}) for _ in range(2)]

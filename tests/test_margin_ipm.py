@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 from seqpred_verify.certificates.lyapunov import _Lmi, closed_loop_dde, krasovskii_certificate, linearisation_rates
 from seqpred_verify.certificates.margin_ipm import MarginLmi, _Problem, solve_margin
-from seqpred_verify.design import linear_controller
-from seqpred_verify.examples import PENDULUM_ALPHA, pendulum, random_lure_system
+from seqpred_verify.control.design import linear_controller
+from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum, random_lure_system
 
 
 def random_problem(seed: int, n: int = 3, N: int = 7, V: int = 2, T: int = 2, r: int = 2) -> MarginLmi:
@@ -48,16 +48,24 @@ def test_adjoint_and_schur_complement_against_dense_brute_force():
     B = (spd(rng, prob.N), spd(rng, prob.n, (prob.V,)), rng.random(prob.r) + 1)
     y = rng.normal(size=prob.m)
     A = a_map(prob, y)
-    assert prob.adjoint(*B) @ y == pytest.approx(sum(float(np.sum(a * b)) for a, b in zip(A, B, strict=True)),
-                                                 rel=1e-12)
+    assert prob.adjoint(*B) @ y == pytest.approx(
+        sum(float(np.sum(a * b)) for a, b in zip(A, B, strict=True)), rel=1e-12
+    )
     X = (spd(rng, prob.N), spd(rng, prob.n, (prob.V,)), rng.random(prob.r) + 1)
     S = (spd(rng, prob.N), spd(rng, prob.n, (prob.V,)), rng.random(prob.r) + 1)
     Si = (np.linalg.inv(S[0]), np.linalg.inv(S[1]), 1.0 / S[2])
     cols = [a_map(prob, e) for e in np.eye(prob.m)]
-    dense = np.array([[np.trace(ai[0] @ X[0] @ aj[0] @ Si[0])
-                       + np.einsum("vab,vbc,vcd,vda->", ai[1], X[1], aj[1], Si[1])
-                       + np.sum(ai[2] * X[2] * aj[2] * Si[2])
-                       for aj in cols] for ai in cols])
+    dense = np.array(
+        [
+            [
+                np.trace(ai[0] @ X[0] @ aj[0] @ Si[0])
+                + np.einsum("vab,vbc,vcd,vda->", ai[1], X[1], aj[1], Si[1])
+                + np.sum(ai[2] * X[2] * aj[2] * Si[2])
+                for aj in cols
+            ]
+            for ai in cols
+        ]
+    )
     M = prob.schur(X, Si)
     np.testing.assert_allclose(M, (dense + dense.T) / 2, rtol=0, atol=1e-12 * np.abs(dense).max())
 
@@ -72,7 +80,7 @@ def test_congruence_terms_reproduce_theta(method, delay_dependent):
     V = margin.factors.shape[0]
     X = spd(rng, lmi.n, (V,))
     t = rng.random(len(lmi.sigma))
-    Q, R = list(X[1:1 + lmi.n_q]), list(X[1 + lmi.n_q:])
+    Q, R = list(X[1 : 1 + lmi.n_q]), list(X[1 + lmi.n_q :])
     np.testing.assert_allclose(margin.theta(X, t), lmi.theta(X[0], Q, R, t, c, w), rtol=1e-13, atol=1e-13)
 
 
@@ -128,17 +136,26 @@ def test_auto_keeps_clarabel_for_small_lmis():
     assert cert.solver_status.startswith("CLARABEL")
 
 
-@pytest.mark.parametrize("solver,dde", [("IPM", lambda: random_lure_dde(1, n=4)),
-                                        ("CLARABEL", lambda: closed_loop_dde(pendulum(1.0),
-                                                                             linear_controller(PENDULUM_ALPHA)))])
+@pytest.mark.parametrize(
+    "solver,dde",
+    [
+        ("IPM", lambda: random_lure_dde(1, n=4)),
+        ("CLARABEL", lambda: closed_loop_dde(pendulum(1.0), linear_controller(PENDULUM_ALPHA))),
+    ],
+)
 def test_bad_solver_option_is_inconclusive_not_an_exception(solver, dde):
     cert = krasovskii_certificate(dde(), solver=solver, solver_options={"no_such_option": 1}, fallback=False)
     assert cert.verdict == "inconclusive" and cert.P is None and "solver error" in cert.solver_status
 
 
 @settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), n=st.integers(4, 8), r=st.integers(1, 4), frac=st.floats(0.05, 1.2),
-       delay_dependent=st.booleans())
+@given(
+    seed=st.integers(0, 10_000),
+    n=st.integers(4, 8),
+    r=st.integers(1, 4),
+    frac=st.floats(0.05, 1.2),
+    delay_dependent=st.booleans(),
+)
 def test_margin_matches_clarabel_on_random_structured_lmis(seed, n, r, frac, delay_dependent):
     """Random Lur'e systems (sizes 13 to 28, with and without the delay-dependent R_j terms), rates below and
     above the ceiling: the IPM reaches an optimal status and Clarabel's margin to its tolerance."""
@@ -150,8 +167,9 @@ def test_margin_matches_clarabel_on_random_structured_lmis(seed, n, r, frac, del
     sol = solve_margin(ipm.margin_lmi(2 * mu, w))
     with warnings.catch_warnings():  # an inaccurate Clarabel solve says so in its status
         warnings.simplefilter("ignore", UserWarning)
-        status, found = _Lmi(dde, "krasovskii", "CLARABEL", False, {}, delay_dependent)._conic("CLARABEL", 2 * mu,
-                                                                                            w, {})
+        status, found = _Lmi(dde, "krasovskii", "CLARABEL", False, {}, delay_dependent)._conic(
+            "CLARABEL", 2 * mu, w, {}
+        )
     assert sol.status == "optimal"
     if status == "CLARABEL: optimal":
         assert found[0] - 3e-6 <= sol.s <= found[0] + 1e-6

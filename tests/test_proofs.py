@@ -22,8 +22,29 @@ def results() -> dict[str, object]:
 def test_every_obligation_ran(results):
     assert set(results) == {ob.id for ob in run.ALL}
     assert not [r.id for r in results.values() if r.verdict == "error"]
-    labels = ["dv1", "e1cs", "dv1'", "dvi", "eics", "dvi'", "DV1", "f1j", "ine1", "E1", "DV12", "ine3", "DVi1", "ine2",
-              "DVi2", "m", "m'", "m''", "mo", "mo'", "mo''"]
+    labels = [
+        "dv1",
+        "e1cs",
+        "dv1'",
+        "dvi",
+        "eics",
+        "dvi'",
+        "DV1",
+        "f1j",
+        "ine1",
+        "E1",
+        "DV12",
+        "ine3",
+        "DVi1",
+        "ine2",
+        "DVi2",
+        "m",
+        "m'",
+        "m''",
+        "mo",
+        "mo'",
+        "mo''",
+    ]
     assert set(labels) <= set(results)
 
 
@@ -66,8 +87,9 @@ def test_theorem2_counterexample_matches_lambert_w(results):
     assert r.verdict == "refuted"
     ce = r.counterexample
     # e' = J e - 1.1 e(t - 0.8): in the eigenbasis of J, s = +-i - 1.1 e^{-0.8 s}; roots a + W_k(b tau e^{-a tau})/tau
-    roots = [a + scipy.special.lambertw(-1.1 * 0.8 * np.exp(-a * 0.8), k) / 0.8
-             for a in (1j, -1j) for k in range(-4, 5)]
+    roots = [
+        a + scipy.special.lambertw(-1.1 * 0.8 * np.exp(-a * 0.8), k) / 0.8 for a in (1j, -1j) for k in range(-4, 5)
+    ]
     assert ce["error_abscissa"] == pytest.approx(max(z.real for z in roots), rel=1e-8)
     assert ce["error_abscissa"] > 0 and ce["stated_bound"] < 2
     assert ce["simulated_growth_rate"] == pytest.approx(ce["error_abscissa"], rel=0.05)
@@ -127,8 +149,13 @@ def test_lemma_errata(results):
 
 
 def test_a_verified_finding_with_a_counterexample_is_an_error():
-    bad = Obligation("bad", "test", "claim", "method", lambda: verified("x", certified=True).__class__(
-        "verified", "x", {}, {"n": 1}, None, True))
+    bad = Obligation(
+        "bad",
+        "test",
+        "claim",
+        "method",
+        lambda: verified("x", certified=True).__class__("verified", "x", {}, {"n": 1}, None, True),
+    )
     assert run_obligation(bad).verdict == "error"
     empty = Obligation("empty", "test", "claim", "method", lambda: refuted("x", {}, None))
     assert run_obligation(empty).verdict == "error"

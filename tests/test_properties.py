@@ -48,8 +48,8 @@ from seqpred_verify import (
     state_feedback,
 )
 from seqpred_verify.errors import InputError
-from seqpred_verify.strategies import design_window, histories, predictor_histories
-from seqpred_verify.testing import assert_gas, gas_evidence, judge_gas, stage_errors
+from seqpred_verify.verify.gas import assert_gas, gas_evidence, judge_gas, stage_errors
+from seqpred_verify.verify.strategies import design_window, histories, predictor_histories
 
 BATCH = 4
 H_MAX = 0.02
@@ -60,8 +60,14 @@ GAS = {
     "scalar-cubic": {"T": 40.0, "final_ratio": 0.5, "min_rate": 0.0, "allow_power": True},
 }
 PLANT_MIN = {"scalar-cubic": 0.5}
-FIND = settings(max_examples=10, deadline=None, database=None, derandomize=True,
-                suppress_health_check=[HealthCheck.too_slow], phases=(Phase.generate, Phase.shrink))
+FIND = settings(
+    max_examples=10,
+    deadline=None,
+    database=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+    phases=(Phase.generate, Phase.shrink),
+)
 
 
 def _plant(design: StateFeedbackDesign, batch: int, min_amplitude: float = 0.1) -> st.SearchStrategy[History]:
@@ -75,8 +81,9 @@ def test_gas_from_random_histories(name: str, seqpred_example) -> None:
     opts = GAS[name]
 
     @settings(deadline=None)
-    @given(x_hist=_plant(ex.design, BATCH, PLANT_MIN.get(name, 0.1)), z_hist=predictor_histories(ex.design,
-                                                                                                 batch=BATCH))
+    @given(
+        x_hist=_plant(ex.design, BATCH, PLANT_MIN.get(name, 0.1)), z_hist=predictor_histories(ex.design, batch=BATCH)
+    )
     def prop(x_hist: History, z_hist: History) -> None:
         evidence = assert_gas(ex.design, x_hist, z_hist, h_max=H_MAX, **opts)
         plant = evidence.signal("plant")
@@ -92,8 +99,7 @@ def test_gas_slow_nonlinear_transient_of_s2(seqpred_example) -> None:
     x_hist = ConstantHistory([0.1, -0.06184235])
     blocks = [[0.05, -0.11968058], [0.87874732, -0.68038055]] + [[0.05, 0.0]] * 5 + [[0.99999, 0.0]]
     z_hist = concat_histories([ConstantHistory(v) for v in blocks])
-    evidence = assert_gas(ex.design, x_hist, z_hist, h_max=H_MAX, T=30.0, t_min=15.0, final_ratio=5e-2,
-                          min_rate=0.05)
+    evidence = assert_gas(ex.design, x_hist, z_hist, h_max=H_MAX, T=30.0, t_min=15.0, final_ratio=5e-2, min_rate=0.05)
     plant = evidence.signal("plant")
     assert plant.final[0] / plant.peak[0] == pytest.approx(2.39e-2, rel=1e-2)
     assert 0.2 < plant.fit.rate[0] < 0.3  # vs 0.048 for the fit on [d, T] = [4, 30]
@@ -143,8 +149,7 @@ def _gas_passes(design: StateFeedbackDesign, pair: tuple[History, History], T: f
     """pendulum-s2's GAS criteria on one simulation."""
     result = simulate(design, pair[0], pair[1], T=T, h_max=H_MAX)
     opts = GAS["pendulum-s2"]
-    return judge_gas(result, *pair, final_ratio=opts["final_ratio"], min_rate=opts["min_rate"],
-                     t_min=T / 2).passed
+    return judge_gas(result, *pair, final_ratio=opts["final_ratio"], min_rate=opts["min_rate"], t_min=T / 2).passed
 
 
 @pytest.mark.parametrize("m", [1, 2])
@@ -171,8 +176,16 @@ def test_no_predictor_fails_and_shrinks(seqpred_example) -> None:
     assert np.count_nonzero(x_hist.value) == 1  # shrunk to one nonzero component (the guaranteed one)
 
 
-def simulate_plant_delay(design: StateFeedbackDesign, d_plant: float, x_history: History, z_history: History, *,
-                         T: float, h: float = 0.01, save_every: int = 5) -> ClosedLoopResult:
+def simulate_plant_delay(
+    design: StateFeedbackDesign,
+    d_plant: float,
+    x_history: History,
+    z_history: History,
+    *,
+    T: float,
+    h: float = 0.01,
+    save_every: int = 5,
+) -> ClosedLoopResult:
     """The closed loop (u)+(sq') designed for ``design.d`` acting on a plant whose input delay is ``d_plant``.
 
     Built with the public solver API (``solve_dde``, ``Lag``): plant ``x' = f(x, x(t - delta), u(t - d_plant))``,
@@ -199,9 +212,23 @@ def simulate_plant_delay(design: StateFeedbackDesign, d_plant: float, x_history:
     B, S = res.y.shape[:2]
     Y = res.y.reshape(B, S, m + 1, n)
     shift = int(round(design.d / (h * save_every)))
-    return ClosedLoopResult(kind="state", t=res.t, x=Y[:, :, 0], z=Y[:, :, 1:], u=alpha(np.nan_to_num(Y[:, :, m])),
-                            y=None, prediction_t=res.t[:S - shift], prediction=Y[:, :S - shift, m],
-                            x_ahead=Y[:, shift:, 0], dy=None, raw=res, d=design.d, tau=0.0, spacing=hp, m=m)
+    return ClosedLoopResult(
+        kind="state",
+        t=res.t,
+        x=Y[:, :, 0],
+        z=Y[:, :, 1:],
+        u=alpha(np.nan_to_num(Y[:, :, m])),
+        y=None,
+        prediction_t=res.t[: S - shift],
+        prediction=Y[:, : S - shift, m],
+        x_ahead=Y[:, shift:, 0],
+        dy=None,
+        raw=res,
+        d=design.d,
+        tau=0.0,
+        spacing=hp,
+        m=m,
+    )
 
 
 @pytest.mark.parametrize("d_plant", [2.0, 3.0])

@@ -45,10 +45,10 @@ def png_chunks(data: bytes) -> list[tuple[bytes, bytes]]:
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     chunks, pos = [], 8
     while pos < len(data):
-        (length,) = struct.unpack(">I", data[pos:pos + 4])
-        kind = data[pos + 4:pos + 8]
-        body = data[pos + 8:pos + 8 + length]
-        assert zlib.crc32(kind + body) == struct.unpack(">I", data[pos + 8 + length:pos + 12 + length])[0]
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        body = data[pos + 8 : pos + 8 + length]
+        assert zlib.crc32(kind + body) == struct.unpack(">I", data[pos + 8 + length : pos + 12 + length])[0]
         chunks.append((kind, body))
         pos += 12 + length
     return chunks
@@ -198,8 +198,14 @@ def test_markdown_links_every_figure(built):
     md = pathlib.Path(paths["markdown"]).read_text()
     for f in report.figures:
         assert f"]({f.file})" in md
-    for heading in ("## Stage errors and decay rates", "## Lipschitz bounds", "## Stability certificates",
-                    "## Every assumption's verdict", "## Bounds on the number of predictors m", "## Property runs"):
+    for heading in (
+        "## Stage errors and decay rates",
+        "## Lipschitz bounds",
+        "## Stability certificates",
+        "## Every assumption's verdict",
+        "## Bounds on the number of predictors m",
+        "## Property runs",
+    ):
         assert heading in md
     assert "| empirical |" in md
 
@@ -235,23 +241,38 @@ def _open_in_chromium(html_text: str, workdir: pathlib.Path) -> tuple[str, str]:
     page = workdir / "page.html"
     page.write_text(html_text.replace("<head>\n", "<head>\n" + _PROBE + "\n", 1))
     profile = workdir / "profile"
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           f"--user-data-dir={profile}", "--enable-logging=stderr", "--v=0", "--virtual-time-budget=5000",
-           "--dump-dom", page.as_uri()]
+    cmd = [
+        CHROMIUM,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={profile}",
+        "--enable-logging=stderr",
+        "--v=0",
+        "--virtual-time-budget=5000",
+        "--dump-dom",
+        page.as_uri(),
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
     shutil.rmtree(profile, ignore_errors=True)
     start = proc.stdout.find("<title>")
-    title = proc.stdout[start + 7:proc.stdout.find("</title>", start)] if start >= 0 else ""
+    title = proc.stdout[start + 7 : proc.stdout.find("</title>", start)] if start >= 0 else ""
     return title, proc.stderr
 
 
-@pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="headless check needs Debian's chromium at /usr/bin/chromium "
-                    "(apt-get install -y chromium)")
+@pytest.mark.skipif(
+    not os.path.exists(CHROMIUM),
+    reason="headless check needs Debian's chromium at /usr/bin/chromium (apt-get install -y chromium)",
+)
 def test_html_opens_in_chromium_with_every_image(built, tmp_path):
     report, paths = built
     text = pathlib.Path(paths["html"]).read_text()
-    assert "src=\"data:image/png;base64," in text and "<script" not in text and "http" not in text.split("<body>")[1]
+    assert 'src="data:image/png;base64,' in text and "<script" not in text and "http" not in text.split("<body>")[1]
     title, stderr = _open_in_chromium(text, tmp_path)
     assert title == f"PROBE images={len(report.figures)} broken=0 errors=0", (title, stderr[-2000:])
     assert ":CONSOLE" not in stderr, stderr
@@ -264,8 +285,11 @@ def test_html_opens_in_chromium_with_every_image(built, tmp_path):
 
 # ------------------------------------------------------------------------------------------ committed reports
 
-PAPER = {"pendulum-s1": (1, 2, 4, 1.3**2 * 2), "pendulum-s2": (3, 4, 8, 1.3**2 * 4),
-         "pendulum-o1": (5, 6, 20, 3.1**2 * 2)}
+PAPER = {
+    "pendulum-s1": (1, 2, 4, 1.3**2 * 2),
+    "pendulum-s2": (3, 4, 8, 1.3**2 * 4),
+    "pendulum-o1": (5, 6, 20, 3.1**2 * 2),
+}
 
 
 @pytest.mark.parametrize("name", ["pendulum-s1", "pendulum-s2", "pendulum-o1", "scalar-cubic"])

@@ -35,8 +35,9 @@ def winding_count(A0: np.ndarray, delayed: list[tuple[float, np.ndarray]], sigma
     rho = np.linalg.norm(A0, 2) + sum(np.linalg.norm(A, 2) * math.exp(-sigma * tau) for tau, A in delayed)
     R = rho + 1.0
     corners = np.array([sigma - 1j * R, R - 1j * R, R + 1j * R, sigma + 1j * R, sigma - 1j * R])
-    path = np.concatenate([np.linspace(corners[i], corners[i + 1], 2000, endpoint=False) for i in range(4)]
-                          + [corners[:1]])
+    path = np.concatenate(
+        [np.linspace(corners[i], corners[i + 1], 2000, endpoint=False) for i in range(4)] + [corners[:1]]
+    )
     f = char_det(path, A0, delayed)
     for _ in range(40):  # bisect every step whose phase increment is not small
         increments = np.angle(f[1:] / f[:-1])
@@ -137,7 +138,7 @@ def test_two_dimensional_grid_search_and_mpmath_newton() -> None:
     for di in (-1, 0, 1):
         for dj in (-1, 0, 1):
             if di or dj:
-                is_min &= inner <= F[1 + di:F.shape[0] - 1 + di, 1 + dj:F.shape[1] - 1 + dj]
+                is_min &= inner <= F[1 + di : F.shape[0] - 1 + di, 1 + dj : F.shape[1] - 1 + dj]
     starts = S[1:-1, 1:-1][is_min]
     assert starts.size > 0
 
@@ -206,8 +207,7 @@ def test_dense_irreducible_system_argument_principle() -> None:
     rng = np.random.default_rng(11)
     n = 6
     A0 = rng.normal(size=(n, n)) / np.sqrt(n) - 0.8 * np.eye(n)
-    delayed = [(0.4, 0.6 * rng.normal(size=(n, n)) / np.sqrt(n)),
-               (1.3, 0.5 * rng.normal(size=(n, n)) / np.sqrt(n))]
+    delayed = [(0.4, 0.6 * rng.normal(size=(n, n)) / np.sqrt(n)), (1.3, 0.5 * rng.normal(size=(n, n)) / np.sqrt(n))]
     result = spectral_abscissa(A0, delayed)
     assert result.converged, result.message
     assert "block" not in result.message
@@ -257,9 +257,7 @@ def test_block_triangular_chain() -> None:
     delayed.append((0.6, np.kron(np.eye(3, k=-2), 0.3 * np.ones((2, 2)))))
     result = spectral_abscissa(A0, delayed)
     assert result.converged and A0.shape == (n, n)
-    expected = max(
-        np.max(scalar_roots_lambertw(sgn * 1j * L, -k, h, range(-8, 9)).real) for h in hs for sgn in (1, -1)
-    )
+    expected = max(np.max(scalar_roots_lambertw(sgn * 1j * L, -k, h, range(-8, 9)).real) for h in hs for sgn in (1, -1))
     assert result.abscissa == pytest.approx(expected, abs=1e-11)
 
 
@@ -274,9 +272,7 @@ def test_forty_state_predictor_chain() -> None:
         delayed.append((h, np.kron(E, -k * np.eye(2)) + np.kron(0.2 * np.eye(m, k=-1), np.ones((2, 2)))))
     result = spectral_abscissa(A0, delayed)
     assert result.converged, result.message
-    expected = max(
-        np.max(scalar_roots_lambertw(sgn * 1j * L, -k, h, range(-8, 9)).real) for h in hs for sgn in (1, -1)
-    )
+    expected = max(np.max(scalar_roots_lambertw(sgn * 1j * L, -k, h, range(-8, 9)).real) for h in hs for sgn in (1, -1))
     assert result.abscissa == pytest.approx(expected, abs=1e-12)
     assert result.rightmost.size == 2  # the pair of the h = 0.6 blocks, merged across blocks
 

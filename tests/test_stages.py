@@ -146,10 +146,10 @@ def test_printed_e1cs_fails_on_scalar_cubic_but_corrected_holds():
     i = int(round(stated.violations.time[j] / errors.dt))
     k = int(round(errors.spacing / errors.dt))
     speed = np.linalg.norm(errors.stage(1)[1][0], axis=-1)
-    integral = np.trapezoid(speed[i - k:i + 1], dx=errors.dt)
+    integral = np.trapezoid(speed[i - k : i + 1], dx=errors.dt)
     assert integral == pytest.approx(stated.lhs[0, i], rel=1e-12)
     window = int(np.ceil(2 * errors.spacing / errors.dt - 1e-9))  # (e1cs): max over [t - delta - 2 d/m, t], delta = 0
-    assert integral > 6.0 * errors.spacing * np.max(errors.norm(1)[0, i - window:i + 1])
+    assert integral > 6.0 * errors.spacing * np.max(errors.norm(1)[0, i - window : i + 1])
 
 
 def test_bad_arguments_raise(linear):

@@ -17,7 +17,7 @@ from seqpred_verify import (
 )
 from seqpred_verify.certificates.lipschitz import lipschitz_exact_structured
 from seqpred_verify.errors import InputError
-from seqpred_verify.strategies import (
+from seqpred_verify.verify.strategies import (
     LinearField,
     design_window,
     designs,
@@ -65,33 +65,49 @@ def test_nonzero_histories_shrink_to_one_positive_component() -> None:
     assert h.value[0, 0] >= 0.25 and np.count_nonzero(h.value) == 1  # the guaranteed component, sign +
 
 
-@pytest.mark.parametrize(("kwargs", "argument"), [
-    ({"n": 0, "r": 1.0}, "n"), ({"n": 1.5, "r": 1.0}, "n"), ({"n": 10**6, "r": 1.0}, "n"), ({"n": 1, "r": 0.0}, "r"),
-    ({"n": 1, "r": float("nan")}, "r"), ({"n": 1, "r": 1.0, "batch": 0}, "batch"),
-    ({"n": 1, "r": 1.0, "kind": ()}, "kind"), ({"n": 1, "r": 1.0, "kind": ("spline",)}, "kind"),
-    ({"n": 1, "r": 1.0, "max_amplitude": -1.0}, "max_amplitude"),
-    ({"n": 1, "r": 1.0, "min_amplitude": 0.6}, "min_amplitude"),
-    ({"n": 1, "r": 1.0, "min_amplitude": -0.1}, "min_amplitude"),
-    ({"n": 1, "r": 1.0, "max_knots": 1}, "max_knots"), ({"n": 1, "r": 1.0, "max_harmonics": 0}, "max_harmonics"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "argument"),
+    [
+        ({"n": 0, "r": 1.0}, "n"),
+        ({"n": 1.5, "r": 1.0}, "n"),
+        ({"n": 10**6, "r": 1.0}, "n"),
+        ({"n": 1, "r": 0.0}, "r"),
+        ({"n": 1, "r": float("nan")}, "r"),
+        ({"n": 1, "r": 1.0, "batch": 0}, "batch"),
+        ({"n": 1, "r": 1.0, "kind": ()}, "kind"),
+        ({"n": 1, "r": 1.0, "kind": ("spline",)}, "kind"),
+        ({"n": 1, "r": 1.0, "max_amplitude": -1.0}, "max_amplitude"),
+        ({"n": 1, "r": 1.0, "min_amplitude": 0.6}, "min_amplitude"),
+        ({"n": 1, "r": 1.0, "min_amplitude": -0.1}, "min_amplitude"),
+        ({"n": 1, "r": 1.0, "max_knots": 1}, "max_knots"),
+        ({"n": 1, "r": 1.0, "max_harmonics": 0}, "max_harmonics"),
+    ],
+)
 def test_histories_reject_bad_arguments_when_built(kwargs: dict, argument: str) -> None:
     with pytest.raises(InputError) as info:
         histories(**kwargs)
     assert info.value.argument == argument
 
 
-@pytest.mark.parametrize(("factory", "kwargs", "argument"), [
-    (lipschitz_linear_systems, {"n": 0}, "n"), (lipschitz_linear_systems, {"L": 0.0}, "L"),
-    (lipschitz_linear_systems, {"k_delays": -1}, "k_delays"),
-    (lipschitz_linear_systems, {"n": 1, "complex_spectrum": True}, "n"),
-    (lipschitz_linear_systems, {"complex_spectrum": "yes"}, "complex_spectrum"),
-    (lipschitz_linear_systems, {"delay_range": (2.0, 1.0)}, "delay_range"),
-    (lipschitz_linear_systems, {"max_condition": 0.5}, "max_condition"),
-    (structured_systems, {"r": -1}, "r"), (structured_systems, {"nonlinearities": ()}, "nonlinearities"),
-    (structured_systems, {"max_entry": 0.0}, "max_entry"),
-    (designs, {"kind": "hybrid"}, "kind"), (designs, {"eps_range": (0.5, 1.5)}, "eps_range"),
-    (designs, {"m": 0}, "m"), (designs, {"systems": 3}, "systems"),
-])
+@pytest.mark.parametrize(
+    ("factory", "kwargs", "argument"),
+    [
+        (lipschitz_linear_systems, {"n": 0}, "n"),
+        (lipschitz_linear_systems, {"L": 0.0}, "L"),
+        (lipschitz_linear_systems, {"k_delays": -1}, "k_delays"),
+        (lipschitz_linear_systems, {"n": 1, "complex_spectrum": True}, "n"),
+        (lipschitz_linear_systems, {"complex_spectrum": "yes"}, "complex_spectrum"),
+        (lipschitz_linear_systems, {"delay_range": (2.0, 1.0)}, "delay_range"),
+        (lipschitz_linear_systems, {"max_condition": 0.5}, "max_condition"),
+        (structured_systems, {"r": -1}, "r"),
+        (structured_systems, {"nonlinearities": ()}, "nonlinearities"),
+        (structured_systems, {"max_entry": 0.0}, "max_entry"),
+        (designs, {"kind": "hybrid"}, "kind"),
+        (designs, {"eps_range": (0.5, 1.5)}, "eps_range"),
+        (designs, {"m": 0}, "m"),
+        (designs, {"systems": 3}, "systems"),
+    ],
+)
 def test_other_factories_reject_bad_arguments_when_built(factory, kwargs: dict, argument: str) -> None:
     with pytest.raises(InputError) as info:
         factory(**kwargs)
@@ -128,8 +144,7 @@ def test_every_predictor_block_is_nonzero(z) -> None:
 
 def test_predictor_blocks_are_independent() -> None:
     """Some draw has different histories for different predictors (they are not one history repeated)."""
-    z = find(predictor_histories(S1), lambda h: not np.allclose(h(0.0)[0, 0, :2], h(0.0)[0, 0, 2:4]),
-             settings=FIND)
+    z = find(predictor_histories(S1), lambda h: not np.allclose(h(0.0)[0, 0, :2], h(0.0)[0, 0, 2:4]), settings=FIND)
     assert z.n == 8
 
 
@@ -154,8 +169,9 @@ def _block_constant(blocks: np.ndarray) -> float:
         return np.linalg.norm(np.einsum("jmn,...m->...jn", blocks, v), axis=-1).sum(axis=-1)
 
     best = w[np.argmax(dual(w))]
-    return -minimize(lambda v: -float(dual(v)), best, method="Nelder-Mead",
-                     options={"xatol": 1e-12, "fatol": 1e-15}).fun
+    return -minimize(
+        lambda v: -float(dual(v)), best, method="Nelder-Mead", options={"xatol": 1e-12, "fatol": 1e-15}
+    ).fun
 
 
 @CHEAP
@@ -176,6 +192,7 @@ def test_linear_fields_have_the_requested_spectrum(complex_spectrum: bool) -> No
     def prop(fld: LinearField) -> None:
         has_complex = bool(np.any(np.abs(np.linalg.eigvals(fld.A0).imag) > 1e-6))
         assert fld.complex_spectrum is has_complex is complex_spectrum
+
     prop()
 
 

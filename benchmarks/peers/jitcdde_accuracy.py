@@ -19,6 +19,7 @@ solution differs from the sharp one by O(width) *inside* the transition);
 time/traj = best wall time of the integration with the compiled module
 reused (module loading excluded).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -99,7 +100,7 @@ def rk4_reference(case: J.Case, h: float, T: float = T):
         F = np.empty((nb, 2))
         F[:, 0] = Z[:, 1]
         F[:, 1] = 0.1 * u - 0.05 * Zd[:, 1] + 0.98 * np.sin(Z[:, 0])
-        F[first_coupled:] -= gain * (Zs[first_coupled:] - Z[first_coupled - 1:-1])
+        F[first_coupled:] -= gain * (Zs[first_coupled:] - Z[first_coupled - 1 : -1])
         if case.kind == "output":
             yv = look(n, j_tau, c)[0]
             F[1, 0] += L[0] * (yv - Z[1, 0])
@@ -123,12 +124,12 @@ def rk4_reference(case: J.Case, h: float, T: float = T):
 
 
 def timed_run(name, rtol, method, min_total=0.5, max_rep=5, **kw):
-    tt, Y, w = J.run(name, rtol=rtol, atol=rtol * 1e-2, T=T, dt_out=DT_OUT,
-                     module_dir=MODULE_DIR, method=method, **kw)
+    tt, Y, w = J.run(name, rtol=rtol, atol=rtol * 1e-2, T=T, dt_out=DT_OUT, module_dir=MODULE_DIR, method=method, **kw)
     walls = [w]
     while sum(walls) < min_total and len(walls) < max_rep:
-        walls.append(J.run(name, rtol=rtol, atol=rtol * 1e-2, T=T, dt_out=DT_OUT,
-                           module_dir=MODULE_DIR, method=method, **kw)[2])
+        walls.append(
+            J.run(name, rtol=rtol, atol=rtol * 1e-2, T=T, dt_out=DT_OUT, module_dir=MODULE_DIR, method=method, **kw)[2]
+        )
     return tt, Y, min(walls)
 
 
@@ -149,6 +150,7 @@ def main(argv=None):
     rtols = [1e-4, 1e-6, 1e-8, 1e-10] if args.quick else [10.0**-e for e in range(4, 13)]
 
     import jitcdde
+
     jv = getattr(jitcdde, "__version__", "?")
     print(f"python {platform.python_version()}, jitcdde {jv}")
 
@@ -160,13 +162,17 @@ def main(argv=None):
         ref = rk4_reference(case, 1 / 2560)
         t_ref = time.perf_counter() - t0
         conv = np.max(np.abs(ref_c - ref))
-        print(f"\n{name}: RK4 reference h=1/1280 vs 1/2560 max diff {conv:.2e} "
-              f"(est. error of fine ref ~{conv / 15:.1e}), {t_ref:.1f}s")
+        print(
+            f"\n{name}: RK4 reference h=1/1280 vs 1/2560 max diff {conv:.2e} "
+            f"(est. error of fine ref ~{conv / 15:.1e}), {t_ref:.1f}s"
+        )
         for sm in sorted({m == "smooth" for m in methods}):
             J.build(name, MODULE_DIR, smooth=sm)
             bi = J.BUILD_INFO[(name, sm)]
-            print(f"  module {'smooth' if sm else 'sharp'}: compile {bi.get('compile_s', float('nan')):.2f}s "
-                  f"(nan = reused from disk), load {bi['load_s'] * 1e3:.1f} ms")
+            print(
+                f"  module {'smooth' if sm else 'sharp'}: compile {bi.get('compile_s', float('nan')):.2f}s "
+                f"(nan = reused from disk), load {bi['load_s'] * 1e3:.1f} ms"
+            )
         jumps, _ = J.discontinuity_times(case, T)
         print(f"  {'method':12s} {'rtol':>8s} {'max err':>10s} {'err t<=5':>10s} {'off-jump':>10s} {'time/traj':>10s}")
         for method in methods:

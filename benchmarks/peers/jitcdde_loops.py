@@ -44,6 +44,7 @@ Timing: :func:`build` compiles once (seconds) and saves the ``.so`` in
 :func:`run` reports the wall time of the integration only (past set-up,
 discontinuity handling and the integration loop; module loading excluded).
 """
+
 from __future__ import annotations
 
 import math
@@ -222,8 +223,7 @@ def build(case, module_dir, *, smooth: bool = False, smooth_width: float = 1e-5,
         cwd = os.getcwd()
         os.chdir(module_dir)
         try:
-            dde = jitcdde(_equations(case, smooth, smooth_width), verbose=False,
-                          max_delay=case.max_delay)
+            dde = jitcdde(_equations(case, smooth, smooth_width), verbose=False, max_delay=case.max_delay)
             dde.compile_C(simplify=False, chunk_size=0)
             path = dde.save_compiled(destination=path, overwrite=True)
         finally:
@@ -231,8 +231,7 @@ def build(case, module_dir, *, smooth: bool = False, smooth_width: float = 1e-5,
         info["compile_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     delays = [0.0] + case.input_delays + case.state_delays
-    dde = jitcdde(n=case.N, module_location=path, delays=sorted(set(delays)),
-                  max_delay=case.max_delay, verbose=False)
+    dde = jitcdde(n=case.N, module_location=path, delays=sorted(set(delays)), max_delay=case.max_delay, verbose=False)
     dde.case = case
     info["load_s"] = time.perf_counter() - t0
     info["path"] = path
@@ -277,9 +276,22 @@ def _emit(dde, tout, k, out, t_lo, t_hi):
     return k
 
 
-def run(case, *, rtol, atol, T=30.0, dt_out=0.01, module_dir, method="exact",
-        eps=1e-7, shift_ratio=1e-10, blind_step=None, first_step=None,
-        max_step=None, smooth_width=1e-5):
+def run(
+    case,
+    *,
+    rtol,
+    atol,
+    T=30.0,
+    dt_out=0.01,
+    module_dir,
+    method="exact",
+    eps=1e-7,
+    shift_ratio=1e-10,
+    blind_step=None,
+    first_step=None,
+    max_step=None,
+    smooth_width=1e-5,
+):
     """Integrate ``case`` on [0, T]; return ``(t, Y, wall)``.
 
     ``Y[k]`` is the state at ``t[k]`` (order documented in the module doc);
@@ -296,8 +308,7 @@ def run(case, *, rtol, atol, T=30.0, dt_out=0.01, module_dir, method="exact",
 
     w0 = time.perf_counter()
     _set_past(dde, case)
-    dde.set_integration_parameters(rtol=rtol, atol=atol, first_step=fs, max_step=ms,
-                                   min_step=1e-14)
+    dde.set_integration_parameters(rtol=rtol, atol=atol, first_step=fs, max_step=ms, min_step=1e-14)
     dde._initiate()
     out[0] = case.initial_state()
     k = 1

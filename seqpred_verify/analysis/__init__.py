@@ -15,5 +15,15 @@ from .stages import (
     stage_errors,
 )
 
-__all__ = ["EnvelopeFit", "ExactRates", "InequalityCheck", "StageErrors", "Violations", "check_stage_inequalities",
-           "check_stage_inequality", "exact_stage_rates", "fit_envelope", "stage_errors"]
+__all__ = [
+    "EnvelopeFit",
+    "ExactRates",
+    "InequalityCheck",
+    "StageErrors",
+    "Violations",
+    "check_stage_inequalities",
+    "check_stage_inequality",
+    "exact_stage_rates",
+    "fit_envelope",
+    "stage_errors",
+]

@@ -158,12 +158,16 @@ def _windows(norm: np.ndarray, after: np.ndarray, floor: np.ndarray | None) -> t
 
 def _describe(kind: str, fit: dict[str, float], floor_hit: bool) -> str:
     """One sentence per member."""
-    head = (f"||e|| <= {fit['C']:.4g} exp({0.0 - fit['rate']:.6g} t) on [{fit['t_start']:.4g}, {fit['t_end']:.4g}] "
-            f"({int(fit['n'])} samples, mean log gap {fit['gap']:.3g}, max {fit['max_gap']:.3g})")
+    head = (
+        f"||e|| <= {fit['C']:.4g} exp({0.0 - fit['rate']:.6g} t) on [{fit['t_start']:.4g}, {fit['t_end']:.4g}] "
+        f"({int(fit['n'])} samples, mean log gap {fit['gap']:.3g}, max {fit['max_gap']:.3g})"
+    )
     tail = "; the window ends before the floor" if floor_hit else ""
     if kind == "power":
-        return (f"power-law decay: ||e|| <= {fit['pC']:.4g} t^-{fit['p']:.6g} (mean log gap {fit['pgap']:.3g}) "
-                f"fits better than the exponential {head}; the exponential rate depends on the window{tail}")
+        return (
+            f"power-law decay: ||e|| <= {fit['pC']:.4g} t^-{fit['p']:.6g} (mean log gap {fit['pgap']:.3g}) "
+            f"fits better than the exponential {head}; the exponential rate depends on the window{tail}"
+        )
     if kind == "flat":
         return f"flat: no decay resolved, {head}{tail}"
     verb = "grows" if fit["rate"] < 0 else "decays"
@@ -206,8 +210,12 @@ def fit_envelope(t: object, norm: object, *, floor: object = None, t_min: float 
     except (TypeError, ValueError):
         raise InputError("norm", norm, "must be a real numeric array", "pass norms of shape (..., S)") from None
     if nv.ndim < 1 or nv.shape[-1] != tv.size:
-        raise InputError("norm", nv, f"must have shape (..., {tv.size}) (last axis = time)",
-                         "pass norms with the time axis last, batch axes first")
+        raise InputError(
+            "norm",
+            nv,
+            f"must have shape (..., {tv.size}) (last axis = time)",
+            "pass norms with the time axis last, batch axes first",
+        )
     if np.any(nv < 0):
         raise InputError("norm", nv, "must be >= 0", "pass norms (absolute values), not signed errors")
     t_min_v = float(as_array("t_min", t_min, ndim=0))
@@ -221,8 +229,12 @@ def fit_envelope(t: object, norm: object, *, floor: object = None, t_min: float 
         try:
             floor_v = np.broadcast_to(fv, nv.shape).reshape(flat.shape)
         except ValueError:
-            raise InputError("floor", floor, f"must broadcast to the shape of norm {nv.shape}",
-                             "pass a scalar, one value per sample (S,) or an array of norm's shape") from None
+            raise InputError(
+                "floor",
+                floor,
+                f"must broadcast to the shape of norm {nv.shape}",
+                "pass a scalar, one value per sample (S,) or an array of norm's shape",
+            ) from None
     after = np.broadcast_to(tv >= t_min_v, flat.shape)
     finite = np.all(np.isfinite(flat) | ~after, axis=1)
     clean = np.where(np.isfinite(flat), flat, 0.0)
@@ -261,8 +273,10 @@ def fit_envelope(t: object, norm: object, *, floor: object = None, t_min: float 
             continue
         if not valid[k]:
             kinds.append("insufficient")
-            messages.append(f"insufficient: {int(n_points[k])} sample(s) above the floor (min {level[k].min():.3g}) on "
-                            f"t >= {t_min_v:.6g} (need {MIN_POINTS}); no rate")
+            messages.append(
+                f"insufficient: {int(n_points[k])} sample(s) above the floor (min {level[k].min():.3g}) on "
+                f"t >= {t_min_v:.6g} (need {MIN_POINTS}); no rate"
+            )
             continue
         if np.isfinite(p_gap[k]) and p_gap[k] < _POWER_RATIO * gap[k]:
             kind = "power"
@@ -270,8 +284,18 @@ def fit_envelope(t: object, norm: object, *, floor: object = None, t_min: float 
             kind = "flat"
         else:
             kind = "exponential"
-        fit = {"C": C[k], "rate": rate[k], "t_start": t_start[k], "t_end": t_end[k], "n": n_points[k],
-               "gap": gap[k], "max_gap": max_gap[k], "p": p_exp[k], "pC": p_C[k], "pgap": p_gap[k]}
+        fit = {
+            "C": C[k],
+            "rate": rate[k],
+            "t_start": t_start[k],
+            "t_end": t_end[k],
+            "n": n_points[k],
+            "gap": gap[k],
+            "max_gap": max_gap[k],
+            "p": p_exp[k],
+            "pC": p_C[k],
+            "pgap": p_gap[k],
+        }
         kinds.append(kind)
         messages.append(_describe(kind, fit, bool(floor_hit[k])))
 
@@ -279,9 +303,18 @@ def fit_envelope(t: object, norm: object, *, floor: object = None, t_min: float 
         return a.reshape(batch)
 
     return EnvelopeFit(
-        C=shaped(C), rate=shaped(rate), t_start=shaped(t_start), t_end=shaped(t_end),
-        n_points=shaped(n_points), tightness=shaped(gap), max_gap=shaped(max_gap),
-        kind=shaped(np.array(kinds, dtype=object)), power_exponent=shaped(p_exp), power_C=shaped(p_C),
-        power_tightness=shaped(p_gap), message=shaped(np.array(messages, dtype=object)), valid=shaped(valid),
+        C=shaped(C),
+        rate=shaped(rate),
+        t_start=shaped(t_start),
+        t_end=shaped(t_end),
+        n_points=shaped(n_points),
+        tightness=shaped(gap),
+        max_gap=shaped(max_gap),
+        kind=shaped(np.array(kinds, dtype=object)),
+        power_exponent=shaped(p_exp),
+        power_C=shaped(p_C),
+        power_tightness=shaped(p_gap),
+        message=shaped(np.array(messages, dtype=object)),
+        valid=shaped(valid),
         floor=level.reshape(nv.shape),
     )

@@ -21,8 +21,8 @@ in the data (``t >= window``),
 * (DV12), output stage 1: plus ``c_3 max_{[t, t + H]} V~_0``, ``c_3 = (L_F L_h)^2 (1 + K^2 H^2) / eps_1``;
 * (DVi2), output stage ``i >= 2``: plus ``c_4 max_{[t - H, t]} V~_{i-1}``, ``c_4 = (K^2 + K^4 H^2) / eps_1``;
 
-with ``(a, b, w, eps_0 | eps_1)`` from :func:`seqpred_verify.theorems.state_stage_constants` /
-:func:`~seqpred_verify.theorems.output_stage_constants`, as printed (``"stated"``) or as (e1) supports
+with ``(a, b, w, eps_0 | eps_1)`` from :func:`seqpred_verify.control.theorems.state_stage_constants` /
+:func:`~seqpred_verify.control.theorems.output_stage_constants`, as printed (``"stated"``) or as (e1) supports
 (``"corrected"``). The input coefficients are the same in both: the correction concerns the
 ``e_i`` factor of (e1cs)/(eics)/(ine1)/(ine2) only. For state stage 1 the integrated conclusion
 (Lemma 1, Halanay) is checked too: ``V_1(t) <= max_{[t_0 - w, t_0]} V_1 exp(-lambda (t - t_0))`` for
@@ -52,17 +52,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..certificates.halanay import halanay_rate
-from ..certificates.spectral import SpectralResult, spectral_abscissa
-from ..closedloop import ClosedLoopResult
-from ..design import OutputFeedbackDesign, StateFeedbackDesign
+from ..certificates import SpectralResult, halanay_rate, spectral_abscissa
+from ..control.design import OutputFeedbackDesign, StateFeedbackDesign
+from ..control.result import ClosedLoopResult
+from ..control.theorems import BoundKind, StageConstants, output_stage_constants, state_stage_constants
 from ..errors import InputError
-from ..theorems import BoundKind, StageConstants, output_stage_constants, state_stage_constants
 from ..verdict import Check
 
-__all__ = ["StageErrors", "Violations", "InequalityCheck", "EstimateCheck", "ExactRates", "stage_errors",
-           "check_increment_estimate", "check_stage_inequality",
-           "check_stage_inequalities", "exact_stage_rates", "RTOL"]
+__all__ = [
+    "StageErrors",
+    "Violations",
+    "InequalityCheck",
+    "EstimateCheck",
+    "ExactRates",
+    "stage_errors",
+    "check_increment_estimate",
+    "check_stage_inequality",
+    "check_stage_inequalities",
+    "exact_stage_rates",
+    "RTOL",
+]
 
 RTOL = 1e-6
 """Default relative tolerance of a violation, on top of the estimated numerical error."""
@@ -179,8 +188,10 @@ class Violations:
         if not self.count:
             return "no violation"
         worst = int(np.argmax(self.relative))
-        return (f"{self.count} violating sample(s), first at t = {self.time.min():.4g}, worst relative excess "
-                f"{self.relative[worst]:.3g} at t = {self.time[worst]:.4g} (member {self.member[worst]})")
+        return (
+            f"{self.count} violating sample(s), first at t = {self.time.min():.4g}, worst relative excess "
+            f"{self.relative[worst]:.3g} at t = {self.time[worst]:.4g} (member {self.member[worst]})"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -272,8 +283,12 @@ class ExactRates:
 def _shift_index(span: float, dt: float, name: str) -> int:
     k = int(round(span / dt))
     if abs(k * dt - span) > 1e-9 * max(1.0, span):
-        raise InputError(name, span, f"must be a multiple of the save interval {dt:.6g}",
-                         "simulate with the default save_dt rounding (closedloop aligns it)")
+        raise InputError(
+            name,
+            span,
+            f"must be a multiple of the save interval {dt:.6g}",
+            "simulate with the default save_dt rounding (closedloop aligns it)",
+        )
     return k
 
 
@@ -282,11 +297,14 @@ def _raw_errors(result: ClosedLoopResult) -> tuple[np.ndarray, np.ndarray, int, 
     if not isinstance(result, ClosedLoopResult):
         raise InputError("result", result, "must be a ClosedLoopResult", "pass the output of simulate(...)")
     if result.dy is None:
-        raise InputError("result.dy", None, "must hold the right derivatives",
-                         "simulate with save_derivative=True")
+        raise InputError("result.dy", None, "must hold the right derivatives", "simulate with save_derivative=True")
     if result.m < 1 or result.t.size < 2:
-        raise InputError("result.m", result.m, "must be >= 1 with at least 2 saved times",
-                         "simulate a loop with predictors over a horizon longer than the save interval")
+        raise InputError(
+            "result.m",
+            result.m,
+            "must be >= 1 with at least 2 saved times",
+            "simulate a loop with predictors over a horizon longer than the save interval",
+        )
     t = result.t
     B, S, n = result.x.shape
     dt = float(t[1] - t[0])
@@ -305,8 +323,8 @@ def _raw_errors(result: ClosedLoopResult) -> tuple[np.ndarray, np.ndarray, int, 
     else:
         k_tau = _shift_index(result.tau, dt, "tau")
         e0, de0 = np.full((B, S, n), np.nan), np.full((B, S, n), np.nan)
-        e0[:, k_tau:] = result.z[:, k_tau:, 0] - result.x[:, :S - k_tau]
-        de0[:, k_tau:] = dz[:, k_tau:, 0] - dx[:, :S - k_tau]
+        e0[:, k_tau:] = result.z[:, k_tau:, 0] - result.x[:, : S - k_tau]
+        de0[:, k_tau:] = dz[:, k_tau:, 0] - dx[:, : S - k_tau]
         e = np.concatenate([e0[:, :S_e, None], result.z[:, :S_e, 1:] - result.z[:, kH:, :-1]], axis=2)
         de = np.concatenate([de0[:, :S_e, None], dz[:, :S_e, 1:] - dz[:, kH:, :-1]], axis=2)
         first = 0
@@ -319,7 +337,7 @@ def stage_errors(result: ClosedLoopResult, reference: ClosedLoopResult | None = 
     Parameters
     ----------
     result : ClosedLoopResult
-        From :func:`seqpred_verify.closedloop.simulate` with ``save_derivative=True`` and ``m >= 1``.
+        From :func:`seqpred_verify.control.simulate.simulate` with ``save_derivative=True`` and ``m >= 1``.
     reference : ClosedLoopResult, optional
         The same loop simulated with a smaller step (e.g. ``h / 2``) on the same save grid; its
         difference gives :attr:`StageErrors.error_estimate`.
@@ -337,11 +355,20 @@ def stage_errors(result: ClosedLoopResult, reference: ClosedLoopResult | None = 
         dest = np.zeros(e.shape[:3])
         pest = np.zeros(pred.shape[:2])
     else:
-        if not isinstance(reference, ClosedLoopResult) or reference.t.shape != t.shape \
-                or not np.allclose(reference.t, t, rtol=0.0, atol=1e-9) or reference.x.shape != result.x.shape \
-                or reference.kind != result.kind or reference.m != m:
-            raise InputError("reference", reference, "must be the same loop and batch saved on the same grid",
-                             "simulate the same design and histories with a smaller h and the same save_dt")
+        if (
+            not isinstance(reference, ClosedLoopResult)
+            or reference.t.shape != t.shape
+            or not np.allclose(reference.t, t, rtol=0.0, atol=1e-9)
+            or reference.x.shape != result.x.shape
+            or reference.kind != result.kind
+            or reference.m != m
+        ):
+            raise InputError(
+                "reference",
+                reference,
+                "must be the same loop and batch saved on the same grid",
+                "simulate the same design and histories with a smaller h and the same save_dt",
+            )
         e_ref, de_ref = _raw_errors(reference)[:2]
         est = SAFETY * np.linalg.norm(e - e_ref, axis=-1)
         dest = SAFETY * np.linalg.norm(de - de_ref, axis=-1)
@@ -351,23 +378,47 @@ def stage_errors(result: ClosedLoopResult, reference: ClosedLoopResult | None = 
     S_id = S_e - (terms - 1) * kH
     residual = np.full(B, np.nan)
     if S_id > 0:
-        shifted = sum(e[:, j * kH:j * kH + S_id, m - j - first] for j in range(terms))
-        residual = np.max(np.abs(result.z[:, :S_id, -1] - result.x[:, kd:kd + S_id] - shifted), axis=(1, 2))
+        shifted = sum(e[:, j * kH : j * kH + S_id, m - j - first] for j in range(terms))
+        residual = np.max(np.abs(result.z[:, :S_id, -1] - result.x[:, kd : kd + S_id] - shifted), axis=(1, 2))
     scale = max(1.0, float(np.nanmax(np.abs(result.z)))) if np.any(np.isfinite(result.z)) else 1.0
     tol = 8.0 * (terms + 2) * np.finfo(float).eps * scale
     label = "(zm)" if first else "(zm2)"
     if S_id < 1 or not np.all(np.isfinite(residual)):
-        identity = Check(f"stages.identity{label}", "inconclusive",
-                         f"{label} could not be checked on every member (horizon too short or blown-up data)",
-                         evidence={"residual": residual, "tolerance": tol})
+        identity = Check(
+            f"stages.identity{label}",
+            "inconclusive",
+            f"{label} could not be checked on every member (horizon too short or blown-up data)",
+            evidence={"residual": residual, "tolerance": tol},
+        )
     else:
         worst = float(residual.max())
-        identity = Check(f"stages.identity{label}", "holds" if worst <= tol else "violated",
-                         f"{label}: max |z_m(t) - x(t + d) - sum of shifted stage errors| = {worst:.3g} over "
-                         f"t in [0, {t[S_id - 1]:.6g}] (tolerance {tol:.3g})", margin=tol - worst,
-                         evidence={"residual": residual, "tolerance": tol, "t_end": t[S_id - 1]})
-    return StageErrors(result.kind, t[:S_e], e, de, first, result.spacing, result.d, result.tau, float(t[1] - t[0]),
-                       m, result.prediction_t, pred, pest, est, dest, residual, identity)
+        identity = Check(
+            f"stages.identity{label}",
+            "holds" if worst <= tol else "violated",
+            f"{label}: max |z_m(t) - x(t + d) - sum of shifted stage errors| = {worst:.3g} over "
+            f"t in [0, {t[S_id - 1]:.6g}] (tolerance {tol:.3g})",
+            margin=tol - worst,
+            evidence={"residual": residual, "tolerance": tol, "t_end": t[S_id - 1]},
+        )
+    return StageErrors(
+        result.kind,
+        t[:S_e],
+        e,
+        de,
+        first,
+        result.spacing,
+        result.d,
+        result.tau,
+        float(t[1] - t[0]),
+        m,
+        result.prediction_t,
+        pred,
+        pest,
+        est,
+        dest,
+        residual,
+        identity,
+    )
 
 
 def _segment_max(V: np.ndarray, dV: np.ndarray, dt: float) -> np.ndarray:
@@ -379,8 +430,10 @@ def _segment_max(V: np.ndarray, dV: np.ndarray, dt: float) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         disc = np.sqrt(np.maximum(a2 * a2 - 3.0 * a3 * m0, 0.0))
         linear = np.abs(a3) <= 1e-14 * (np.abs(a2) + np.abs(m0))
-        candidates = [np.where(linear, -m0 / (2.0 * a2), (-a2 + disc) / (3.0 * a3)),
-                      np.where(linear, np.nan, (-a2 - disc) / (3.0 * a3))]
+        candidates = [
+            np.where(linear, -m0 / (2.0 * a2), (-a2 + disc) / (3.0 * a3)),
+            np.where(linear, np.nan, (-a2 - disc) / (3.0 * a3)),
+        ]
     for s in candidates:
         inside = (s > 0) & (s < 1)
         s = np.where(inside, s, 0.0)
@@ -401,7 +454,7 @@ def _window_max(V: np.ndarray, dV: np.ndarray, dt: float, back: float, ahead: fl
     windows = np.lib.stride_tricks.sliding_window_view(V, width + 1, axis=1).max(axis=-1)
     if width:
         windows = np.maximum(windows, np.lib.stride_tricks.sliding_window_view(seg, width, axis=1).max(axis=-1))
-    out[:, kb:S - ka] = windows
+    out[:, kb : S - ka] = windows
     return out
 
 
@@ -410,8 +463,9 @@ def _records(mask: np.ndarray, t: np.ndarray, excess: np.ndarray, scale: np.ndar
     return Violations(member, t[index], excess[member, index], excess[member, index] / scale[member, index])
 
 
-def _young_and_input(kind: str, stage: int, c: StageConstants, gain: float, spacing: float, lh_gain: float,
-                     eps: float) -> tuple[float, float, float]:
+def _young_and_input(
+    kind: str, stage: int, c: StageConstants, gain: float, spacing: float, lh_gain: float, eps: float
+) -> tuple[float, float, float]:
     """``(young, a, coefficient)`` used: ``c_1`` of (dvi'), ``c_3`` of (DV12), ``c_4`` of (DVi2) (0 for (dv1')).
 
     Where the proof's Young weight is <= 0 (its inequality is then undefined) the weight ``eps / 2``
@@ -434,16 +488,25 @@ def _energy(e: np.ndarray, de: np.ndarray, err: np.ndarray, derr: np.ndarray) ->
     return V, dV, (2.0 * ne + err) * err, 2.0 * (nde * err + ne * derr + err * derr)
 
 
-def _stage_setup(errors: StageErrors, design: StateFeedbackDesign | OutputFeedbackDesign, stage: int,
-                 kind: BoundKind) -> tuple[bool, StageConstants, float]:
+def _stage_setup(
+    errors: StageErrors, design: StateFeedbackDesign | OutputFeedbackDesign, stage: int, kind: BoundKind
+) -> tuple[bool, StageConstants, float]:
     """Validate a stage check's arguments; return ``(is_state, constants, L_F L_h)``."""
     state = isinstance(design, StateFeedbackDesign)
     if not state and not isinstance(design, OutputFeedbackDesign):
-        raise InputError("design", design, "must be a StateFeedbackDesign or OutputFeedbackDesign",
-                         "pass the design that was simulated")
+        raise InputError(
+            "design",
+            design,
+            "must be a StateFeedbackDesign or OutputFeedbackDesign",
+            "pass the design that was simulated",
+        )
     if (errors.kind == "state") != state or errors.m != design.m or abs(errors.spacing - design.spacing) > 1e-12:
-        raise InputError("design", design, f"must be the design simulated (kind {errors.kind}, m = {errors.m}, "
-                         f"spacing {errors.spacing:.6g})", "pass the design whose simulation gave errors")
+        raise InputError(
+            "design",
+            design,
+            f"must be the design simulated (kind {errors.kind}, m = {errors.m}, spacing {errors.spacing:.6g})",
+            "pass the design whose simulation gave errors",
+        )
     if not 1 <= stage <= design.m or isinstance(stage, bool):
         raise InputError("stage", stage, f"must be an integer in 1..{design.m}", "pass a predictor stage")
     if kind not in ("stated", "corrected"):
@@ -453,14 +516,21 @@ def _stage_setup(errors: StageErrors, design: StateFeedbackDesign | OutputFeedba
         c = state_stage_constants(design.L_f, design.eps, design.d, design.m, delta, stage, kind)
         lh_gain = 0.0
     else:
-        c = output_stage_constants(design.L_F, design.L_h, design.eps, design.d, design.tau, design.m, delta,
-                                   stage, kind)
+        c = output_stage_constants(
+            design.L_F, design.L_h, design.eps, design.d, design.tau, design.m, delta, stage, kind
+        )
         lh_gain = design.L_F * design.L_h
     return state, c, lh_gain
 
 
-def check_stage_inequality(errors: StageErrors, design: StateFeedbackDesign | OutputFeedbackDesign, stage: int,
-                           kind: BoundKind, *, rtol: float = RTOL) -> InequalityCheck:
+def check_stage_inequality(
+    errors: StageErrors,
+    design: StateFeedbackDesign | OutputFeedbackDesign,
+    stage: int,
+    kind: BoundKind,
+    *,
+    rtol: float = RTOL,
+) -> InequalityCheck:
     """Check the proof's inequality (dv1') / (dvi') / (DV12) / (DVi2) for ``stage`` on the trajectory.
 
     Parameters
@@ -510,36 +580,68 @@ def check_stage_inequality(errors: StageErrors, design: StateFeedbackDesign | Ou
         over = checkable & np.isfinite(bound) & (V - dV_err > bound * (1.0 + rtol))
         hviol = _records(over, errors.t, V - bound, np.where(bound > 0, bound, 1.0))
     verdict_id = f"stages.{c.label}.stage{stage}.{kind}"
-    evidence = {"a": c.a, "b": c.b, "window": c.window, "young": c.young, "young_used": young, "a_used": a,
-                "input_coefficient": coef, "checked_samples": int(checkable.sum()), "violations": violations.count,
-                "rtol": rtol, "error_estimate": bool(np.any(errors.error_estimate > 0))}
+    evidence = {
+        "a": c.a,
+        "b": c.b,
+        "window": c.window,
+        "young": c.young,
+        "young_used": young,
+        "a_used": a,
+        "input_coefficient": coef,
+        "checked_samples": int(checkable.sum()),
+        "violations": violations.count,
+        "rtol": rtol,
+        "error_estimate": bool(np.any(errors.error_estimate > 0)),
+    }
     if hviol is not None:
         evidence |= {"halanay_rate_V": rate, "halanay_violations": hviol.count}
-    substituted = "" if young == c.young else (f" (the proof's Young weight {c.young:.4g} <= 0; checked with "
-                                                 f"{young:.4g} instead)")
+    substituted = (
+        ""
+        if young == c.young
+        else (f" (the proof's Young weight {c.young:.4g} <= 0; checked with {young:.4g} instead)")
+    )
     if not checkable.any():
-        check = Check(verdict_id, "inconclusive", f"{c.label} stage {stage} ({kind}){substituted}: no sample "
-                      "where the window lies in finite data", evidence=evidence)
+        check = Check(
+            verdict_id,
+            "inconclusive",
+            f"{c.label} stage {stage} ({kind}){substituted}: no sample where the window lies in finite data",
+            evidence=evidence,
+        )
     elif violations.count or (hviol is not None and hviol.count):
         parts = [f"differential inequality: {violations.summary()}"]
         if hviol is not None:
             parts.append(f"Halanay bound (lambda = {rate:.6g}): {hviol.summary()}")
-        check = Check(verdict_id, "violated", f"{c.label} stage {stage} ({kind}){substituted} fails on the trajectory: "
-                      + "; ".join(parts), evidence=evidence)
+        check = Check(
+            verdict_id,
+            "violated",
+            f"{c.label} stage {stage} ({kind}){substituted} fails on the trajectory: " + "; ".join(parts),
+            evidence=evidence,
+        )
     else:
         extra = "" if hviol is None else f" and the Halanay bound with lambda = {rate:.6g}"
-        check = Check(verdict_id, "holds", f"{c.label} stage {stage} ({kind}){substituted} holds{extra} at all "
-                      f"{int(checkable.sum())} checked samples (simulation evidence)", evidence=evidence)
-    return InequalityCheck(stage, kind, c, young, a, coef, errors.t, dV, np.where(checkable, rhs, np.nan), violations,
-                           rate, hviol, check)
+        check = Check(
+            verdict_id,
+            "holds",
+            f"{c.label} stage {stage} ({kind}){substituted} holds{extra} at all "
+            f"{int(checkable.sum())} checked samples (simulation evidence)",
+            evidence=evidence,
+        )
+    return InequalityCheck(
+        stage, kind, c, young, a, coef, errors.t, dV, np.where(checkable, rhs, np.nan), violations, rate, hviol, check
+    )
 
 
-def check_stage_inequalities(errors: StageErrors, design: StateFeedbackDesign | OutputFeedbackDesign, *,
-                             kinds: tuple[BoundKind, ...] = ("stated", "corrected"),
-                             rtol: float = RTOL) -> tuple[InequalityCheck, ...]:
+def check_stage_inequalities(
+    errors: StageErrors,
+    design: StateFeedbackDesign | OutputFeedbackDesign,
+    *,
+    kinds: tuple[BoundKind, ...] = ("stated", "corrected"),
+    rtol: float = RTOL,
+) -> tuple[InequalityCheck, ...]:
     """:func:`check_stage_inequality` for every predictor stage ``1..m`` and every kind (stage-major)."""
-    return tuple(check_stage_inequality(errors, design, i, kind, rtol=rtol)
-                 for i in range(1, design.m + 1) for kind in kinds)
+    return tuple(
+        check_stage_inequality(errors, design, i, kind, rtol=rtol) for i in range(1, design.m + 1) for kind in kinds
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -584,8 +686,14 @@ QUADRATURE_RTOL = 1e-2
 """Relative tolerance of :func:`check_increment_estimate` (the trapezoid rule on ``|e'|``, which has kinks)."""
 
 
-def check_increment_estimate(errors: StageErrors, design: StateFeedbackDesign | OutputFeedbackDesign, stage: int,
-                             kind: BoundKind, *, rtol: float = QUADRATURE_RTOL) -> EstimateCheck:
+def check_increment_estimate(
+    errors: StageErrors,
+    design: StateFeedbackDesign | OutputFeedbackDesign,
+    stage: int,
+    kind: BoundKind,
+    *,
+    rtol: float = QUADRATURE_RTOL,
+) -> EstimateCheck:
     """Check the increment estimate of ``stage`` that feeds its inequality: (e1cs), (eics), (ine1) or (ine2).
 
     The printed estimates bound ``|e_i'|`` by the gain times the window maximum of ``|e_i|``; (e1) and
@@ -603,8 +711,9 @@ def check_increment_estimate(errors: StageErrors, design: StateFeedbackDesign | 
     speed = np.linalg.norm(de, axis=-1)
     kH = int(round(H / dt))
     integral = np.full(speed.shape, np.nan)
-    cumulative = np.concatenate([np.zeros((speed.shape[0], 1)), np.cumsum(0.5 * (speed[:, 1:] + speed[:, :-1]) * dt,
-                                                                          axis=1)], axis=1)
+    cumulative = np.concatenate(
+        [np.zeros((speed.shape[0], 1)), np.cumsum(0.5 * (speed[:, 1:] + speed[:, :-1]) * dt, axis=1)], axis=1
+    )
     integral[:, kH:] = cumulative[:, kH:] - cumulative[:, :-kH]
     own = np.sqrt(_window_max(V, dV, dt, c.window, 0.0))
     rhs = factor * H * own
@@ -622,19 +731,46 @@ def check_increment_estimate(errors: StageErrors, design: StateFeedbackDesign | 
     verdict_id = f"stages.{label}.stage{stage}.{kind}"
     significant = checkable & (noise <= rtol * rhs)  # samples whose ratio is not numerical noise
     need = float(np.max(ratio[significant])) if significant.any() else math.nan
-    evidence = {"factor": factor, "input_factor": input_factor, "max_ratio": need, "rtol": rtol,
-                "checked_samples": int(checkable.sum()), "violations": violations.count}
+    evidence = {
+        "factor": factor,
+        "input_factor": input_factor,
+        "max_ratio": need,
+        "rtol": rtol,
+        "checked_samples": int(checkable.sum()),
+        "violations": violations.count,
+    }
     name = f"{label} stage {stage} ({kind}, factor {factor:.4g})"
     if not checkable.any():
         check = Check(verdict_id, "inconclusive", f"{name}: no checkable sample", evidence=evidence)
     elif violations.count:
-        check = Check(verdict_id, "violated", f"{name} fails on the trajectory: {violations.summary()}; the data "
-                      f"need int |e'| / (H max |e|) up to {need:.4g}", evidence=evidence)
+        check = Check(
+            verdict_id,
+            "violated",
+            f"{name} fails on the trajectory: {violations.summary()}; the data "
+            f"need int |e'| / (H max |e|) up to {need:.4g}",
+            evidence=evidence,
+        )
     else:
-        check = Check(verdict_id, "holds", f"{name} holds at all {int(checkable.sum())} checked samples "
-                      f"(largest int |e'| / (H max |e|) = {need:.4g}; simulation evidence)", evidence=evidence)
-    return EstimateCheck(stage, kind, label, factor, input_factor, errors.t, integral,
-                         np.where(checkable, rhs, np.nan), ratio, violations, check)
+        check = Check(
+            verdict_id,
+            "holds",
+            f"{name} holds at all {int(checkable.sum())} checked samples "
+            f"(largest int |e'| / (H max |e|) = {need:.4g}; simulation evidence)",
+            evidence=evidence,
+        )
+    return EstimateCheck(
+        stage,
+        kind,
+        label,
+        factor,
+        input_factor,
+        errors.t,
+        integral,
+        np.where(checkable, rhs, np.nan),
+        ratio,
+        violations,
+        check,
+    )
 
 
 def _jacobians(func: object, n: int, k: int) -> np.ndarray:
@@ -660,8 +796,10 @@ def exact_stage_rates(design: StateFeedbackDesign | OutputFeedbackDesign) -> Exa
     n, k, p = system.n, system.k, system.p
     delays = system.delays
     if isinstance(design, StateFeedbackDesign):
+
         def pred(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
             return system.f(x, xd, np.zeros(x.shape[:-1] + (p,)))
+
         obs_map = None
     else:
         F, h = design.observer.F, system.h
@@ -672,9 +810,11 @@ def exact_stage_rates(design: StateFeedbackDesign | OutputFeedbackDesign) -> Exa
 
         def obs_map(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
             return F(x, xd, np.zeros(x.shape[:-1] + (p,)), np.zeros(x.shape[:-1] + (system.q,)))
+
     J = _jacobians(pred, n, k)
-    predictor = spectral_abscissa(J[0], [(dl, J[j + 1]) for j, dl in enumerate(delays)]
-                                  + [(design.spacing, -design.gain * np.eye(n))])
+    predictor = spectral_abscissa(
+        J[0], [(dl, J[j + 1]) for j, dl in enumerate(delays)] + [(design.spacing, -design.gain * np.eye(n))]
+    )
     observer = None
     if obs_map is not None:
         JF = _jacobians(obs_map, n, k)

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..closedloop import simulate
-from ..examples import get_example
+from ..control.examples import get_example
+from ..control.simulate import simulate
 from ..verdict import Check
 from .envelope import EnvelopeFit, fit_envelope
 from .stages import (
@@ -116,14 +116,15 @@ class StageTable:
     h: float
 
 
-def stage_table(example_name: str, *, T: float | None = None, h_max: float = 0.01,
-                significance: float = 10.0) -> StageTable:
+def stage_table(
+    example_name: str, *, T: float | None = None, h_max: float = 0.01, significance: float = 10.0
+) -> StageTable:
     """Simulate an example (and a half-step reference) and tabulate its stage errors.
 
     Parameters
     ----------
     example_name : str
-        A name known to :func:`seqpred_verify.examples.get_example`.
+        A name known to :func:`seqpred_verify.control.examples.get_example`.
     T : float, optional
         Horizon (default: the example's).
     h_max : float
@@ -138,39 +139,59 @@ def stage_table(example_name: str, *, T: float | None = None, h_max: float = 0.0
     ex = get_example(example_name)
     horizon = ex.T if T is None else T
     design = ex.design
-    main = simulate(design, ex.x_history, ex.z_history, T=horizon, h_max=h_max, save_dt=h_max,
-                    save_derivative=True)
-    ref = simulate(design, ex.x_history, ex.z_history, T=horizon, h=main.raw.h / 2, save_dt=float(main.t[1]),
-                   save_derivative=True)
+    main = simulate(design, ex.x_history, ex.z_history, T=horizon, h_max=h_max, save_dt=h_max, save_derivative=True)
+    ref = simulate(
+        design, ex.x_history, ex.z_history, T=horizon, h=main.raw.h / 2, save_dt=float(main.t[1]), save_derivative=True
+    )
     errors = stage_errors(main, ref)
     rates = exact_stage_rates(design)
-    checks = tuple(check_stage_inequality(errors, design, i, kind)
-                   for i in range(1, design.m + 1) for kind in ("stated", "corrected"))
-    estimates = tuple(check_increment_estimate(errors, design, i, kind)
-                      for i in range(1, design.m + 1) for kind in ("stated", "corrected"))
+    checks = tuple(
+        check_stage_inequality(errors, design, i, kind)
+        for i in range(1, design.m + 1)
+        for kind in ("stated", "corrected")
+    )
+    estimates = tuple(
+        check_increment_estimate(errors, design, i, kind)
+        for i in range(1, design.m + 1)
+        for kind in ("stated", "corrected")
+    )
     by_stage = {(c.stage, c.kind): c for c in checks}
     increments = {(c.stage, c.kind): c.violations.count for c in estimates}
     rows = []
     for i in errors.stages:
         norm, floor = errors.norm(i)[0], significance * np.nan_to_num(errors.uncertainty(i)[0][0])
         fit = fit_envelope(errors.t, norm, floor=floor, t_min=errors.defined_from(i))
-        late = fit_envelope(errors.t, norm, floor=floor, t_min=0.5 * (float(fit.t_start) + float(fit.t_end))) \
-            if fit.valid else fit
+        late = (
+            fit_envelope(errors.t, norm, floor=floor, t_min=0.5 * (float(fit.t_start) + float(fit.t_end)))
+            if fit.valid
+            else fit
+        )
         stated, corrected = by_stage.get((i, "stated")), by_stage.get((i, "corrected"))
-        rows.append(StageRow(
-            stage=i, kind=str(fit.kind), C=float(fit.C), rate=float(fit.rate), t_end=float(fit.t_end),
-            guaranteed_stated=stated.norm_rate if stated else None,
-            guaranteed_corrected=corrected.norm_rate if corrected else None,
-            exact=rates.rate(i), cascade=rates.cascade_rate(i),
-            violations_stated=stated.violations.count if stated else None,
-            violations_corrected=corrected.violations.count if corrected else None,
-            halanay_stated=_count(stated), halanay_corrected=_count(corrected),
-            increment_stated=increments.get((i, "stated")), increment_corrected=increments.get((i, "corrected")),
-            late_rate=float(late.rate)))
+        rows.append(
+            StageRow(
+                stage=i,
+                kind=str(fit.kind),
+                C=float(fit.C),
+                rate=float(fit.rate),
+                t_end=float(fit.t_end),
+                guaranteed_stated=stated.norm_rate if stated else None,
+                guaranteed_corrected=corrected.norm_rate if corrected else None,
+                exact=rates.rate(i),
+                cascade=rates.cascade_rate(i),
+                violations_stated=stated.violations.count if stated else None,
+                violations_corrected=corrected.violations.count if corrected else None,
+                halanay_stated=_count(stated),
+                halanay_corrected=_count(corrected),
+                increment_stated=increments.get((i, "stated")),
+                increment_corrected=increments.get((i, "corrected")),
+                late_rate=float(late.rate),
+            )
+        )
     pred = np.linalg.norm(errors.prediction_error[0], axis=-1)
     prediction = fit_envelope(errors.prediction_t, pred, floor=significance * errors.prediction_error_estimate[0])
-    return StageTable(example_name, ex.title, tuple(rows), prediction, errors, checks, estimates, errors.identity,
-                      horizon, main.raw.h)
+    return StageTable(
+        example_name, ex.title, tuple(rows), prediction, errors, checks, estimates, errors.identity, horizon, main.raw.h
+    )
 
 
 def _count(check: InequalityCheck | None) -> int | None:
@@ -191,24 +212,32 @@ def _violations(plain: int | None, halanay: int | None) -> str:
 
 def format_stage_table(table: StageTable) -> str:
     """Render a :class:`StageTable` as fixed-width text."""
-    head = (f"{'stage':>5} {'kind':>12} {'C':>10} {'fit rate':>9} {'late':>7} {'t_end':>6} {'guar.st':>8} "
-            f"{'guar.co':>8} {'exact':>7} {'cascade':>7} {'viol.st':>8} {'viol.co':>8} {'incr.st':>7} {'incr.co':>7}")
+    head = (
+        f"{'stage':>5} {'kind':>12} {'C':>10} {'fit rate':>9} {'late':>7} {'t_end':>6} {'guar.st':>8} "
+        f"{'guar.co':>8} {'exact':>7} {'cascade':>7} {'viol.st':>8} {'viol.co':>8} {'incr.st':>7} {'incr.co':>7}"
+    )
     lines = [f"== {table.example}: {table.title} (T = {table.T:g}, h = {table.h:g}, reference h/2)", head]
     for r in table.rows:
         name = f"e~{r.stage}" if table.errors.kind == "output" else f"e{r.stage}"
-        lines.append(f"{name:>5} {r.kind:>12} {r.C:>10.4g} {r.rate:>9.4g} {r.late_rate:>7.4g} {r.t_end:>6.4g} "
-                     f"{_rate(r.guaranteed_stated):>8} {_rate(r.guaranteed_corrected):>8} {r.exact:>7.4g} "
-                     f"{r.cascade:>7.4g} {_violations(r.violations_stated, r.halanay_stated):>8} "
-                     f"{_violations(r.violations_corrected, r.halanay_corrected):>8} "
-                     f"{_violations(r.increment_stated, None):>7} {_violations(r.increment_corrected, None):>7}")
+        lines.append(
+            f"{name:>5} {r.kind:>12} {r.C:>10.4g} {r.rate:>9.4g} {r.late_rate:>7.4g} {r.t_end:>6.4g} "
+            f"{_rate(r.guaranteed_stated):>8} {_rate(r.guaranteed_corrected):>8} {r.exact:>7.4g} "
+            f"{r.cascade:>7.4g} {_violations(r.violations_stated, r.halanay_stated):>8} "
+            f"{_violations(r.violations_corrected, r.halanay_corrected):>8} "
+            f"{_violations(r.increment_stated, None):>7} {_violations(r.increment_corrected, None):>7}"
+        )
     p = table.prediction
-    lines.append(f"{'pred':>5} {str(p.kind):>12} {float(p.C):>10.4g} {float(p.rate):>9.4g} {'':>7} "
-                 f"{float(p.t_end):>6.4g}   |z_m(t) - x(t + d)|")
+    lines.append(
+        f"{'pred':>5} {str(p.kind):>12} {float(p.C):>10.4g} {float(p.rate):>9.4g} {'':>7} "
+        f"{float(p.t_end):>6.4g}   |z_m(t) - x(t + d)|"
+    )
     lines.append(f"identity {table.identity.verdict}: {table.identity.message}")
     substituted = sorted({c.stage for c in table.checks if c.young != c.constants.young})
     if substituted:
-        lines.append(f"stages {substituted[0]}..{substituted[-1]}: the proof's Young weight is <= 0 for at least one "
-                     "kind; the inequality was checked with eps/2 (see InequalityCheck.young)")
+        lines.append(
+            f"stages {substituted[0]}..{substituted[-1]}: the proof's Young weight is <= 0 for at least one "
+            "kind; the inequality was checked with eps/2 (see InequalityCheck.young)"
+        )
     return "\n".join(lines)
 
 

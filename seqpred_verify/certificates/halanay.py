@@ -45,8 +45,12 @@ def _operand(name: str, value: object) -> np.ndarray:
         arr = None
     if arr is not None and arr.ndim > 0 and not np.all(np.isfinite(arr)):
         index = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
-        raise InputError(name, value, f"must contain only finite numbers, but {name}[{index}] = {arr[index]}",
-                         f"replace the non-finite entry {name}[{index}] by a finite number")
+        raise InputError(
+            name,
+            value,
+            f"must contain only finite numbers, but {name}[{index}] = {arr[index]}",
+            f"replace the non-finite entry {name}[{index}] by a finite number",
+        )
     return as_array(name, value)
 
 
@@ -64,12 +68,20 @@ def _check(a: object, b: object, delay: object) -> tuple[np.ndarray, np.ndarray,
     try:
         av, bv, dv = np.broadcast_arrays(av, bv, dv)
     except ValueError:
-        raise InputError("a, b, delay", (av.shape, bv.shape, dv.shape), "the shapes must broadcast together",
-                         "pass scalars or arrays of numpy-broadcastable shapes") from None
+        raise InputError(
+            "a, b, delay",
+            (av.shape, bv.shape, dv.shape),
+            "the shapes must broadcast together",
+            "pass scalars or arrays of numpy-broadcastable shapes",
+        ) from None
     bad = bv < 0
     if np.any(bad):
-        raise InputError("b", b, "must be >= 0 (Lemma 1 needs a > b >= 0)" + _first_failure(bad),
-                         "pass a non-negative coefficient of the delayed term")
+        raise InputError(
+            "b",
+            b,
+            "must be >= 0 (Lemma 1 needs a > b >= 0)" + _first_failure(bad),
+            "pass a non-negative coefficient of the delayed term",
+        )
     bad = dv < 0
     if np.any(bad):
         raise InputError("delay", delay, "must be >= 0" + _first_failure(bad), "pass a non-negative delay")
@@ -77,9 +89,13 @@ def _check(a: object, b: object, delay: object) -> tuple[np.ndarray, np.ndarray,
     if np.any(bad):
         where = _first_failure(bad)
         detail = f"a={float(av[bad].flat[0])!r} <= b={float(bv[bad].flat[0])!r}"
-        raise InputError("a", a, f"must satisfy a > b (Lemma 1 needs a > b >= 0); {detail}{where}",
-                         "increase the decay coefficient a or reduce the delayed gain b; when a <= b the "
-                         "Halanay inequality gives no decay")
+        raise InputError(
+            "a",
+            a,
+            f"must satisfy a > b (Lemma 1 needs a > b >= 0); {detail}{where}",
+            "increase the decay coefficient a or reduce the delayed gain b; when a <= b the "
+            "Halanay inequality gives no decay",
+        )
     return av, bv, dv
 
 
@@ -243,9 +259,11 @@ class HalanayCertificate:
     @property
     def statement(self) -> str:
         """The decay of ``w`` that Lemma 1 guarantees, with the numbers filled in."""
-        return (f"w(t) <= max_[t0-{self.delay:.6g}, t0] w * exp(-{self.rate:.17g} (t - t0)) for t >= t0, "
-                f"whenever dw/dt <= -{self.a:.6g} w(t) + {self.b:.6g} max_[t-{self.delay:.6g}, t] w "
-                f"(Lemma 1); for w = |e|^2, |e(t)| <= max |e| * exp(-{self.norm_rate:.17g} (t - t0))")
+        return (
+            f"w(t) <= max_[t0-{self.delay:.6g}, t0] w * exp(-{self.rate:.17g} (t - t0)) for t >= t0, "
+            f"whenever dw/dt <= -{self.a:.6g} w(t) + {self.b:.6g} max_[t-{self.delay:.6g}, t] w "
+            f"(Lemma 1); for w = |e|^2, |e(t)| <= max |e| * exp(-{self.norm_rate:.17g} (t - t0))"
+        )
 
     def w_bound(self, w_max: float, t: object, t0: float = 0.0) -> np.ndarray:
         """Return the Lemma 1 bound :math:`\\max_{[t_0-\\delta,t_0]} w \\, e^{-\\lambda(t-t_0)}` at ``t``."""
@@ -287,6 +305,6 @@ def halanay_certificate(a: float, b: float, delay: float) -> HalanayCertificate:
     dv = nonnegative("delay", delay)
     rate = halanay_rate(av, bv, dv)
     g, bound = halanay_residual(rate, av, bv, dv)
-    return HalanayCertificate(a=av, b=bv, delay=dv, rate=rate, norm_rate=rate / 2.0,
-                              residual=float(g), residual_bound=float(bound))
-
+    return HalanayCertificate(
+        a=av, b=bv, delay=dv, rate=rate, norm_rate=rate / 2.0, residual=float(g), residual_bound=float(bound)
+    )

@@ -139,33 +139,65 @@ class LipschitzBound:
         """
         label = _LABEL.get(self.variant, self.variant)
         evidence: dict[str, Any] = {
-            "variant": self.variant, "lower": self.lower, "upper": self.upper, "gap": self.gap,
-            "certified": self.certified, "exact": self.exact, "solver_status": self.solver_status,
-            "witness": self.witness, "multipliers": self.multipliers,
+            "variant": self.variant,
+            "lower": self.lower,
+            "upper": self.upper,
+            "gap": self.gap,
+            "certified": self.certified,
+            "exact": self.exact,
+            "solver_status": self.solver_status,
+            "witness": self.witness,
+            "multipliers": self.multipliers,
         }
         if claimed is None:
             if self.certified:
-                return Check(id, "holds", f"{label}: the Lipschitz constant is at most {self.upper:.6g} "
-                             f"(certified; lower bound {self.lower:.6g}).", certified=True, evidence=evidence)
-            return Check(id, "inconclusive", f"{label}: no certified upper bound ({self.message}); "
-                         f"lower bound {self.lower:.6g}.", evidence=evidence)
+                return Check(
+                    id,
+                    "holds",
+                    f"{label}: the Lipschitz constant is at most {self.upper:.6g} "
+                    f"(certified; lower bound {self.lower:.6g}).",
+                    certified=True,
+                    evidence=evidence,
+                )
+            return Check(
+                id,
+                "inconclusive",
+                f"{label}: no certified upper bound ({self.message}); lower bound {self.lower:.6g}.",
+                evidence=evidence,
+            )
         claimed = float(claimed)
         evidence["claimed"] = claimed
         if not math.isfinite(claimed):
             raise InputError("claimed", claimed, "must be a finite number", "pass the claimed constant")
         if claimed < self.lower * (1.0 - _VIOLATION_RTOL):
             evidence["counterexample"] = self.witness
-            return Check(id, "violated", f"{label}: claimed L = {claimed:.6g} is below the witnessed ratio "
-                         f"{self.lower:.6g}; the witness in the evidence is a counterexample.",
-                         certified=True, margin=claimed - self.lower, evidence=evidence)
+            return Check(
+                id,
+                "violated",
+                f"{label}: claimed L = {claimed:.6g} is below the witnessed ratio "
+                f"{self.lower:.6g}; the witness in the evidence is a counterexample.",
+                certified=True,
+                margin=claimed - self.lower,
+                evidence=evidence,
+            )
         if self.certified and claimed >= self.upper * (1.0 - _HOLDS_RTOL):
-            return Check(id, "holds", f"{label}: claimed L = {claimed:.6g} is at least the certified upper "
-                         f"bound {self.upper:.6g}.", certified=True, margin=claimed - self.upper,
-                         evidence=evidence)
+            return Check(
+                id,
+                "holds",
+                f"{label}: claimed L = {claimed:.6g} is at least the certified upper bound {self.upper:.6g}.",
+                certified=True,
+                margin=claimed - self.upper,
+                evidence=evidence,
+            )
         upper = f"certified upper bound {self.upper:.6g}" if self.certified else "no certified upper bound"
-        return Check(id, "inconclusive", f"{label}: claimed L = {claimed:.6g} lies between the lower bound "
-                     f"{self.lower:.6g} and the {upper}; tighten the bounds to decide.",
-                     margin=claimed - self.upper if self.certified else None, evidence=evidence)
+        return Check(
+            id,
+            "inconclusive",
+            f"{label}: claimed L = {claimed:.6g} lies between the lower bound "
+            f"{self.lower:.6g} and the {upper}; tighten the bounds to decide.",
+            margin=claimed - self.upper if self.certified else None,
+            evidence=evidence,
+        )
 
 
 def _gap(lower: float, upper: float) -> float:
@@ -174,14 +206,31 @@ def _gap(lower: float, upper: float) -> float:
     return 0.0 if upper == 0 else math.inf
 
 
-def _bound(lower: float, upper: float, *, witness: Mapping[str, Any] | None,
-           multipliers: Mapping[str, Any] | None, solver_status: str, certified: bool, variant: str,
-           message: str) -> LipschitzBound:
+def _bound(
+    lower: float,
+    upper: float,
+    *,
+    witness: Mapping[str, Any] | None,
+    multipliers: Mapping[str, Any] | None,
+    solver_status: str,
+    certified: bool,
+    variant: str,
+    message: str,
+) -> LipschitzBound:
     exact = certified and upper <= lower * (1.0 + _EXACT_RTOL) + 1e-300
-    return LipschitzBound(lower=float(lower), upper=float(upper), gap=_gap(lower, upper), witness=witness,
-                          multipliers=multipliers, solver_status=solver_status, certified=certified,
-                          verdict="holds" if certified else "inconclusive", variant=variant,
-                          message=message, exact=bool(exact))
+    return LipschitzBound(
+        lower=float(lower),
+        upper=float(upper),
+        gap=_gap(lower, upper),
+        witness=witness,
+        multipliers=multipliers,
+        solver_status=solver_status,
+        certified=certified,
+        verdict="holds" if certified else "inconclusive",
+        variant=variant,
+        message=message,
+        exact=bool(exact),
+    )
 
 
 def _nonneg_int(name: str, value: object) -> int:
@@ -235,13 +284,18 @@ class _Layout:
     def split(self, z: np.ndarray) -> dict[str, np.ndarray]:
         n, k, p = self.n, self.k, self.p
         s = n * (k + 1)
-        return {"x": z[..., :n], "xd": z[..., n:s].reshape(z.shape[:-1] + (k, n)),
-                "u": z[..., s:s + p], "y": z[..., s + p:]}
+        return {
+            "x": z[..., :n],
+            "xd": z[..., n:s].reshape(z.shape[:-1] + (k, n)),
+            "u": z[..., s : s + p],
+            "y": z[..., s + p :],
+        }
 
     def denominator(self, d: np.ndarray) -> np.ndarray:
         state = np.max(np.stack([np.linalg.norm(d[..., b], axis=-1) for b in self.state_blocks]), axis=0)
-        return state + sum((np.linalg.norm(d[..., b], axis=-1) for b in self.extra_blocks),
-                           start=np.zeros(d.shape[:-1]))
+        return state + sum(
+            (np.linalg.norm(d[..., b], axis=-1) for b in self.extra_blocks), start=np.zeros(d.shape[:-1])
+        )
 
 
 def _evaluate(f: Callable[..., Any], layout: _Layout, z: np.ndarray) -> np.ndarray:
@@ -257,9 +311,13 @@ def _evaluate(f: Callable[..., Any], layout: _Layout, z: np.ndarray) -> np.ndarr
     if out.ndim == 1 and out.shape[0] == z.shape[0]:
         out = out[:, None]
     if out.ndim != 2 or out.shape[0] != z.shape[0]:
-        raise InputError("f", f, f"must return an array of shape (batch, m) for a batch of {z.shape[0]} "
-                         f"argument rows, got shape {out.shape}",
-                         "vectorise f over the leading batch axes of its arguments")
+        raise InputError(
+            "f",
+            f,
+            f"must return an array of shape (batch, m) for a batch of {z.shape[0]} "
+            f"argument rows, got shape {out.shape}",
+            "vectorise f over the leading batch axes of its arguments",
+        )
     bad = ~np.all(np.isfinite(out), axis=1)
     if np.any(bad):
         out = out.copy()
@@ -274,7 +332,7 @@ def _ratios(f: Callable[..., Any], layout: _Layout, z1: np.ndarray, z2: np.ndarr
     correctly rounded values, so that cancellation at tiny differences does not overstate the ratio.
     """
     out = _evaluate(f, layout, np.concatenate([z1, z2]))
-    f1, f2 = out[:len(z1)], out[len(z1):]
+    f1, f2 = out[: len(z1)], out[len(z1) :]
     rounding = _ROUNDING * (np.linalg.norm(f1, axis=1) + np.linalg.norm(f2, axis=1))
     num = np.maximum(np.linalg.norm(f2 - f1, axis=1) - rounding, 0.0)
     den = layout.denominator(z2 - z1)
@@ -305,18 +363,18 @@ class _Smooth:
         nz, nw = self.layout.nz, self.nw
         z = theta[:, :nz]
         big_d = np.exp(theta[:, nz])
-        logits = theta[:, nz + 1:nz + 1 + nw]
+        logits = theta[:, nz + 1 : nz + 1 + nw]
         w = np.exp(logits - logits.max(axis=1, keepdims=True))
         w /= w.sum(axis=1, keepdims=True)
-        dirs = theta[:, nz + 1 + nw:]
+        dirs = theta[:, nz + 1 + nw :]
         d = np.zeros_like(z)
         pos = 0
         for i, b in enumerate(self.blocks):
             size = b.stop - b.start
-            a = dirs[:, pos:pos + size]
+            a = dirs[:, pos : pos + size]
             pos += size
             rho = np.linalg.norm(a, axis=1, keepdims=True)
-            factor = np.where(rho > 1e-8, np.tanh(rho) / np.maximum(rho, 1e-300), 1.0 - rho ** 2 / 3.0)
+            factor = np.where(rho > 1e-8, np.tanh(rho) / np.maximum(rho, 1e-300), 1.0 - rho**2 / 3.0)
             weight = w[:, 0] if i <= self.layout.k else w[:, i - self.layout.k]
             d[:, b] = (big_d * weight)[:, None] * factor * a
         return z, z + d, big_d
@@ -324,7 +382,7 @@ class _Smooth:
     def objective(self, theta: np.ndarray) -> np.ndarray:
         z1, z2, big_d = self.pair(theta)
         out = _evaluate(self.f, self.layout, np.concatenate([z1, z2]))
-        val = np.linalg.norm(out[len(z1):] - out[:len(z1)], axis=1) / (big_d * self.unit)
+        val = np.linalg.norm(out[len(z1) :] - out[: len(z1)], axis=1) / (big_d * self.unit)
         return np.where(np.isfinite(val), val, -1e300)
 
     def value_and_grad(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
@@ -333,27 +391,31 @@ class _Smooth:
         eye = np.diag(h)
         batch = np.concatenate([theta[None], theta + eye, theta - eye])
         vals = self.objective(batch)
-        grad = (vals[1:self.dim + 1] - vals[self.dim + 1:]) / (2.0 * h)
+        grad = (vals[1 : self.dim + 1] - vals[self.dim + 1 :]) / (2.0 * h)
         return -float(vals[0]), -grad
 
     @property
     def typical(self) -> np.ndarray:
         typ = np.ones(self.dim)
-        typ[:self.layout.nz] = self.scale
+        typ[: self.layout.nz] = self.scale
         return typ
 
     def bounds(self) -> list[tuple[float, float]]:
         nz = self.layout.nz
         zb = 1e3 * self.scale
-        return ([(-zb, zb)] * nz + [(math.log(1e-5 * self.scale), math.log(1e3 * self.scale))]
-                + [(-30.0, 30.0)] * self.nw + [(-10.0, 10.0)] * self.nf)
+        return (
+            [(-zb, zb)] * nz
+            + [(math.log(1e-5 * self.scale), math.log(1e3 * self.scale))]
+            + [(-30.0, 30.0)] * self.nw
+            + [(-10.0, 10.0)] * self.nf
+        )
 
     def start(self, z1: np.ndarray, z2: np.ndarray) -> np.ndarray:
         """Parameters reproducing (nearly) the sampled pair (z1, z2)."""
         d = z2 - z1
         norms = np.array([np.linalg.norm(d[b]) for b in self.blocks])
         k = self.layout.k
-        shares = np.concatenate([[norms[:k + 1].max()], norms[k + 1:]])
+        shares = np.concatenate([[norms[: k + 1].max()], norms[k + 1 :]])
         big_d = max(float(shares.sum()), 1e-300)
         caps = np.concatenate([np.full(k + 1, shares[0]), shares[1:]])
         dirs = []
@@ -361,14 +423,26 @@ class _Smooth:
             rel = min(nrm / cap, 0.999) if cap > 0 else 0.0
             dirs.append(d[b] / nrm * math.atanh(rel) if nrm > 0 else np.zeros(b.stop - b.start))
         lo, hi = self.bounds()[self.layout.nz]
-        theta = np.concatenate([z1, [min(max(math.log(big_d), lo), hi)],
-                                np.log(np.maximum(shares / big_d, 1e-12)), *dirs])
+        theta = np.concatenate(
+            [z1, [min(max(math.log(big_d), lo), hi)], np.log(np.maximum(shares / big_d, 1e-12)), *dirs]
+        )
         return np.clip(theta, [b[0] for b in self.bounds()], [b[1] for b in self.bounds()])
 
 
-def lipschitz_lower(f: Callable[..., Any], *, n: int, k: int, p: int = 0, q: int = 0, variant: str,
-                    scale: float = 1.0, n_samples: int = 4096, n_starts: int = 6, maxiter: int = 300,
-                    seed: int = 0) -> LipschitzBound:
+def lipschitz_lower(
+    f: Callable[..., Any],
+    *,
+    n: int,
+    k: int,
+    p: int = 0,
+    q: int = 0,
+    variant: str,
+    scale: float = 1.0,
+    n_samples: int = 4096,
+    n_starts: int = 6,
+    maxiter: int = 300,
+    seed: int = 0,
+) -> LipschitzBound:
     """Sampling lower bound of the Lipschitz constant of a vectorised map, with a witness pair.
 
     Random pairs are drawn at several scales (base points of magnitude ``scale * 10**[-2, 1]`` and
@@ -408,8 +482,12 @@ def lipschitz_lower(f: Callable[..., Any], *, n: int, k: int, p: int = 0, q: int
     n = positive_int("n", n)
     k, p, q = _nonneg_int("k", k), _nonneg_int("p", p), _nonneg_int("q", q)
     if variant == "output" and (k or p):
-        raise InputError("k" if k else "p", k or p, "must be 0 for the output map h(x) of (Lh)",
-                         "pass k=0 and p=0; q is the output dimension")
+        raise InputError(
+            "k" if k else "p",
+            k or p,
+            "must be 0 for the output map h(x) of (Lh)",
+            "pass k=0 and p=0; q is the output dimension",
+        )
     scale = positive("scale", scale)
     n_samples, n_starts = positive_int("n_samples", n_samples), _nonneg_int("n_starts", n_starts)
     maxiter = positive_int("maxiter", maxiter)
@@ -435,20 +513,32 @@ def lipschitz_lower(f: Callable[..., Any], *, n: int, k: int, p: int = 0, q: int
     for i in order[:n_starts]:
         if not np.isfinite(ratios[i]):
             continue
-        res = minimize(smooth.value_and_grad, smooth.start(base[i], base[i] + d[i]), jac=True,
-                       method="L-BFGS-B", bounds=bounds, options={"maxiter": maxiter})
+        res = minimize(
+            smooth.value_and_grad,
+            smooth.start(base[i], base[i] + d[i]),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=bounds,
+            options={"maxiter": maxiter},
+        )
         z1, z2, _ = smooth.pair(res.x[None])
         ratio = float(_ratios(f, layout, z1, z2)[0])
         if ratio > best_ratio:
             best_ratio, best_pair = ratio, (z1[0], z2[0])
     if not np.isfinite(best_ratio):
-        raise InputError("f", f, "returned non-finite values at every sampled pair",
-                         "check f, or pass a smaller scale")
+        raise InputError("f", f, "returned non-finite values at every sampled pair", "check f, or pass a smaller scale")
     first, second = layout.split(best_pair[0]), layout.split(best_pair[1])
     witness = {"kind": "pair", "first": first, "second": second, "ratio": best_ratio}
-    return _bound(best_ratio, math.inf, witness=witness, multipliers=None, solver_status="not run",
-                  certified=False, variant=variant,
-                  message=f"sampled lower bound from {n_samples} pairs and {n_starts} local maximisations")
+    return _bound(
+        best_ratio,
+        math.inf,
+        witness=witness,
+        multipliers=None,
+        solver_status="not run",
+        certified=False,
+        variant=variant,
+        message=f"sampled lower bound from {n_samples} pairs and {n_starts} local maximisations",
+    )
 
 
 # --------------------------------------------------------------------------------------------------
@@ -492,22 +582,41 @@ def _lure(A: object, C: object, E: object, B: object, alpha: object, beta: objec
     a = as_array("A", A, ndim=3, fix="pass A of shape (k + 1, n, n); A[j] multiplies x(t - delta_j)")
     nb, n = a.shape[0], a.shape[1]
     if nb < 1 or a.shape[2] != n or n < 1:
-        raise InputError("A", A, f"must have shape (k + 1, n, n) with n >= 1, got {a.shape}",
-                         "pass A[j] as square n x n matrices, A[0] for the undelayed state")
-    e = (np.zeros((n, 0)) if E is None else
-         as_array("E", E, ndim=2, shape=(n, None), fix="pass E of shape (n, r)"))
+        raise InputError(
+            "A",
+            A,
+            f"must have shape (k + 1, n, n) with n >= 1, got {a.shape}",
+            "pass A[j] as square n x n matrices, A[0] for the undelayed state",
+        )
+    e = np.zeros((n, 0)) if E is None else as_array("E", E, ndim=2, shape=(n, None), fix="pass E of shape (n, r)")
     r = e.shape[1]
-    c = (np.zeros((nb, 0, n)) if C is None and r == 0 else
-         as_array("C", C, ndim=3, shape=(nb, r, n), fix=f"pass C of shape (k + 1, r, n) = ({nb}, {r}, {n})"))
-    b = (np.zeros((n, 0)) if B is None else
-         as_array("B", B, ndim=2, shape=(n, None), fix="pass B of shape (n, p), or None"))
-    lo = (np.zeros(0) if alpha is None and r == 0 else
-          as_array("alpha", alpha, ndim=1, shape=(r,), fix=f"pass {r} lower slope bounds"))
-    hi = (np.zeros(0) if beta is None and r == 0 else
-          as_array("beta", beta, ndim=1, shape=(r,), fix=f"pass {r} upper slope bounds"))
+    c = (
+        np.zeros((nb, 0, n))
+        if C is None and r == 0
+        else as_array("C", C, ndim=3, shape=(nb, r, n), fix=f"pass C of shape (k + 1, r, n) = ({nb}, {r}, {n})")
+    )
+    b = (
+        np.zeros((n, 0))
+        if B is None
+        else as_array("B", B, ndim=2, shape=(n, None), fix="pass B of shape (n, p), or None")
+    )
+    lo = (
+        np.zeros(0)
+        if alpha is None and r == 0
+        else as_array("alpha", alpha, ndim=1, shape=(r,), fix=f"pass {r} lower slope bounds")
+    )
+    hi = (
+        np.zeros(0)
+        if beta is None and r == 0
+        else as_array("beta", beta, ndim=1, shape=(r,), fix=f"pass {r} upper slope bounds")
+    )
     if np.any(lo > hi):
-        raise InputError("alpha", lo, f"must satisfy alpha <= beta elementwise (beta={hi.tolist()})",
-                         "swap the offending slope bounds")
+        raise InputError(
+            "alpha",
+            lo,
+            f"must satisfy alpha <= beta elementwise (beta={hi.tolist()})",
+            "swap the offending slope bounds",
+        )
     for name, arr in (("A", a), ("C", c), ("E", e), ("B", b), ("alpha", lo), ("beta", hi)):
         _magnitude(name, arr)
     return _Lure(a, c, e, b, lo, hi)
@@ -516,14 +625,25 @@ def _lure(A: object, C: object, E: object, B: object, alpha: object, beta: objec
 def _magnitude(name: str, arr: np.ndarray) -> None:
     """Reject entries so large that squaring them (in the LMIs) overflows float64."""
     if arr.size and float(np.abs(arr).max()) > 1e150:
-        raise InputError(name, f"max |entry| = {float(np.abs(arr).max()):.3g}", "must have entries <= 1e150 in "
-                         "magnitude (the matrix inequalities square them)", "rescale the system (the bounds scale "
-                         "linearly with f)")
+        raise InputError(
+            name,
+            f"max |entry| = {float(np.abs(arr).max()):.3g}",
+            "must have entries <= 1e150 in magnitude (the matrix inequalities square them)",
+            "rescale the system (the bounds scale linearly with f)",
+        )
 
 
-def structured_map(A: object, C: object, E: object, B: object, alpha: object, beta: object, *,
-                   variant: str = "full",
-                   phi: Callable[[np.ndarray], np.ndarray] | None = None) -> Callable[..., np.ndarray]:
+def structured_map(
+    A: object,
+    C: object,
+    E: object,
+    B: object,
+    alpha: object,
+    beta: object,
+    *,
+    variant: str = "full",
+    phi: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> Callable[..., np.ndarray]:
     """Return the vectorised map of the structured (Lur'e) form.
 
     ``f(x, xd, u) = A[0] x + sum_j A[j] xd[j - 1] + B u + E phi(C[0] x + sum_j C[j] xd[j - 1])``;
@@ -536,8 +656,12 @@ def structured_map(A: object, C: object, E: object, B: object, alpha: object, be
     data = _lure(A, C, E, B, alpha, beta)
     mid, rad = (data.alpha + data.beta) / 2, (data.beta - data.alpha) / 2
     if phi is not None and not callable(phi):
-        raise InputError("phi", phi, "must be callable (elementwise, slopes in [alpha, beta])",
-                         "pass a vectorised function, or None for the default")
+        raise InputError(
+            "phi",
+            phi,
+            "must be callable (elementwise, slopes in [alpha, beta])",
+            "pass a vectorised function, or None for the default",
+        )
     nonlin = phi if phi is not None else (lambda v: mid * v + rad * np.sin(v))
 
     def core(x: np.ndarray, xd: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -582,8 +706,7 @@ def _normalise(data: _Lure) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, 
     return sigma, a_m / sigma, e_hat, c_hat, keep, root / c_norm[keep]
 
 
-def _lmi_matrix(nb: int, n: int, c_hat: np.ndarray, lam: np.ndarray, t: np.ndarray,
-                kmat: np.ndarray) -> np.ndarray:
+def _lmi_matrix(nb: int, n: int, c_hat: np.ndarray, lam: np.ndarray, t: np.ndarray, kmat: np.ndarray) -> np.ndarray:
     """G = [[blockdiag(lam_j I) - Chat^T diag(t) Chat, 0], [0, diag(t)]] - [Ahat Ehat]^T [Ahat Ehat]."""
     big_n = nb * n
     g = -kmat.copy()
@@ -592,9 +715,16 @@ def _lmi_matrix(nb: int, n: int, c_hat: np.ndarray, lam: np.ndarray, t: np.ndarr
     return g
 
 
-def _solve_lmi(nb: int, n: int, a_hat: np.ndarray, e_hat: np.ndarray, c_hat: np.ndarray, solver: str,
-               options: Mapping[str, Any], fallback: bool
-               ) -> tuple[str, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+def _solve_lmi(
+    nb: int,
+    n: int,
+    a_hat: np.ndarray,
+    e_hat: np.ndarray,
+    c_hat: np.ndarray,
+    solver: str,
+    options: Mapping[str, Any],
+    fallback: bool,
+) -> tuple[str, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
     """Minimise sum(lambda) s.t. G(lambda, t) >= 0, lambda, t >= 0; returns (status, lam, t, dual)."""
     big_n, r = nb * n, e_hat.shape[1]
     mm = np.hstack([a_hat, e_hat])
@@ -602,7 +732,7 @@ def _solve_lmi(nb: int, n: int, a_hat: np.ndarray, e_hat: np.ndarray, c_hat: np.
     size = big_n + r
     basis = np.zeros((nb + r, size, size))
     for j in range(nb):
-        basis[j, j * n:(j + 1) * n, j * n:(j + 1) * n] = np.eye(n)
+        basis[j, j * n : (j + 1) * n, j * n : (j + 1) * n] = np.eye(n)
     for i in range(r):
         basis[nb + i, :big_n, :big_n] = -np.outer(c_hat[i], c_hat[i])
         basis[nb + i, big_n + i, big_n + i] = 1.0
@@ -630,8 +760,9 @@ def _solve_lmi(nb: int, n: int, a_hat: np.ndarray, e_hat: np.ndarray, c_hat: np.
     return "; ".join(statuses), None, None, None
 
 
-def _cvxpy_lmi(basis: np.ndarray, kmat: np.ndarray, cost: np.ndarray, solver: str, options: Mapping[str, Any]
-               ) -> tuple[str, np.ndarray | None, np.ndarray | None]:
+def _cvxpy_lmi(
+    basis: np.ndarray, kmat: np.ndarray, cost: np.ndarray, solver: str, options: Mapping[str, Any]
+) -> tuple[str, np.ndarray | None, np.ndarray | None]:
     """min cost^T z s.t. sum_i z_i basis_i - K >= 0, z >= 0, through cvxpy; returns (status, z, dual)."""
     z = cp.Variable(len(basis), nonneg=True)
     lmi = sum((z[i] * basis[i] for i in range(len(basis))), start=cp.Constant(-kmat))
@@ -647,8 +778,9 @@ def _cvxpy_lmi(basis: np.ndarray, kmat: np.ndarray, cost: np.ndarray, solver: st
     return "optimal", np.asarray(z.value, dtype=float), dual
 
 
-def _barrier(basis: np.ndarray, kmat: np.ndarray, cost: np.ndarray, z: np.ndarray, *, max_iter: int = 500,
-             tol: float = 1e-11) -> tuple[str, np.ndarray | None, np.ndarray | None]:
+def _barrier(
+    basis: np.ndarray, kmat: np.ndarray, cost: np.ndarray, z: np.ndarray, *, max_iter: int = 500, tol: float = 1e-11
+) -> tuple[str, np.ndarray | None, np.ndarray | None]:
     """Primal log-det barrier method for min cost^T z s.t. G(z) = sum_i z_i basis_i - K > 0.
 
     For the few multipliers of LipSDP this is far cheaper than a general conic solver: each Newton
@@ -755,14 +887,26 @@ def _linear_blocks(m: np.ndarray, n_starts: int, seed: int) -> tuple[np.ndarray,
 
 def _linear_sdp_upper(m: np.ndarray, solver: str) -> tuple[float, str]:
     """LipSDP upper bound of one linear block map (nb, mo, n) (no nonlinearity); inf if not certified."""
-    data = _Lure(m, np.zeros((m.shape[0], 0, m.shape[2])), np.zeros((m.shape[1], 0)),
-                 np.zeros((m.shape[1], 0)), np.zeros(0), np.zeros(0))
+    data = _Lure(
+        m,
+        np.zeros((m.shape[0], 0, m.shape[2])),
+        np.zeros((m.shape[1], 0)),
+        np.zeros((m.shape[1], 0)),
+        np.zeros(0),
+        np.zeros(0),
+    )
     res = _sdp(data, "state", solver=solver, solver_options={}, fallback=True)
     return res.upper if res.certified else math.inf, res.solver_status
 
 
-def lipschitz_exact_linear(M_blocks: object, extra_blocks: Sequence[object] = (), *, n_starts: int = 16,
-                           seed: int = 0, solver: str = "CLARABEL") -> LipschitzBound:
+def lipschitz_exact_linear(
+    M_blocks: object,
+    extra_blocks: Sequence[object] = (),
+    *,
+    n_starts: int = 16,
+    seed: int = 0,
+    solver: str = "CLARABEL",
+) -> LipschitzBound:
     """Lipschitz constant of a linear map in the max-of-blocks plus sum-of-extras norm.
 
     For ``g = sum_j M_j Delta x_j + sum_l N_l Delta v_l`` the constant is ``max(L_x, ||N_l||_2)``,
@@ -788,18 +932,37 @@ def lipschitz_exact_linear(M_blocks: object, extra_blocks: Sequence[object] = ()
     m = as_array("M_blocks", M_blocks, ndim=3, fix="pass the state blocks as an array of shape (k + 1, m, n)")
     _magnitude("M_blocks", m)
     if min(m.shape) < 1:
-        raise InputError("M_blocks", M_blocks, f"must have non-empty shape (k + 1, m, n), got {m.shape}",
-                         "pass at least one block with m, n >= 1")
-    extras = [as_array(f"extra_blocks[{i}]", b, ndim=2, shape=(m.shape[1], None),
-                       fix=f"pass each additive matrix with {m.shape[1]} rows")
-              for i, b in enumerate(extra_blocks)]
+        raise InputError(
+            "M_blocks",
+            M_blocks,
+            f"must have non-empty shape (k + 1, m, n), got {m.shape}",
+            "pass at least one block with m, n >= 1",
+        )
+    extras = [
+        as_array(
+            f"extra_blocks[{i}]",
+            b,
+            ndim=2,
+            shape=(m.shape[1], None),
+            fix=f"pass each additive matrix with {m.shape[1]} rows",
+        )
+        for i, b in enumerate(extra_blocks)
+    ]
     solver = _choice("solver", solver, _SOLVERS)
-    return _exact_from_vertices(m[None], extras, None, positive_int("n_starts", n_starts),
-                                _nonneg_int("seed", seed), solver, "linear")
+    return _exact_from_vertices(
+        m[None], extras, None, positive_int("n_starts", n_starts), _nonneg_int("seed", seed), solver, "linear"
+    )
 
 
-def _exact_from_vertices(m: np.ndarray, extras: list[np.ndarray], slopes: np.ndarray | None, n_starts: int,
-                         seed: int, solver: str, variant: str) -> LipschitzBound:
+def _exact_from_vertices(
+    m: np.ndarray,
+    extras: list[np.ndarray],
+    slopes: np.ndarray | None,
+    n_starts: int,
+    seed: int,
+    solver: str,
+    variant: str,
+) -> LipschitzBound:
     """max over vertex maps m (V, nb, mo, n) of the linear constant, certified per vertex."""
     value, a_best, upper = _linear_blocks(m, n_starts, seed)
     statuses = []
@@ -826,15 +989,33 @@ def _exact_from_vertices(m: np.ndarray, extras: list[np.ndarray], slopes: np.nda
     certified = bool(np.isfinite(upper_all))
     status = "; ".join(statuses) if statuses else "not run"
     how = "KKT certificate" if not statuses else "KKT certificate and LipSDP"
-    return _bound(lower, upper_all, witness=witness, multipliers=None, solver_status=status,
-                  certified=certified, variant=variant,
-                  message=f"{'exact' if certified and upper_all <= lower * (1 + _EXACT_RTOL) else 'bracket'}"
-                          f" value over {m.shape[0]} linear map(s) ({how})")
+    return _bound(
+        lower,
+        upper_all,
+        witness=witness,
+        multipliers=None,
+        solver_status=status,
+        certified=certified,
+        variant=variant,
+        message=f"{'exact' if certified and upper_all <= lower * (1 + _EXACT_RTOL) else 'bracket'}"
+        f" value over {m.shape[0]} linear map(s) ({how})",
+    )
 
 
-def lipschitz_exact_structured(A: object, C: object, E: object, B: object, alpha: object, beta: object, *,
-                               variant: str = "full", max_r: int = 10, n_starts: int = 16, seed: int = 0,
-                               solver: str = "CLARABEL") -> LipschitzBound:
+def lipschitz_exact_structured(
+    A: object,
+    C: object,
+    E: object,
+    B: object,
+    alpha: object,
+    beta: object,
+    *,
+    variant: str = "full",
+    max_r: int = 10,
+    n_starts: int = 16,
+    seed: int = 0,
+    solver: str = "CLARABEL",
+) -> LipschitzBound:
     """Exact constant of the structured form over all nonlinearities with the given slope bounds.
 
     ``Delta f = (A + E S C) Delta x + B Delta v`` with ``S = diag(s)``, ``s_i in [alpha_i, beta_i]``.
@@ -847,14 +1028,17 @@ def lipschitz_exact_structured(A: object, C: object, E: object, B: object, alpha
     data = _lure(A, C, E, B, alpha, beta)
     max_r = _nonneg_int("max_r", max_r)
     if data.r > max_r:
-        raise InputError("E", data.E, f"has r={data.r} nonlinearities, more than max_r={max_r} "
-                         f"(2**r vertices)", "use lipschitz_sdp for the upper bound, or raise max_r")
+        raise InputError(
+            "E",
+            data.E,
+            f"has r={data.r} nonlinearities, more than max_r={max_r} (2**r vertices)",
+            "use lipschitz_sdp for the upper bound, or raise max_r",
+        )
     solver = _choice("solver", solver, _SOLVERS)
     corners = list(itertools.product(*zip(data.alpha, data.beta, strict=True)))
     slopes = np.unique(np.array(corners, dtype=float).reshape(len(corners), data.r), axis=0)
     n_starts, seed = positive_int("n_starts", n_starts), _nonneg_int("seed", seed)
-    return _exact_from_vertices(data.blocks(slopes), data.extra(variant), slopes, n_starts, seed, solver,
-                                variant)
+    return _exact_from_vertices(data.blocks(slopes), data.extra(variant), slopes, n_starts, seed, solver, variant)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -862,9 +1046,19 @@ def lipschitz_exact_structured(A: object, C: object, E: object, B: object, alpha
 # --------------------------------------------------------------------------------------------------
 
 
-def lipschitz_sdp(A: object, C: object, E: object, B: object, alpha: object, beta: object, *,
-                  variant: str = "full", solver: str = "CLARABEL",
-                  solver_options: Mapping[str, Any] | None = None, fallback: bool = True) -> LipschitzBound:
+def lipschitz_sdp(
+    A: object,
+    C: object,
+    E: object,
+    B: object,
+    alpha: object,
+    beta: object,
+    *,
+    variant: str = "full",
+    solver: str = "CLARABEL",
+    solver_options: Mapping[str, Any] | None = None,
+    fallback: bool = True,
+) -> LipschitzBound:
     """Certified LipSDP upper bound for the structured (Lur'e) form.
 
     With ``v = C dx`` and ``w = Delta phi`` the slope bounds give ``(w - alpha v)^T T (beta v - w)
@@ -913,13 +1107,18 @@ def lipschitz_sdp(A: object, C: object, E: object, B: object, alpha: object, bet
     data = _lure(A, C, E, B, alpha, beta)
     solver = _choice("solver", solver, _SOLVERS)
     if solver_options is not None and not isinstance(solver_options, Mapping):
-        raise InputError("solver_options", solver_options, "must be a mapping of solver keyword options",
-                         "pass e.g. {'max_iter': 100}")
+        raise InputError(
+            "solver_options",
+            solver_options,
+            "must be a mapping of solver keyword options",
+            "pass e.g. {'max_iter': 100}",
+        )
     return _sdp(data, variant, solver=solver, solver_options=dict(solver_options or {}), fallback=fallback)
 
 
-def _sdp(data: _Lure, variant: str, *, solver: str, solver_options: Mapping[str, Any],
-         fallback: bool) -> LipschitzBound:
+def _sdp(
+    data: _Lure, variant: str, *, solver: str, solver_options: Mapping[str, Any], fallback: bool
+) -> LipschitzBound:
     n, nb = data.n, data.nb
     extras = data.extra(variant)
     b_norm = float(np.linalg.norm(extras[0], 2)) if extras else 0.0
@@ -927,14 +1126,28 @@ def _sdp(data: _Lure, variant: str, *, solver: str, solver_options: Mapping[str,
     mid, rad = (data.alpha + data.beta) / 2, (data.beta - data.alpha) / 2
     if sigma == 0:
         upper = b_norm * (1.0 + 1e-12)
-        return _bound(b_norm, upper, witness=None, multipliers={"lambda": np.zeros(nb), "t": np.zeros(data.r),
-                      "scale": 0.0}, solver_status="not run", certified=True, variant=variant,
-                      message="the state part of the map is zero")
+        return _bound(
+            b_norm,
+            upper,
+            witness=None,
+            multipliers={"lambda": np.zeros(nb), "t": np.zeros(data.r), "scale": 0.0},
+            solver_status="not run",
+            certified=True,
+            variant=variant,
+            message="the state part of the map is zero",
+        )
     status, lam, t, dual = _solve_lmi(nb, n, a_hat, e_hat, c_hat, solver, solver_options, fallback)
     if lam is None or t is None:
-        return _bound(b_norm, math.inf, witness=None, multipliers=None, solver_status=status,
-                      certified=False, variant=variant,
-                      message=f"LipSDP not solved to optimality ({status}); no certified upper bound")
+        return _bound(
+            b_norm,
+            math.inf,
+            witness=None,
+            multipliers=None,
+            solver_status=status,
+            certified=False,
+            variant=variant,
+            message=f"LipSDP not solved to optimality ({status}); no certified upper bound",
+        )
     mm = np.hstack([a_hat, e_hat])
     kmat = mm.T @ mm
     margin = _LMI_MARGIN * max(1.0, float(np.linalg.norm(kmat, 2)))
@@ -947,26 +1160,48 @@ def _sdp(data: _Lure, variant: str, *, solver: str, solver_options: Mapping[str,
         t = t + inflation
         low = float(np.linalg.eigvalsh(_lmi_matrix(nb, n, c_hat, lam, t, kmat))[0])
     if not low > 0:
-        return _bound(b_norm, math.inf, witness=None, multipliers=None, solver_status=status,
-                      certified=False, variant=variant,
-                      message=f"LipSDP solution failed the numpy re-check (min eigenvalue {low:.3g})")
+        return _bound(
+            b_norm,
+            math.inf,
+            witness=None,
+            multipliers=None,
+            solver_status=status,
+            certified=False,
+            variant=variant,
+            message=f"LipSDP solution failed the numpy re-check (min eigenvalue {low:.3g})",
+        )
     upper_x = sigma * math.sqrt(float(lam.sum())) * (1.0 + 1e-12)
     t_orig = np.zeros(data.r)
-    t_orig[keep] = sigma ** 2 * t * gamma ** 2 / (2.0 * rad[keep] ** 2)
-    multipliers = {"lambda": sigma ** 2 * lam, "t": t_orig, "scale": sigma, "inflation": inflation,
-                   "min_eigenvalue": low}
+    t_orig[keep] = sigma**2 * t * gamma**2 / (2.0 * rad[keep] ** 2)
+    multipliers = {"lambda": sigma**2 * lam, "t": t_orig, "scale": sigma, "inflation": inflation, "min_eigenvalue": low}
     lower_x, witness = _dual_lower(data, dual, keep, gamma, mid, rad, nb, n)
     lower = max(lower_x, b_norm)
     if b_norm > lower_x:
         witness = {"kind": "direction", "extra": 0, "dv": np.linalg.svd(extras[0])[2][0]}
     upper = max(upper_x, b_norm * (1.0 + 1e-12))
-    return _bound(lower, upper, witness=witness, multipliers=multipliers, solver_status=status,
-                  certified=True, variant=variant,
-                  message=f"LipSDP upper bound, re-checked in numpy (min eigenvalue {low:.3g})")
+    return _bound(
+        lower,
+        upper,
+        witness=witness,
+        multipliers=multipliers,
+        solver_status=status,
+        certified=True,
+        variant=variant,
+        message=f"LipSDP upper bound, re-checked in numpy (min eigenvalue {low:.3g})",
+    )
 
 
-def _dual_lower(data: _Lure, dual: np.ndarray | None, keep: np.ndarray, gamma: np.ndarray, mid: np.ndarray,
-                rad: np.ndarray, nb: int, n: int, n_round: int = 32) -> tuple[float, dict[str, Any]]:
+def _dual_lower(
+    data: _Lure,
+    dual: np.ndarray | None,
+    keep: np.ndarray,
+    gamma: np.ndarray,
+    mid: np.ndarray,
+    rad: np.ndarray,
+    nb: int,
+    n: int,
+    n_round: int = 32,
+) -> tuple[float, dict[str, Any]]:
     """Lower bound of the class from the LMI dual solution X (randomised rounding).
 
     Samples (dx, w) ~ N(0, X) (and the leading eigenvector), reads the slopes s_i = w_i / v_i off each
@@ -982,7 +1217,7 @@ def _dual_lower(data: _Lure, dual: np.ndarray | None, keep: np.ndarray, gamma: n
         root = evecs * np.sqrt(np.maximum(evals, 0.0))
         rng = np.random.default_rng(0)
         samples = np.concatenate([evecs[:, -1:].T, rng.standard_normal((n_round, evals.size)) @ root.T])
-    dx, w = samples[:, :nb * n], samples[:, nb * n:]
+    dx, w = samples[:, : nb * n], samples[:, nb * n :]
     v_hat = gamma * (dx @ c_cat.T)
     with np.errstate(divide="ignore", invalid="ignore"):
         s_hat = np.where(np.abs(v_hat) > 1e-12, w / v_hat, 0.0)
@@ -999,11 +1234,24 @@ def _dual_lower(data: _Lure, dual: np.ndarray | None, keep: np.ndarray, gamma: n
 # --------------------------------------------------------------------------------------------------
 
 
-def lipschitz_bounds(A: object, C: object, E: object, B: object, alpha: object, beta: object, *,
-                     variant: str = "full", phi: Callable[[np.ndarray], np.ndarray] | None = None,
-                     exact: bool | None = None, scale: float = 1.0, n_samples: int = 2048, n_starts: int = 4,
-                     seed: int = 0, solver: str = "CLARABEL",
-                     solver_options: Mapping[str, Any] | None = None) -> LipschitzBound:
+def lipschitz_bounds(
+    A: object,
+    C: object,
+    E: object,
+    B: object,
+    alpha: object,
+    beta: object,
+    *,
+    variant: str = "full",
+    phi: Callable[[np.ndarray], np.ndarray] | None = None,
+    exact: bool | None = None,
+    scale: float = 1.0,
+    n_samples: int = 2048,
+    n_starts: int = 4,
+    seed: int = 0,
+    solver: str = "CLARABEL",
+    solver_options: Mapping[str, Any] | None = None,
+) -> LipschitzBound:
     """Bracket of the constant of (Lf), (Lff) or (LF') for the structured (Lur'e) form.
 
     Combines the sampled lower bound of :func:`lipschitz_lower` on the concrete map of
@@ -1018,22 +1266,52 @@ def lipschitz_bounds(A: object, C: object, E: object, B: object, alpha: object, 
     f = structured_map(data.A, data.C, data.E, data.B, data.alpha, data.beta, variant=variant, phi=phi)
     q = data.B.shape[1] if variant == "observer" else 0
     p = data.B.shape[1] if variant != "observer" else 0
-    sampled = lipschitz_lower(f, n=data.n, k=data.nb - 1, p=p, q=q, variant=variant, scale=scale,
-                              n_samples=n_samples, n_starts=n_starts, seed=seed)
-    sdp = lipschitz_sdp(data.A, data.C, data.E, data.B, data.alpha, data.beta, variant=variant,
-                        solver=solver, solver_options=solver_options)
+    sampled = lipschitz_lower(
+        f,
+        n=data.n,
+        k=data.nb - 1,
+        p=p,
+        q=q,
+        variant=variant,
+        scale=scale,
+        n_samples=n_samples,
+        n_starts=n_starts,
+        seed=seed,
+    )
+    sdp = lipschitz_sdp(
+        data.A,
+        data.C,
+        data.E,
+        data.B,
+        data.alpha,
+        data.beta,
+        variant=variant,
+        solver=solver,
+        solver_options=solver_options,
+    )
     results = [sampled, sdp]
     if exact if exact is not None else data.r <= 10:
-        results.append(lipschitz_exact_structured(data.A, data.C, data.E, data.B, data.alpha, data.beta,
-                                                  variant=variant, seed=seed, solver=solver))
+        results.append(
+            lipschitz_exact_structured(
+                data.A, data.C, data.E, data.B, data.alpha, data.beta, variant=variant, seed=seed, solver=solver
+            )
+        )
     lower_src = max(results, key=lambda res: res.lower)
     witness = sampled.witness if sampled.lower >= lower_src.lower * (1 - 1e-6) else lower_src.witness
     certified = [res for res in results if res.certified]
     upper_src = min(certified, key=lambda res: res.upper) if certified else None
     upper = upper_src.upper if upper_src is not None else math.inf
     names = {id(sampled): "sampling", id(sdp): "LipSDP"}
-    parts = ", ".join(f"{names.get(id(res), 'vertex enumeration')}: [{res.lower:.6g}, {res.upper:.6g}]"
-                      for res in results)
-    return _bound(lower_src.lower, upper, witness=witness, multipliers=sdp.multipliers,
-                  solver_status=sdp.solver_status, certified=upper_src is not None, variant=variant,
-                  message=f"bracket from {parts}")
+    parts = ", ".join(
+        f"{names.get(id(res), 'vertex enumeration')}: [{res.lower:.6g}, {res.upper:.6g}]" for res in results
+    )
+    return _bound(
+        lower_src.lower,
+        upper,
+        witness=witness,
+        multipliers=sdp.multipliers,
+        solver_status=sdp.solver_status,
+        certified=upper_src is not None,
+        variant=variant,
+        message=f"bracket from {parts}",
+    )

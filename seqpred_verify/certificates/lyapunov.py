@@ -56,17 +56,28 @@ import cvxpy as cp
 import numpy as np
 
 from .._validate import positive
-from ..design import Controller, Observer
+from ..control.design import Controller, Observer
 from ..errors import InputError
-from ..system import SAT, SIN, TANH, Nonlinearity, RetardedSystem
+from ..model.system import SAT, SIN, TANH, Nonlinearity, RetardedSystem
 from ..verdict import Check, VerdictValue
 from .halanay import HalanayCertificate, halanay_certificate
 from .margin_ipm import MarginLmi, solve_margin
 from .spectral import spectral_abscissa
 
-__all__ = ["KNOWN_SECTORS", "LureDDE", "LinearisationRates", "StabilityCertificate", "closed_loop_dde",
-           "observer_error_dde", "linearisation_rates", "halanay_lmi_certificate", "krasovskii_certificate",
-           "stability_certificate", "IssCertificate", "iss_certificate"]
+__all__ = [
+    "KNOWN_SECTORS",
+    "LureDDE",
+    "LinearisationRates",
+    "StabilityCertificate",
+    "closed_loop_dde",
+    "observer_error_dde",
+    "linearisation_rates",
+    "halanay_lmi_certificate",
+    "krasovskii_certificate",
+    "stability_certificate",
+    "IssCertificate",
+    "iss_certificate",
+]
 
 Method = Literal["krasovskii", "halanay"]
 Search = Literal["interpolate", "bisection"]
@@ -82,7 +93,10 @@ _AUTO_VERTICES = 8  # by default the vertices are computed up to this many
 # sin v / v >= cos(v*) at the root v* = 4.4934094579 of tan v = v, min sinc = -0.21723362821122...; rounded
 # down. (|sin v / v| <= 1/|v| < 0.2172 for |v| > 4.61, and v* is the only critical point in (0, 4.61] below 0.)
 KNOWN_SECTORS: tuple[tuple[Nonlinearity, tuple[float, float]], ...] = (
-    (SIN, (-0.2172336283, 1.0)), (TANH, (0.0, 1.0)), (SAT, (0.0, 1.0)))
+    (SIN, (-0.2172336283, 1.0)),
+    (TANH, (0.0, 1.0)),
+    (SAT, (0.0, 1.0)),
+)
 _B_STEPS = 16  # at most this many solves per Halanay probe after the first, on log b in [1e-4, 10] ||[A E]||
 _B_TOL = 5e-3  # ... or until the bracket on log b is this short (the golden section's 16 steps reached 5.3e-3)
 # rate search (_search): an interpolation round that shrinks the bracket less than _SHRINK times is followed by a
@@ -146,20 +160,24 @@ def _structure(system: RetardedSystem, argument: str) -> Any:
     if not isinstance(system, RetardedSystem):
         raise InputError("system", system, "must be a RetardedSystem", "build it with lure_system(...)")
     if system.structure is None:
-        raise InputError("system", system.name, f"must have the structured (Lur'e) form for {argument}",
-                         "build it with lure_system(...), or use simulation evidence (checks.check_assumptions)")
+        raise InputError(
+            "system",
+            system.name,
+            f"must have the structured (Lur'e) form for {argument}",
+            "build it with lure_system(...), or use simulation evidence (checks.check_assumptions)",
+        )
     return system.structure
 
 
 def _slope0(structure: Any) -> np.ndarray:
     h = _SLOPE_STEP
-    vals = [float((np.asarray(p(np.array([h]))) - np.asarray(p(np.array([-h]))))[0]) / (2 * h)
-            for p in structure.phi]
+    vals = [float((np.asarray(p(np.array([h]))) - np.asarray(p(np.array([-h]))))[0]) / (2 * h) for p in structure.phi]
     return np.clip(np.array(vals, dtype=float), structure.slope_min, structure.slope_max)
 
 
-def _dde(system: RetardedSystem, A0: np.ndarray, lo: np.ndarray, hi: np.ndarray, assumption: str,
-         label: str) -> LureDDE:
+def _dde(
+    system: RetardedSystem, A0: np.ndarray, lo: np.ndarray, hi: np.ndarray, assumption: str, label: str
+) -> LureDDE:
     s = system.structure
     A = np.concatenate([A0[None], s.A[1:]])
     return LureDDE(A, s.E, s.C, system.delays, lo, hi, _slope0(s), assumption, label)
@@ -175,28 +193,40 @@ def _sectors(structure: Any, sector: Sequence[tuple[float, float]] | None) -> tu
                 lo[i], hi[i] = max(lo[i], known[0]), min(hi[i], known[1])
         return lo, hi
     bounds = np.asarray(sector, dtype=float)
-    if (bounds.shape != (len(structure.phi), 2) or not np.all(np.isfinite(bounds))
-            or np.any(bounds[:, 0] > bounds[:, 1])):
-        raise InputError("sector", sector, f"must be {len(structure.phi)} finite pairs (lo, hi) with lo <= hi",
-                         "declare one sector per nonlinearity")
+    if (
+        bounds.shape != (len(structure.phi), 2)
+        or not np.all(np.isfinite(bounds))
+        or np.any(bounds[:, 0] > bounds[:, 1])
+    ):
+        raise InputError(
+            "sector",
+            sector,
+            f"must be {len(structure.phi)} finite pairs (lo, hi) with lo <= hi",
+            "declare one sector per nonlinearity",
+        )
     grid = np.concatenate([-np.geomspace(1e-6, 1e3, 4000), np.geomspace(1e-6, 1e3, 4000)])
     for i, p in enumerate(structure.phi):
         ratio = np.asarray(p(grid), dtype=float) / grid
         tol = 1e-9 * max(1.0, float(np.abs(bounds[i]).max()))
         if ratio.min() < bounds[i, 0] - tol or ratio.max() > bounds[i, 1] + tol:
-            raise InputError("sector", sector, f"is violated by {p.name}: sampled phi(v)/v spans "
-                             f"[{ratio.min():.6g}, {ratio.max():.6g}]", "declare a sector that contains it")
+            raise InputError(
+                "sector",
+                sector,
+                f"is violated by {p.name}: sampled phi(v)/v spans [{ratio.min():.6g}, {ratio.max():.6g}]",
+                "declare a sector that contains it",
+            )
     return np.maximum(lo, bounds[:, 0]), np.minimum(hi, bounds[:, 1])
 
 
-def closed_loop_dde(system: RetardedSystem, controller: Controller, *,
-                    sector: Sequence[tuple[float, float]] | None = None) -> LureDDE:
+def closed_loop_dde(
+    system: RetardedSystem, controller: Controller, *, sector: Sequence[tuple[float, float]] | None = None
+) -> LureDDE:
     """The delay-free closed loop (s2) of Assumption 1 with ``alpha(x) = K x``: ``A[0] = A0 + B K``.
 
     Parameters
     ----------
     system : RetardedSystem
-        With the structured form (:func:`~seqpred_verify.system.lure_system`).
+        With the structured form (:func:`~seqpred_verify.model.system.lure_system`).
     controller : Controller
         Linear (``controller.K``).
     sector : sequence of (lo, hi), optional
@@ -207,14 +237,20 @@ def closed_loop_dde(system: RetardedSystem, controller: Controller, *,
     s = _structure(system, "the Assumption 1 certificate")
     lo, hi = _sectors(s, sector)
     if not isinstance(controller, Controller) or controller.K is None:
-        raise InputError("controller", controller, "must be a linear Controller with gain K",
-                         "use linear_controller(K); a nonlinear alpha gets simulation evidence only")
+        raise InputError(
+            "controller",
+            controller,
+            "must be a linear Controller with gain K",
+            "use linear_controller(K); a nonlinear alpha gets simulation evidence only",
+        )
     K = np.asarray(controller.K, dtype=float)
     if K.shape != (system.p, system.n):
-        raise InputError("controller.K", K, f"must have shape (p, n) = ({system.p}, {system.n})",
-                         "pass one row per input")
-    return _dde(system, s.A[0] + s.B @ K, lo, hi, "assumption1",
-                f"closed loop (s2) of {system.name} with {controller.name}")
+        raise InputError(
+            "controller.K", K, f"must have shape (p, n) = ({system.p}, {system.n})", "pass one row per input"
+        )
+    return _dde(
+        system, s.A[0] + s.B @ K, lo, hi, "assumption1", f"closed loop (s2) of {system.name} with {controller.name}"
+    )
 
 
 def observer_error_dde(system: RetardedSystem, observer: Observer) -> LureDDE:
@@ -227,11 +263,20 @@ def observer_error_dde(system: RetardedSystem, observer: Observer) -> LureDDE:
     if s.H is None:
         raise InputError("system", system.name, "must have a linear output y = H x", "pass H to lure_system")
     if not isinstance(observer, Observer) or observer.L is None:
-        raise InputError("observer", observer, "must be a Luenberger Observer with gain L",
-                         "use luenberger(system, L); a general F gets simulation evidence only")
-    return _dde(system, s.A[0] - np.asarray(observer.L, dtype=float) @ s.H, s.slope_min, s.slope_max,
-                "assumption2",
-                f"observer error (err) of {system.name} with {observer.name}")
+        raise InputError(
+            "observer",
+            observer,
+            "must be a Luenberger Observer with gain L",
+            "use luenberger(system, L); a general F gets simulation evidence only",
+        )
+    return _dde(
+        system,
+        s.A[0] - np.asarray(observer.L, dtype=float) @ s.H,
+        s.slope_min,
+        s.slope_max,
+        "assumption2",
+        f"observer error (err) of {system.name} with {observer.name}",
+    )
 
 
 # --------------------------------------------------------------------------------------------------
@@ -280,16 +325,18 @@ def linearisation_rates(dde: LureDDE, *, vertices: bool | None = None) -> Linear
     if vertices is None:
         vertices = 2**active <= _AUTO_VERTICES
     if dde.r and vertices and active <= _MAX_VERTICES:
-        corners = itertools.product(*[(lo, hi) if kp else (lo,) for lo, hi, kp in
-                                      zip(dde.sector_min, dde.sector_max, keep, strict=True)])
+        corners = itertools.product(
+            *[(lo, hi) if kp else (lo,) for lo, hi, kp in zip(dde.sector_min, dde.sector_max, keep, strict=True)]
+        )
         slopes = np.array(list(corners), dtype=float).reshape(-1, dde.r)
     else:
         slopes = np.zeros((0, dde.r))
     results = [spectral_abscissa(*dde.frozen(s)) for s in slopes]
     rates = np.array([res.decay_rate for res in results])
     ceiling = float(min(lin.decay_rate, rates.min(initial=math.inf)))
-    return LinearisationRates(lin.decay_rate, bool(lin.converged and all(res.converged for res in results)),
-                              slopes, rates, ceiling)
+    return LinearisationRates(
+        lin.decay_rate, bool(lin.converged and all(res.converged for res in results)), slopes, rates, ceiling
+    )
 
 
 # --------------------------------------------------------------------------------------------------
@@ -308,8 +355,15 @@ class _Lmi:
     with ``D_j = S0 - S_j`` (Jensen's inequality on its double integral).
     """
 
-    def __init__(self, dde: LureDDE, method: Method, solver: str, fallback: bool,
-                 solver_options: Mapping[str, Any], delay_dependent: bool = False) -> None:
+    def __init__(
+        self,
+        dde: LureDDE,
+        method: Method,
+        solver: str,
+        fallback: bool,
+        solver_options: Mapping[str, Any],
+        delay_dependent: bool = False,
+    ) -> None:
         n, k = dde.n, dde.k
         fold = dde.sector_max <= dde.sector_min
         A = dde.A + np.einsum("ni,i,jim->jnm", dde.E[:, fold], dde.sector_min[fold], dde.C[:, fold])
@@ -320,9 +374,9 @@ class _Lmi:
         size = self.size = n * (k + 1) + r
         self.acat = np.hstack(list(A) + [E])
         eye = np.eye(size)
-        self.sel = [eye[j * n:(j + 1) * n] for j in range(k + 1)]
+        self.sel = [eye[j * n : (j + 1) * n] for j in range(k + 1)]
         ccat = np.hstack(list(C) + [np.zeros((r, r))])
-        wsel = eye[n * (k + 1):]
+        wsel = eye[n * (k + 1) :]
         self.sigma = [np.outer(wsel[i] - lo[i] * ccat[i], hi[i] * ccat[i] - wsel[i]) for i in range(r)]
         self.sigma = [m + m.T for m in self.sigma]
         self.n_q = k if method == "krasovskii" else 0
@@ -345,8 +399,16 @@ class _Lmi:
             size = self.acat.shape[1]
             cons = [self.theta(P, Q, R, t, c, w) << -s * np.eye(size), P >> s * np.eye(n), cp.trace(P) == 1, s <= 1]
             cons += [q >> 0 for q in Q + R]
-            self._cvxpy = {"P": P, "Q": Q, "R": R, "t": t, "s": s, "c": c, "w": w,
-                           "problem": cp.Problem(cp.Maximize(s), cons)}
+            self._cvxpy = {
+                "P": P,
+                "Q": Q,
+                "R": R,
+                "t": t,
+                "s": s,
+                "c": c,
+                "w": w,
+                "problem": cp.Problem(cp.Maximize(s), cons),
+            }
         return self._cvxpy
 
     def margin_lmi(self, c: float, w: np.ndarray) -> MarginLmi:
@@ -355,14 +417,19 @@ class _Lmi:
         if self.method == "krasovskii":
             terms = [[(s0, self.acat + c / 2 * s0)]]
             terms += [[(s0, s0 / 2), (self.sel[j + 1], -w[j] / 2 * self.sel[j + 1])] for j in range(self.n_q)]
-            terms += [[(self.acat, self.dde.delays[j] ** 2 / 2 * self.acat),
-                       (s0 - self.sel[j + 1], -w[j] / 2 * (s0 - self.sel[j + 1]))] for j in range(self.n_r)]
+            terms += [
+                [
+                    (self.acat, self.dde.delays[j] ** 2 / 2 * self.acat),
+                    (s0 - self.sel[j + 1], -w[j] / 2 * (s0 - self.sel[j + 1])),
+                ]
+                for j in range(self.n_r)
+            ]
         else:
-            terms = [[(s0, self.acat + c / 2 * s0)] + [(self.sel[j + 1], -w[j] / 2 * self.sel[j + 1])
-                                                        for j in range(self.k)]]
+            terms = [
+                [(s0, self.acat + c / 2 * s0)] + [(self.sel[j + 1], -w[j] / 2 * self.sel[j + 1]) for j in range(self.k)]
+            ]
         most = max(len(v) for v in terms)
-        factors = np.array([[np.array(term) for term in v] + [np.array((zero, zero))] * (most - len(v))
-                            for v in terms])
+        factors = np.array([[np.array(term) for term in v] + [np.array((zero, zero))] * (most - len(v)) for v in terms])
         margin = np.arange(len(terms)) == 0
         return MarginLmi(margin, factors, np.array(self.sigma).reshape(-1, self.size, self.size))
 
@@ -421,7 +488,7 @@ class _Lmi:
         if sol.status != "optimal":
             return f"IPM: {sol.status}", None
         X = list(sol.X)
-        values = (X[0], X[1:1 + self.n_q], X[1 + self.n_q:], sol.t)
+        values = (X[0], X[1 : 1 + self.n_q], X[1 + self.n_q :], sol.t)
         return "IPM: optimal", (sol.s, values, sol.Z)
 
     def _conic(self, name: str, c: float, w: np.ndarray, options: Mapping[str, Any]) -> tuple[str, Any]:
@@ -437,8 +504,9 @@ class _Lmi:
         values = (cvx["P"].value, [q.value for q in cvx["Q"]], [q.value for q in cvx["R"]], t)
         return status, (float(cvx["s"].value), values, problem.constraints[0].dual_value)
 
-    def sensitivity(self, P: np.ndarray, Q: list[np.ndarray], R: list[np.ndarray], t: np.ndarray,
-                    Z: np.ndarray | None) -> np.ndarray:
+    def sensitivity(
+        self, P: np.ndarray, Q: list[np.ndarray], R: list[np.ndarray], t: np.ndarray, Z: np.ndarray | None
+    ) -> np.ndarray:
         """``(ds/dc, ds/dw_1, ..., ds/dw_k)`` of the optimal margin at the solution just found.
 
         ``Theta`` is affine in ``c`` and in each ``w_j``, so by the envelope theorem ``ds/dp = -<Z, dTheta/dp>``
@@ -450,8 +518,9 @@ class _Lmi:
         base = self.theta(P, Q, R, t, 0.0, unit[0, 1:])
         return np.array([-np.sum(Z * (self.theta(P, Q, R, t, e[0], e[1:]) - base)) for e in unit])
 
-    def recheck(self, P: np.ndarray, Q: list[np.ndarray], R: list[np.ndarray], t: np.ndarray, c: float,
-                w: np.ndarray) -> dict[str, Any] | None:
+    def recheck(
+        self, P: np.ndarray, Q: list[np.ndarray], R: list[np.ndarray], t: np.ndarray, c: float, w: np.ndarray
+    ) -> dict[str, Any] | None:
         """Re-check the inequality in numpy on the matrices actually used; None when it fails.
 
         ``P`` is symmetrised, ``t`` clipped to ``>= 0`` and each ``Q_j``, ``R_j`` projected onto the PSD cone;
@@ -463,11 +532,15 @@ class _Lmi:
         Qp, Rp = [_psd(q) for q in Q], [_psd(q) for q in R]
         theta = self.theta(P, Qp, Rp, t, c, w)
         acat = np.linalg.norm(self.acat, 2)
-        scale = (np.linalg.norm(P, 2) * (2 * acat + abs(c) + float(np.sum(w)))
-                 + sum(np.linalg.norm(q, 2) * (1 + wj) for q, wj in zip(Qp, w, strict=False))
-                 + sum(np.linalg.norm(q, 2) * (dl**2 * acat**2 + 4 * wj) for q, dl, wj in
-                       zip(Rp, self.dde.delays, w, strict=False))
-                 + sum(ti * np.linalg.norm(sig, 2) for ti, sig in zip(t, self.sigma, strict=True)))
+        scale = (
+            np.linalg.norm(P, 2) * (2 * acat + abs(c) + float(np.sum(w)))
+            + sum(np.linalg.norm(q, 2) * (1 + wj) for q, wj in zip(Qp, w, strict=False))
+            + sum(
+                np.linalg.norm(q, 2) * (dl**2 * acat**2 + 4 * wj)
+                for q, dl, wj in zip(Rp, self.dde.delays, w, strict=False)
+            )
+            + sum(ti * np.linalg.norm(sig, 2) for ti, sig in zip(t, self.sigma, strict=True))
+        )
         margin = _MARGIN * max(scale, 1e-300)
         top = float(np.linalg.eigvalsh(theta)[-1])
         low = float(np.linalg.eigvalsh(P)[0])
@@ -566,30 +639,66 @@ class StabilityCertificate:
         """The verdict on "the DDE is globally exponentially stable" (Assumption 1 or 2) as a Check."""
         r = self.rates
         evidence: dict[str, Any] = {
-            "method": self.method, "delay_dependent": bool(self.R), "rate": self.rate, "c": self.c, "mu": self.mu,
-            "exact_rate_linearised": r.linearised, "slope0": self.dde.slope0, "ratio": self.ratio,
-            "vertex_slopes": r.vertex_slopes, "vertex_rates": r.vertex_rates, "ceiling": r.ceiling,
-            "spectral_converged": r.converged, "solver_status": self.solver_status, "solves": self.solves,
+            "method": self.method,
+            "delay_dependent": bool(self.R),
+            "rate": self.rate,
+            "c": self.c,
+            "mu": self.mu,
+            "exact_rate_linearised": r.linearised,
+            "slope0": self.dde.slope0,
+            "ratio": self.ratio,
+            "vertex_slopes": r.vertex_slopes,
+            "vertex_rates": r.vertex_rates,
+            "ceiling": r.ceiling,
+            "spectral_converged": r.converged,
+            "solver_status": self.solver_status,
+            "solves": self.solves,
             "rounds": self.rounds,
-            "seconds": self.seconds, "lambda_max_theta": self.lambda_max_theta, "lambda_min_P": self.lambda_min_P,
-            "recheck_margin": self.margin, "P": self.P, "Q": list(self.Q), "R": list(self.R), "t": self.t,
+            "seconds": self.seconds,
+            "lambda_max_theta": self.lambda_max_theta,
+            "lambda_min_P": self.lambda_min_P,
+            "recheck_margin": self.margin,
+            "P": self.P,
+            "Q": list(self.Q),
+            "R": list(self.R),
+            "t": self.t,
             "statement": self.statement,
         }
         if self.halanay is not None:
-            evidence["halanay"] = {"a": self.halanay.a, "b": self.halanay.b, "window": self.halanay.delay,
-                                   "V_rate": self.halanay.rate}
+            evidence["halanay"] = {
+                "a": self.halanay.a,
+                "b": self.halanay.b,
+                "window": self.halanay.delay,
+                "V_rate": self.halanay.rate,
+            }
         if self.verdict == "holds":
-            return Check(id, "holds", f"{self.dde.label}: GES certified, {self.statement}; the linearisation decays "
-                         f"at exactly {r.linearised:.6g} (certified/exact = {self.ratio:.3f}).", certified=True,
-                         margin=self.rate, evidence=evidence)
+            return Check(
+                id,
+                "holds",
+                f"{self.dde.label}: GES certified, {self.statement}; the linearisation decays "
+                f"at exactly {r.linearised:.6g} (certified/exact = {self.ratio:.3f}).",
+                certified=True,
+                margin=self.rate,
+                evidence=evidence,
+            )
         if r.linearised <= 0 and r.converged:
-            return Check(id, "violated", f"{self.dde.label}: the linearisation at 0 (slopes {self.dde.slope0}) has "
-                         f"spectral abscissa {-r.linearised:.6g} >= 0, so the system is not exponentially stable "
-                         "(phi'(0) estimated by finite differences); change the gain.", certified=False,
-                         margin=r.linearised, evidence=evidence)
-        return Check(id, "inconclusive", f"{self.dde.label}: no certificate ({self.message}); exact rate of the "
-                     f"linearisation {r.linearised:.6g}, best possible for the slope class {r.ceiling:.6g}.",
-                     evidence=evidence)
+            return Check(
+                id,
+                "violated",
+                f"{self.dde.label}: the linearisation at 0 (slopes {self.dde.slope0}) has "
+                f"spectral abscissa {-r.linearised:.6g} >= 0, so the system is not exponentially stable "
+                "(phi'(0) estimated by finite differences); change the gain.",
+                certified=False,
+                margin=r.linearised,
+                evidence=evidence,
+            )
+        return Check(
+            id,
+            "inconclusive",
+            f"{self.dde.label}: no certificate ({self.message}); exact rate of the "
+            f"linearisation {r.linearised:.6g}, best possible for the slope class {r.ceiling:.6g}.",
+            evidence=evidence,
+        )
 
 
 def _options(solver: str, solver_options: Mapping[str, Any] | None, dde: LureDDE) -> tuple[str, dict[str, Any]]:
@@ -625,10 +734,12 @@ def _estimate(points: Sequence[Point], lo: float, hi: float) -> tuple[float, flo
     # certification needs s above the solver's accuracy: a probe that failed the numpy re-check with s > 0
     # shows that level, and the root sought is where s reaches it
     level = max((s for _, s, _, ok in points if not ok and 0 < s < math.inf), default=0.0)
-    below = sorted(((x, s - level, g) for x, s, g, ok in points
-                    if ok and x <= lo and level < s < math.inf and g < 0), reverse=True)
-    above = sorted((x, s - level, g) for x, s, g, ok in points if not ok and x >= hi and -math.inf < s < level
-                   and g < 0)
+    below = sorted(
+        ((x, s - level, g) for x, s, g, ok in points if ok and x <= lo and level < s < math.inf and g < 0), reverse=True
+    )
+    above = sorted(
+        (x, s - level, g) for x, s, g, ok in points if not ok and x >= hi and -math.inf < s < level and g < 0
+    )
     best = None
     for near, other in ((below, above), (above, below)):
         if near and lo < near[0][0] - near[0][1] / near[0][2] < hi:
@@ -640,8 +751,9 @@ def _estimate(points: Sequence[Point], lo: float, hi: float) -> tuple[float, flo
     return best
 
 
-def _search(probes: Sequence[Probe], ceiling: float, rtol: float,
-            pool: ThreadPoolExecutor) -> tuple[float, Any, str, int]:
+def _search(
+    probes: Sequence[Probe], ceiling: float, rtol: float, pool: ThreadPoolExecutor
+) -> tuple[float, Any, str, int]:
     """Largest certified rate in ``(0, ceiling)``, to a bracket of ``rtol * ceiling``; ``(0, None, status, rounds)``
     if none.
 
@@ -734,8 +846,13 @@ def _probe(lmi: _Lmi, method: Method) -> Probe:
             status, sol, margin, grad = lmi.solve(lam + grow, np.full(dde.k, b))
             if sol is not None:
                 sol["b"], last["log_b"] = b, log_b
-            return status, sol, margin, float(grad[0] * 2 * (1 + window * grow)), float(grad[0] * grow
-                                                                                       + b * np.sum(grad[1:]))
+            return (
+                status,
+                sol,
+                margin,
+                float(grad[0] * 2 * (1 + window * grow)),
+                float(grad[0] * grow + b * np.sum(grad[1:])),
+            )
 
         x = last["log_b"]  # the b of the last success first
         best = result = attempt(x)
@@ -778,21 +895,34 @@ def _overshoot(dde: LureDDE, sol: Mapping[str, Any], mu: float) -> float:
     + sum_j lambda_max(R_j) delta_j^3 L^2 / 2``.
     """
     ev = np.linalg.eigvalsh(sol["P"])
-    kappa = ev[-1] + sum(float(np.linalg.eigvalsh(q)[-1]) * -math.expm1(-2 * mu * dl) / (2 * mu)
-                         for q, dl in zip(sol["Q"], dde.delays, strict=True))
+    kappa = ev[-1] + sum(
+        float(np.linalg.eigvalsh(q)[-1]) * -math.expm1(-2 * mu * dl) / (2 * mu)
+        for q, dl in zip(sol["Q"], dde.delays, strict=True)
+    )
     if not sol["R"]:
         return math.sqrt(kappa / ev[0])
     smax = float(np.max(np.maximum(np.abs(dde.sector_min), np.abs(dde.sector_max)), initial=0.0))
-    growth = sum(np.linalg.norm(a, 2) + np.linalg.norm(dde.E, 2) * smax * np.linalg.norm(c, 2)
-                 for a, c in zip(dde.A, dde.C, strict=True))
-    kappa += sum(float(np.linalg.eigvalsh(q)[-1]) * dl**3 * growth**2 / 2 for q, dl in zip(sol["R"], dde.delays,
-                                                                                         strict=True))
+    growth = sum(
+        np.linalg.norm(a, 2) + np.linalg.norm(dde.E, 2) * smax * np.linalg.norm(c, 2)
+        for a, c in zip(dde.A, dde.C, strict=True)
+    )
+    kappa += sum(
+        float(np.linalg.eigvalsh(q)[-1]) * dl**3 * growth**2 / 2 for q, dl in zip(sol["R"], dde.delays, strict=True)
+    )
     return math.exp((growth + mu) * max(dde.delays)) * max(1.0, math.sqrt(kappa / ev[0]))
 
 
-def _certificate(dde: LureDDE, method: Method, rates: LinearisationRates | None, rtol: float, solver: str,
-                 fallback: bool, solver_options: Mapping[str, Any] | None, delay_dependent: bool,
-                 search: Search) -> StabilityCertificate:
+def _certificate(
+    dde: LureDDE,
+    method: Method,
+    rates: LinearisationRates | None,
+    rtol: float,
+    solver: str,
+    fallback: bool,
+    solver_options: Mapping[str, Any] | None,
+    delay_dependent: bool,
+    search: Search,
+) -> StabilityCertificate:
     if not isinstance(dde, LureDDE):
         raise InputError("dde", dde, "must be a LureDDE", "build it with closed_loop_dde or observer_error_dde")
     rtol = positive("rtol", rtol)
@@ -815,8 +945,29 @@ def _certificate(dde: LureDDE, method: Method, rates: LinearisationRates | None,
     seconds = time.perf_counter() - start
     solves = sum(lmi.solves for lmi in lmis)
     if sol is None:
-        return StabilityCertificate(dde, method, "inconclusive", 0.0, math.inf, 0.0, None, None, (), (), None,
-                                    math.nan, math.nan, math.nan, status, rates, 0.0, solves, rounds, seconds, why)
+        return StabilityCertificate(
+            dde,
+            method,
+            "inconclusive",
+            0.0,
+            math.inf,
+            0.0,
+            None,
+            None,
+            (),
+            (),
+            None,
+            math.nan,
+            math.nan,
+            math.nan,
+            status,
+            rates,
+            0.0,
+            solves,
+            rounds,
+            seconds,
+            why,
+        )
     hcert = None
     if method == "krasovskii":
         c, mu = _overshoot(dde, sol, rate), rate
@@ -826,16 +977,42 @@ def _certificate(dde: LureDDE, method: Method, rates: LinearisationRates | None,
         ev = np.linalg.eigvalsh(sol["P"])
         rate, c, mu = hcert.norm_rate, math.sqrt(ev[-1] / ev[0]), 0.0
     ratio = rate / rates.linearised if rates.linearised > 0 else math.nan
-    return StabilityCertificate(dde, method, "holds", rate, c, mu, hcert, sol["P"], tuple(sol["Q"]), tuple(sol["R"]),
-                                sol["t"], sol["lambda_max_theta"],
-                                sol["lambda_min_P"], sol["margin"], status, rates, ratio, solves, rounds, seconds,
-                                f"{method} certificate re-checked in numpy")
+    return StabilityCertificate(
+        dde,
+        method,
+        "holds",
+        rate,
+        c,
+        mu,
+        hcert,
+        sol["P"],
+        tuple(sol["Q"]),
+        tuple(sol["R"]),
+        sol["t"],
+        sol["lambda_max_theta"],
+        sol["lambda_min_P"],
+        sol["margin"],
+        status,
+        rates,
+        ratio,
+        solves,
+        rounds,
+        seconds,
+        f"{method} certificate re-checked in numpy",
+    )
 
 
-def krasovskii_certificate(dde: LureDDE, *, rates: LinearisationRates | None = None, rtol: float = 1e-3,
-                           solver: str = "auto", fallback: bool = True,
-                           solver_options: Mapping[str, Any] | None = None,
-                           delay_dependent: bool = False, search: Search = "interpolate") -> StabilityCertificate:
+def krasovskii_certificate(
+    dde: LureDDE,
+    *,
+    rates: LinearisationRates | None = None,
+    rtol: float = 1e-3,
+    solver: str = "auto",
+    fallback: bool = True,
+    solver_options: Mapping[str, Any] | None = None,
+    delay_dependent: bool = False,
+    search: Search = "interpolate",
+) -> StabilityCertificate:
     """Largest certified ``mu`` of the exponentially weighted Lyapunov-Krasovskii functional (module docstring).
 
     The LMI ``Theta <= 0`` with ``c = 2 mu``, ``Y_j = e^{-2 mu delta_j} Q_j`` gives ``V' + 2 mu V <= 0``;
@@ -871,10 +1048,16 @@ def krasovskii_certificate(dde: LureDDE, *, rates: LinearisationRates | None = N
     return _certificate(dde, "krasovskii", rates, rtol, solver, fallback, solver_options, delay_dependent, search)
 
 
-def halanay_lmi_certificate(dde: LureDDE, *, rates: LinearisationRates | None = None, rtol: float = 1e-3,
-                            solver: str = "auto", fallback: bool = True,
-                            solver_options: Mapping[str, Any] | None = None,
-                            search: Search = "interpolate") -> StabilityCertificate:
+def halanay_lmi_certificate(
+    dde: LureDDE,
+    *,
+    rates: LinearisationRates | None = None,
+    rtol: float = 1e-3,
+    solver: str = "auto",
+    fallback: bool = True,
+    solver_options: Mapping[str, Any] | None = None,
+    search: Search = "interpolate",
+) -> StabilityCertificate:
     """Largest certified Halanay rate of a single quadratic ``V = x^T P x`` (Lemma 1, module docstring).
 
     For a target norm rate ``rho`` (searched by :func:`_search`) the LMI is tried with ``a = 2 rho + k b e^{2 rho r}``,
@@ -886,16 +1069,28 @@ def halanay_lmi_certificate(dde: LureDDE, *, rates: LinearisationRates | None = 
     return _certificate(dde, "halanay", rates, rtol, solver, fallback, solver_options, False, search)
 
 
-def stability_certificate(dde: LureDDE, method: Method = "krasovskii", *, rates: LinearisationRates | None = None,
-                          rtol: float = 1e-3, solver: str = "auto", fallback: bool = True,
-                          solver_options: Mapping[str, Any] | None = None,
-                          delay_dependent: bool = False, search: Search = "interpolate") -> StabilityCertificate:
+def stability_certificate(
+    dde: LureDDE,
+    method: Method = "krasovskii",
+    *,
+    rates: LinearisationRates | None = None,
+    rtol: float = 1e-3,
+    solver: str = "auto",
+    fallback: bool = True,
+    solver_options: Mapping[str, Any] | None = None,
+    delay_dependent: bool = False,
+    search: Search = "interpolate",
+) -> StabilityCertificate:
     """Dispatch to :func:`krasovskii_certificate` or :func:`halanay_lmi_certificate` by ``method``."""
     if method not in ("krasovskii", "halanay"):
         raise InputError("method", method, "must be 'krasovskii' or 'halanay'", "pick one")
     if delay_dependent and method != "krasovskii":
-        raise InputError("delay_dependent", delay_dependent, "applies to the Krasovskii functional only",
-                         "use method='krasovskii' or delay_dependent=False")
+        raise InputError(
+            "delay_dependent",
+            delay_dependent,
+            "applies to the Krasovskii functional only",
+            "use method='krasovskii' or delay_dependent=False",
+        )
     return _certificate(dde, method, rates, rtol, solver, fallback, solver_options, delay_dependent, search)
 
 
@@ -961,11 +1156,28 @@ def iss_certificate(dde: LureDDE, input_matrix: object, *, rate: float, solver: 
         warnings.simplefilter("ignore")  # the status says what the solvers' warnings would
         status, sol, _, _ = lmi.solve(2 * rate, np.exp(-2 * rate * np.asarray(dde.delays, dtype=float)))
     if sol is None:
-        return IssCertificate("inconclusive", rate, math.inf, math.inf, math.nan, math.nan, math.nan, status,
-                              f"no Krasovskii certificate at rate {rate:.6g} passed the numpy re-check ({status})")
+        return IssCertificate(
+            "inconclusive",
+            rate,
+            math.inf,
+            math.inf,
+            math.nan,
+            math.nan,
+            math.nan,
+            status,
+            f"no Krasovskii certificate at rate {rate:.6g} passed the numpy re-check ({status})",
+        )
     m, low = -sol["lambda_max_theta"], sol["lambda_min_P"]
     norm = float(np.linalg.norm(sol["P"] @ G, 2))
     gain, c = norm / math.sqrt(2 * rate * m * low), _overshoot(dde, sol, rate)
-    return IssCertificate("holds", rate, gain, c, m, low, norm, status,
-                          f"||x(t)|| <= {c:.4g} ||x_0||_c e^(-{rate:.4g} t) + {gain:.4g} "
-                          "sup|e| (Krasovskii LMI re-checked in numpy)")
+    return IssCertificate(
+        "holds",
+        rate,
+        gain,
+        c,
+        m,
+        low,
+        norm,
+        status,
+        f"||x(t)|| <= {c:.4g} ||x_0||_c e^(-{rate:.4g} t) + {gain:.4g} sup|e| (Krasovskii LMI re-checked in numpy)",
+    )

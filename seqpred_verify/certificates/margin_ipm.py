@@ -135,10 +135,10 @@ class _Problem:
     def unpack(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """``(X (V, n, n), t, s)``."""
         X = np.zeros((self.V, self.n, self.n))
-        x = y[:self.V * self.mx].reshape(self.V, self.mx)
+        x = y[: self.V * self.mx].reshape(self.V, self.mx)
         X[:, self.iu[0], self.iu[1]] = x
         X[:, self.iu[1], self.iu[0]] = x
-        return X, y[self.V * self.mx:-1], float(y[-1])
+        return X, y[self.V * self.mx : -1], float(y[-1])
 
     def gather(self, mats: np.ndarray) -> np.ndarray:
         """``<E_ij, M>``-type coefficients: ``M_ij + M_ji`` (``M_ii`` on the diagonal) for each (..., n, n)."""
@@ -200,8 +200,8 @@ class _Problem:
     def start(self) -> np.ndarray:
         """A strictly dual-feasible point: ``X_v = I / n``, ``t = 1 / n``, ``s`` below the slacks' eigenvalues."""
         y = np.zeros(self.m)
-        y[:self.V * self.mx] = np.tile(np.eye(self.n)[self.iu] / self.n, self.V)
-        y[self.V * self.mx:-1] = 1.0 / self.n
+        y[: self.V * self.mx] = np.tile(np.eye(self.n)[self.iu] / self.n, self.V)
+        y[self.V * self.mx : -1] = 1.0 / self.n
         S0, Sv, _ = self.slack(y)
         low = min(float(np.linalg.eigvalsh(S0)[0]), float(np.linalg.eigvalsh(Sv).min()))
         y[-1] = min(low, 0.0) - 1.0 - abs(low)
@@ -272,8 +272,9 @@ def solve_margin(lmi: MarginLmi, *, tol: float = 3e-6, max_iter: int = 60) -> Ma
     try:
         return _run(prob, tol, max_iter)
     except np.linalg.LinAlgError as exc:  # a slack or primal block lost definiteness to rounding
-        return MarginSolution(f"numerical failure ({exc})", np.zeros((0, prob.n, prob.n)), np.zeros(0), -math.inf,
-                              None, max_iter)
+        return MarginSolution(
+            f"numerical failure ({exc})", np.zeros((0, prob.n, prob.n)), np.zeros(0), -math.inf, None, max_iter
+        )
 
 
 def _run(prob: _Problem, tol: float, max_iter: int) -> MarginSolution:
@@ -296,8 +297,17 @@ def _run(prob: _Problem, tol: float, max_iter: int) -> MarginSolution:
         lx, ls = _inverse_factors(X), _inverse_factors(S)
         ap, ad = _step(X, dXa, lx, 1.0), _step(S, dSa, ls, 1.0)
         mu = gap / prob.nu
-        sigma = min(1.0, (_inner(tuple(x + ap * d for x, d in zip(X, dXa, strict=True)),
-                                 tuple(x + ad * d for x, d in zip(S, dSa, strict=True))) / gap) ** 3)
+        sigma = min(
+            1.0,
+            (
+                _inner(
+                    tuple(x + ap * d for x, d in zip(X, dXa, strict=True)),
+                    tuple(x + ad * d for x, d in zip(S, dSa, strict=True)),
+                )
+                / gap
+            )
+            ** 3,
+        )
         corr = (dXa[0] @ dSa[0] @ Si[0], dXa[1] @ dSa[1] @ Si[1], dXa[2] * dSa[2] * Si[2])
         dy, dlam, dX, dS = newton.direction(sigma * mu, corr)
         fraction = _STEP + (1 - _STEP) * 0.9 * min(ap, ad)  # SDPT3's rule: longer steps when well centred
@@ -327,11 +337,15 @@ class _Newton:
         with ``tr X_0 = 1`` kept (``a^T dy = 0``)."""
         prob, X, Si = self.prob, self.X, self.Si
         target = tuple(_sym(sigma_mu * si - c) for si, c in zip(Si[:2], corr[:2], strict=True)) + (
-            sigma_mu * Si[2] - corr[2],)
+            sigma_mu * Si[2] - corr[2],
+        )
         Mh = self.solve(self.rhs - prob.adjoint(*target))
         dlam = float(prob.a @ Mh) / float(prob.a @ self.Ma)
         dy = Mh - dlam * self.Ma
         dS = prob.slack(dy)
-        dX = (target[0] - X[0] - _sym(X[0] @ dS[0] @ Si[0]), target[1] - X[1] - _sym(X[1] @ dS[1] @ Si[1]),
-              target[2] - X[2] - X[2] * dS[2] * Si[2])
+        dX = (
+            target[0] - X[0] - _sym(X[0] @ dS[0] @ Si[0]),
+            target[1] - X[1] - _sym(X[1] @ dS[1] @ Si[1]),
+            target[2] - X[2] - X[2] * dS[2] * Si[2],
+        )
         return dy, dlam, dX, dS

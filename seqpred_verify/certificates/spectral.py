@@ -88,16 +88,21 @@ class SpectralResult:
 def _square(name: str, value: object, n: int | None) -> np.ndarray:
     """Return ``value`` as an ``(n, n)`` float matrix (a scalar counts as ``1 x 1``)."""
     if np.iscomplexobj(value):  # as_array would drop the imaginary part with only a warning
-        raise InputError(name, value, "must be real (the system x' = A0 x + ... is real)",
-                         "pass real matrices; split a complex system into real and imaginary parts")
+        raise InputError(
+            name,
+            value,
+            "must be real (the system x' = A0 x + ... is real)",
+            "pass real matrices; split a complex system into real and imaginary parts",
+        )
     arr = as_array(name, value)
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     size = arr.shape[0] if n is None and arr.ndim == 2 else n
     if arr.ndim != 2 or arr.shape != (size, size) or arr.size == 0:
         want = "a non-empty square matrix" if n is None else f"shape ({n}, {n}) like A0"
-        raise InputError(name, value, f"must be {want}, got shape {arr.shape}",
-                         "pass an (n, n) array (a scalar only for n = 1)")
+        raise InputError(
+            name, value, f"must be {want}, got shape {arr.shape}", "pass an (n, n) array (a scalar only for n = 1)"
+        )
     return arr
 
 
@@ -106,15 +111,21 @@ def _parse_delayed(delayed: object, n: int) -> tuple[np.ndarray, np.ndarray]:
     if delayed is None:
         return np.zeros(0), np.zeros((0, n, n))
     if isinstance(delayed, (str, bytes, np.ndarray)) or not isinstance(delayed, Sequence):
-        raise InputError("delayed", delayed, "must be a sequence of (tau_j, A_j) pairs",
-                         "pass e.g. delayed=[(0.5, A1), (1.0, A2)]")
+        raise InputError(
+            "delayed", delayed, "must be a sequence of (tau_j, A_j) pairs", "pass e.g. delayed=[(0.5, A1), (1.0, A2)]"
+        )
     taus, mats = [], []
     for j, pair in enumerate(delayed):
         if isinstance(pair, (str, bytes)) or not isinstance(pair, Sequence) or len(pair) != 2:
-            raise InputError(f"delayed[{j}]", pair, "must be a pair (tau_j, A_j)",
-                             "pass each delayed term as a 2-tuple (delay, matrix)")
-        taus.append(positive(f"delayed[{j}][0]", pair[0],
-                             "pass a positive delay tau_j (an undelayed term belongs to A0)"))
+            raise InputError(
+                f"delayed[{j}]",
+                pair,
+                "must be a pair (tau_j, A_j)",
+                "pass each delayed term as a 2-tuple (delay, matrix)",
+            )
+        taus.append(
+            positive(f"delayed[{j}][0]", pair[0], "pass a positive delay tau_j (an undelayed term belongs to A0)")
+        )
         mats.append(_square(f"delayed[{j}][1]", pair[1], n))
     return np.asarray(taus, dtype=float), np.asarray(mats, dtype=float).reshape(len(mats), n, n)
 
@@ -231,8 +242,9 @@ def _refined_roots(chi: _Characteristic, eigenvalues: np.ndarray, n: int) -> lis
     within ``0.5 (1 + |Re mu_max|)`` of the rightmost one ``mu_max``.
     """
     top = float(eigenvalues.real.max())
-    near = eigenvalues[(eigenvalues.real >= top - 0.5 * (1.0 + abs(top)))
-                       & (eigenvalues.imag >= -_MERGE * (1.0 + np.abs(eigenvalues)))]
+    near = eigenvalues[
+        (eigenvalues.real >= top - 0.5 * (1.0 + abs(top))) & (eigenvalues.imag >= -_MERGE * (1.0 + np.abs(eigenvalues)))
+    ]
     roots = []
     for mu in near[np.argsort(-near.real)][: 2 * n + 8]:
         s = chi.newton(mu)
@@ -256,8 +268,9 @@ def _irreducible_blocks(A0: np.ndarray, mats: np.ndarray) -> list[np.ndarray]:
     removes the (numerically ill-conditioned) multiple roots that identical blocks would create.
     """
     pattern = (A0 != 0) | np.any(mats != 0, axis=0)
-    count, labels = scipy.sparse.csgraph.connected_components(scipy.sparse.csr_matrix(pattern), directed=True,
-                                                              connection="strong")
+    count, labels = scipy.sparse.csgraph.connected_components(
+        scipy.sparse.csr_matrix(pattern), directed=True, connection="strong"
+    )
     return [np.flatnonzero(labels == c) for c in range(count)]
 
 
@@ -276,15 +289,13 @@ def _verified(chi: _Characteristic, roots: Sequence[complex]) -> tuple[tuple[com
     return tuple((r, chi.residual(r)) for r in roots)
 
 
-def _solve_block(A: np.ndarray, taus: np.ndarray, mats: np.ndarray, N: int | None,
-                 tol: float) -> _BlockResult:
+def _solve_block(A: np.ndarray, taus: np.ndarray, mats: np.ndarray, N: int | None, tol: float) -> _BlockResult:
     """Rightmost roots of one irreducible block, doubling ``N`` until the refined abscissa is stable."""
     n = A.shape[0]
     chi = _Characteristic(A, taus, mats)
     if taus.size == 0:
         roots = _merge([complex(z) for z in np.linalg.eigvals(A)])
-        return _BlockResult(max(r.real for r in roots), _verified(chi, roots), 0, True,
-                            "no delays: eigenvalues of A0")
+        return _BlockResult(max(r.real for r in roots), _verified(chi, roots), 0, True, "no delays: eigenvalues of A0")
     if N is None:
         rho = chi.norm0 + float(chi.norms.sum())
         N = int(np.clip(np.ceil(float(taus.max()) * rho) + 8, 12, 64))
@@ -298,21 +309,34 @@ def _solve_block(A: np.ndarray, taus: np.ndarray, mats: np.ndarray, N: int | Non
         else:
             estimate = max(r.real for r in roots)
             if previous is not None and abs(estimate - previous) <= tol * max(1.0, abs(estimate)):
-                return _BlockResult(estimate, _verified(chi, roots), N, True,
-                                    f"rightmost roots agree between N={N // 2} and N={N} "
-                                    f"(|change| = {abs(estimate - previous):.1e})")
-            message = (f"abscissa changed from {previous} to {estimate} between N={N // 2} and N={N}"
-                       if previous is not None else f"only one discretisation (N={N}) fits")
+                return _BlockResult(
+                    estimate,
+                    _verified(chi, roots),
+                    N,
+                    True,
+                    f"rightmost roots agree between N={N // 2} and N={N} (|change| = {abs(estimate - previous):.1e})",
+                )
+            message = (
+                f"abscissa changed from {previous} to {estimate} between N={N // 2} and N={N}"
+                if previous is not None
+                else f"only one discretisation (N={N}) fits"
+            )
         if n * (2 * N + 1) > _MAX_DIM:
-            return _BlockResult(estimate, _verified(chi, roots), N, False,
-                                f"not converged: {message}; the next degree {2 * N} would exceed "
-                                f"{_MAX_DIM} rows (pass a smaller tol or check the roots with a larger N)")
+            return _BlockResult(
+                estimate,
+                _verified(chi, roots),
+                N,
+                False,
+                f"not converged: {message}; the next degree {2 * N} would exceed "
+                f"{_MAX_DIM} rows (pass a smaller tol or check the roots with a larger N)",
+            )
         previous = estimate if roots else None
         N *= 2
 
 
-def spectral_abscissa(A0: object, delayed: Sequence[tuple[float, object]] | None = None, *,
-                      N: int | None = None, tol: float = 1e-10) -> SpectralResult:
+def spectral_abscissa(
+    A0: object, delayed: Sequence[tuple[float, object]] | None = None, *, N: int | None = None, tol: float = 1e-10
+) -> SpectralResult:
     """Spectral abscissa and rightmost roots of :math:`\\dot x = A_0 x + \\sum_j A_j x(t-\\tau_j)`.
 
     Parameters
@@ -365,8 +389,12 @@ def spectral_abscissa(A0: object, delayed: Sequence[tuple[float, object]] | None
         if N < 2:
             raise InputError("N", N, "must be >= 2", "pass an integer Chebyshev degree >= 2")
         if (N + 1) * A.shape[0] > 4 * _MAX_DIM:
-            raise InputError("N", N, f"gives a {(N + 1) * A.shape[0]}-row discretisation, beyond {4 * _MAX_DIM}",
-                             "pass a smaller N (or none: it is chosen automatically)")
+            raise InputError(
+                "N",
+                N,
+                f"gives a {(N + 1) * A.shape[0]}-row discretisation, beyond {4 * _MAX_DIM}",
+                "pass a smaller N (or none: it is chosen automatically)",
+            )
     blocks = _irreducible_blocks(A, mats)
     results = []
     for index in blocks:
@@ -380,13 +408,24 @@ def spectral_abscissa(A0: object, delayed: Sequence[tuple[float, object]] | None
     right = _merge([p[0] for p in pairs])
     residual = max((res for root, res in pairs if root in right), default=np.inf)
     failed = [f"block {i}: {r.message}" for i, r in enumerate(results) if not r.converged]
-    message = results[best].message if len(results) == 1 else (
-        f"{len(results)} diagonal blocks of sizes {[int(b.size) for b in blocks]} (block-triangular "
-        f"structure: det Delta factorises); rightmost in block {best}: {results[best].message}")
+    message = (
+        results[best].message
+        if len(results) == 1
+        else (
+            f"{len(results)} diagonal blocks of sizes {[int(b.size) for b in blocks]} (block-triangular "
+            f"structure: det Delta factorises); rightmost in block {best}: {results[best].message}"
+        )
+    )
     if failed and len(results) > 1:
         message += "; " + "; ".join(failed)
-    return SpectralResult(alpha, np.array(sorted(right, key=lambda z: z.imag), dtype=complex), residual,
-                          max(r.N for r in results), not failed, f"{message}; residual {residual:.1e}")
+    return SpectralResult(
+        alpha,
+        np.array(sorted(right, key=lambda z: z.imag), dtype=complex),
+        residual,
+        max(r.N for r in results),
+        not failed,
+        f"{message}; residual {residual:.1e}",
+    )
 
 
 def scalar_roots_lambertw(a: float, b: float, tau: float, branches: Sequence[int] = (0,)) -> np.ndarray:
@@ -423,20 +462,22 @@ def scalar_roots_lambertw(a: float, b: float, tau: float, branches: Sequence[int
         try:
             values[name] = complex(value)  # type: ignore[arg-type]
         except (TypeError, ValueError):
-            raise InputError(name, value, "must be a (real or complex) number", f"pass a number for {name}") \
-                from None
+            raise InputError(name, value, "must be a (real or complex) number", f"pass a number for {name}") from None
         if not np.isfinite(values[name]):
             raise InputError(name, value, "must be finite", f"pass a finite {name}")
     ks = []
     for k in branches:
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
-            raise InputError("branches", branches, "must contain only integers",
-                             "pass e.g. branches=(0, -1, 1)")
+            raise InputError("branches", branches, "must contain only integers", "pass e.g. branches=(0, -1, 1)")
         ks.append(int(k))
     av, bv = values["a"], values["b"]
     with np.errstate(over="ignore", invalid="ignore"):
         z = bv * t * np.exp(-av * t)
     if not np.isfinite(z):
-        raise InputError("a", a, f"makes b*tau*exp(-a*tau) overflow (a*tau = {av * t})",
-                         "rescale time so that |a| * tau is below about 700")
+        raise InputError(
+            "a",
+            a,
+            f"makes b*tau*exp(-a*tau) overflow (a*tau = {av * t})",
+            "rescale time so that |a| * tau is below about 700",
+        )
     return np.array([av + scipy.special.lambertw(z, k) / t for k in ks], dtype=complex)

@@ -56,8 +56,12 @@ def aligned_step(delays: Sequence[float], h_max: float) -> tuple[float, np.ndarr
     dmin = float(d.min())
     n0 = max(1, int(np.ceil(dmin / h_max * (1 - 1e-12))))
     if n0 > 10**7:
-        raise InputError("h_max", h_max, f"is too small for the delays: min(delays)/h_max = {n0:.3g} > 1e7 "
-                         "steps per delay", "pass a larger h_max")
+        raise InputError(
+            "h_max",
+            h_max,
+            f"is too small for the delays: min(delays)/h_max = {n0:.3g} > 1e7 steps per delay",
+            "pass a larger h_max",
+        )
     n = np.arange(n0, _MAX_REFINE * n0 + 1, dtype=float)
     ratio = d[:, None] * n[None, :] / dmin  # delay_j / h for h = dmin / n
     ok = np.all(np.abs(ratio - np.rint(ratio)) <= ALIGN_RTOL * ratio, axis=0)
@@ -65,12 +69,17 @@ def aligned_step(delays: Sequence[float], h_max: float) -> tuple[float, np.ndarr
         h = dmin / n[np.argmax(ok)]
         steps = float(d.max()) / h
         if steps > 10**7:
-            raise InputError("delays", tuple(float(v) for v in d), f"span too many steps: the step that fits the "
-                             f"smallest delay is h = {h:.3g}, so the largest delay is {steps:.3g} > 1e7 steps",
-                             "pass delays of comparable size (or rescale time)")
+            raise InputError(
+                "delays",
+                tuple(float(v) for v in d),
+                f"span too many steps: the step that fits the "
+                f"smallest delay is h = {h:.3g}, so the largest delay is {steps:.3g} > 1e7 steps",
+                "pass delays of comparable size (or rescale time)",
+            )
         return h, np.rint(d / h).astype(np.int64)
     raise NotCommensurateError(
-        "delays", tuple(float(v) for v in d),
+        "delays",
+        tuple(float(v) for v in d),
         f"no step h in [h_max/{_MAX_REFINE}, h_max] (h_max={h_max:g}) makes every delay an integer multiple "
         f"of h to relative tolerance {ALIGN_RTOL:g}",
         "round the delays to commensurate values, or pass h explicitly (the delays are then read by "

@@ -36,7 +36,7 @@ import numpy as np
 
 from .._validate import delays_tuple, positive, positive_int
 from ..errors import InputError
-from ..history import History
+from ..model.history import History
 from .grid import aligned_step, alignment
 from .result import STATUS_MESSAGES, DDEResult
 from .tableau import RK4, Tableau
@@ -73,8 +73,7 @@ class Lag:
         if self.components is None:
             object.__setattr__(self, "components", slice(None))
         if not isinstance(self.components, slice):
-            raise InputError("Lag.components", self.components, "must be a slice of the state",
-                             "pass e.g. slice(0, 2)")
+            raise InputError("Lag.components", self.components, "must be a slice of the state", "pass e.g. slice(0, 2)")
         object.__setattr__(self, "delays", d)
 
 
@@ -148,8 +147,12 @@ def solve_dde(
     if not isinstance(tableau, Tableau):
         raise InputError("tableau", tableau, "must be a Tableau", "use seqpred_verify.integrate.RK4")
     if not isinstance(history, History):
-        raise InputError("history", history, "must be a seqpred_verify History",
-                         "build one with seqpred_verify.history (e.g. ConstantHistory)")
+        raise InputError(
+            "history",
+            history,
+            "must be a seqpred_verify History",
+            "build one with seqpred_verify.model.history (e.g. ConstantHistory)",
+        )
     t_end = positive("t_end", t_end)
     save_every = positive_int("save_every", save_every)
     blowup_threshold = positive("blowup_threshold", blowup_threshold)
@@ -163,15 +166,24 @@ def solve_dde(
     else:
         h = positive("h", h)
         if all_delays and min(all_delays) < h * (1 - 1e-12):
-            raise InputError("h", h, f"must not exceed the smallest delay {min(all_delays):g} (an explicit "
-                             "method cannot read the current step)", "pass a smaller h, or none")
+            raise InputError(
+                "h",
+                h,
+                f"must not exceed the smallest delay {min(all_delays):g} (an explicit "
+                "method cannot read the current step)",
+                "pass a smaller h, or none",
+            )
     B, N = history.batch, history.n
     if B < 1:
         raise InputError("history", history, "must have a batch of at least one member", "pass one history or more")
     if max((d / h for d in all_delays), default=0.0) * 2 * B * N > MAX_SAVED:
-        raise InputError("lags", tuple(all_delays), f"need a history ring of {2 * max(all_delays) / h:.3g} half-steps "
-                         f"x {B * N} values, beyond the limit of {MAX_SAVED:.0e} values",
-                         "use shorter delays, a larger h, or a smaller batch")
+        raise InputError(
+            "lags",
+            tuple(all_delays),
+            f"need a history ring of {2 * max(all_delays) / h:.3g} half-steps "
+            f"x {B * N} values, beyond the limit of {MAX_SAVED:.0e} values",
+            "use shorter delays, a larger h, or a smaller batch",
+        )
     readers = [_Reader(g, h, N) for g in lags]
     aligned = all(r.trivial for r in readers)
     back = max((r.back for r in readers), default=0)
@@ -179,9 +191,13 @@ def solve_dde(
     nsteps = int(math.ceil(t_end / (h * save_every) - 1e-9)) * save_every
     if nsteps > MAX_STEPS or (nsteps // save_every + 1) * B * N > MAX_SAVED:
         saved = (nsteps // save_every + 1) * B * N
-        raise InputError("t_end", t_end, f"needs {nsteps:.3g} steps of h = {h:.3g} and {saved:.3g} saved values; "
-                         f"the limits are {MAX_STEPS:.0e} steps and {MAX_SAVED:.0e} values",
-                         "shorten the horizon, raise h (h_max) or save_every, or split the batch")
+        raise InputError(
+            "t_end",
+            t_end,
+            f"needs {nsteps:.3g} steps of h = {h:.3g} and {saved:.3g} saved values; "
+            f"the limits are {MAX_STEPS:.0e} steps and {MAX_SAVED:.0e} values",
+            "shorten the horizon, raise h (h_max) or save_every, or split the batch",
+        )
     hist_s = np.arange(-2 * back, 1) * (h / 2)
     ring = np.empty((L, B, N))
     ring[np.arange(-2 * back, 1) % L] = np.swapaxes(history(hist_s), 0, 1)
@@ -204,10 +220,12 @@ def solve_dde(
                 continue
             h00, h01 = 2 * th**3 - 3 * th**2 + 1, -2 * th**3 + 3 * th**2
             h10, h11 = th**3 - 2 * th**2 + th, th**3 - th**2
-            out[:, g] = ((h00 + 4 * h11) * ring[(2 * jj) % L, :, r.sl]
-                         + (h01 + 4 * h11) * ring[(2 * jj + 2) % L, :, r.sl]
-                         - 8 * h11 * ring[(2 * jj + 1) % L, :, r.sl]
-                         + h * (h10 + h11) * slopes[jj % (back + 1), :, r.sl])  # type: ignore[index]
+            out[:, g] = (
+                (h00 + 4 * h11) * ring[(2 * jj) % L, :, r.sl]
+                + (h01 + 4 * h11) * ring[(2 * jj + 2) % L, :, r.sl]
+                - 8 * h11 * ring[(2 * jj + 1) % L, :, r.sl]
+                + h * (h10 + h11) * slopes[jj % (back + 1), :, r.sl]
+            )  # type: ignore[index]
         return out, started
 
     def reads(n: int, node: int) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
@@ -277,8 +295,18 @@ def solve_dde(
     if status:
         message += f" {int(blown.sum())} of {B} trajectories blew up (first at t = {np.nanmin(t_blow):.6g})."
     return DDEResult(
-        t=np.arange(n_save) * (h * save_every), y=y_out, dy=dy_out, status=status, message=message,
-        success=status == 0, blown_up=blown, t_blowup=t_blow, h=h, aligned=aligned, nfev=nfev, nsteps=nsteps,
+        t=np.arange(n_save) * (h * save_every),
+        y=y_out,
+        dy=dy_out,
+        status=status,
+        message=message,
+        success=status == 0,
+        blown_up=blown,
+        t_blowup=t_blow,
+        h=h,
+        aligned=aligned,
+        nfev=nfev,
+        nsteps=nsteps,
         history_slots=L,
     )
 
@@ -287,5 +315,9 @@ def _check_rhs_output(rhs: RHS, dy: object, B: int, N: int) -> None:
     """Check the first right-hand-side output once: an ndarray of shape (B, N)."""
     if not isinstance(dy, np.ndarray) or dy.shape != (B, N):
         shape = getattr(dy, "shape", type(dy).__name__)
-        raise InputError("rhs", rhs, f"must return an ndarray of shape (B, N) = ({B}, {N}), returned {shape}",
-                         "return one derivative per state component and batch member")
+        raise InputError(
+            "rhs",
+            rhs,
+            f"must return an ndarray of shape (B, N) = ({B}, {N}), returned {shape}",
+            "return one derivative per state component and batch member",
+        )

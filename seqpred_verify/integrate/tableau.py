@@ -43,8 +43,10 @@ class Tableau:
         if any(len(row) != i for i, row in enumerate(self.a)):
             raise ValueError(f"tableau {self.name}: row i of a must have i entries (explicit method)")
         if any(c not in (0.0, 0.5, 1.0) for c in self.c):
-            raise ValueError(f"tableau {self.name}: nodes must lie in {{0, 1/2, 1}} so that delayed "
-                             "arguments fall on the half-step grid")
+            raise ValueError(
+                f"tableau {self.name}: nodes must lie in {{0, 1/2, 1}} so that delayed "
+                "arguments fall on the half-step grid"
+            )
         if not np.isclose(sum(self.b), 1.0) or not np.isclose(sum(self.mid), 0.5):
             raise ValueError(f"tableau {self.name}: weights must sum to 1 and mid weights to 1/2")
 

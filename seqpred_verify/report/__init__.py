@@ -24,6 +24,22 @@ from .build import (
 )
 from .render import render_html, render_markdown
 
-__all__ = ["PAPER_CASES", "SCHEMA_VERSION", "Progress", "Report", "ReportFigure", "build_report", "canonical_json",
-           "check_record", "collect", "design_checks", "exit_code", "load_schema", "render_html", "render_markdown",
-           "reproduce", "validate", "write_report"]
+__all__ = [
+    "PAPER_CASES",
+    "SCHEMA_VERSION",
+    "Progress",
+    "Report",
+    "ReportFigure",
+    "build_report",
+    "canonical_json",
+    "check_record",
+    "collect",
+    "design_checks",
+    "exit_code",
+    "load_schema",
+    "render_html",
+    "render_markdown",
+    "reproduce",
+    "validate",
+    "write_report",
+]

@@ -1,15 +1,15 @@
 """Stability reports: collect the evidence for one design and write ``data.json``, figures, ``report.md``/``.html``.
 
-A report gathers, for an example of :mod:`seqpred_verify.examples` (or any design with initial data):
+A report gathers, for an example of :mod:`seqpred_verify.control.examples` (or any design with initial data):
 
 * the closed loop from the paper's initial data (Figs. 1-6 reproduced: transients and ``z_m(t)`` beside
   ``x(t + d)``), simulated with :func:`seqpred_verify.simulate`;
 * the stage errors (e1)/(ei) or (e0)/(ei') (:mod:`seqpred_verify.analysis.stages`), their fitted envelopes
   (:func:`~seqpred_verify.analysis.fit_envelope`), the exact rates of their linearisation (spectral
   abscissa) and the rates Halanay's inequality (Lemma 1) guarantees with the printed and the corrected
-  constants (:mod:`seqpred_verify.theorems`), and the proofs' differential inequalities checked on the
+  constants (:mod:`seqpred_verify.control.theorems`), and the proofs' differential inequalities checked on the
   trajectory;
-* every assumption's verdict (:func:`seqpred_verify.checks.check_assumptions`), with the Lipschitz
+* every assumption's verdict (:func:`seqpred_verify.verify.checks.check_assumptions`), with the Lipschitz
   brackets and the stability certificates;
 * the bounds on m as stated and corrected (``design.bounds``) and the empirical minimum m: the smallest
   m (scanned upwards from 1) for which the paper's data and a few random histories show GAS evidence;
@@ -29,31 +29,51 @@ import math
 import os
 import re
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .. import __version__
 from .._progress import Progress
 from .._validate import positive, positive_int
+from .._version import __version__
 from ..analysis import fit_envelope
 from ..analysis.stages import exact_stage_rates
 from ..analysis.table import StageTable, stage_table
-from ..certificates.spectral import SpectralResult, spectral_abscissa
-from ..checks import check_assumptions
-from ..closedloop import ClosedLoopResult
-from ..design import OutputFeedbackDesign, StateFeedbackDesign, output_feedback, state_feedback
+from ..certificates import SpectralResult, spectral_abscissa
+from ..control.design import OutputFeedbackDesign, StateFeedbackDesign, output_feedback, state_feedback
+from ..control.examples import Example, get_example
+from ..control.result import ClosedLoopResult
 from ..errors import InputError
-from ..examples import Example, get_example
-from ..history import ConstantHistory, FourierHistory, History, concat_histories, stack_histories
-from ..testing import GasEvidence, describe_member, gas_evidence
+from ..model.history import ConstantHistory, History, concat_histories, random_histories, stack_histories
 from ..verdict import Check, jsonable
+from ..verify.checks import check_assumptions
+from ..verify.gas import GasEvidence, describe_member, gas_evidence
 from . import figures as fg
+from .document import Report, ReportFigure
+from .render import render_html, render_markdown
 
-__all__ = ["SCHEMA_VERSION", "PAPER_CASES", "Progress", "ReportFigure", "Report", "collect", "write_report",
-           "build_report", "reproduce", "design_checks", "check_record", "exit_code", "canonical_json",
-           "load_schema", "validate", "with_m", "stage_records", "schema_errors", "random_histories", "canonical"]
+__all__ = [
+    "SCHEMA_VERSION",
+    "PAPER_CASES",
+    "Progress",
+    "ReportFigure",
+    "Report",
+    "collect",
+    "write_report",
+    "build_report",
+    "reproduce",
+    "design_checks",
+    "check_record",
+    "exit_code",
+    "canonical_json",
+    "load_schema",
+    "validate",
+    "with_m",
+    "stage_records",
+    "schema_errors",
+    "canonical",
+]
 
 SCHEMA_VERSION = "1.0.0"
 PAPER_CASES = ("pendulum-s1", "pendulum-s2", "pendulum-o1", "scalar-cubic")
@@ -67,40 +87,6 @@ _HORIZON_FACTOR = 2.0  # reports simulate twice the example's horizon, so that s
 _JACOBIAN_STEP = 1e-6
 _CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
 _FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
-
-
-@dataclass(frozen=True)
-class ReportFigure:
-    """One figure: its file name, title, caption and PNG bytes."""
-
-    id: str
-    file: str
-    title: str
-    caption: str
-    paper_figure: int | None
-    png: bytes = field(repr=False)
-
-
-@dataclass(frozen=True, eq=False)
-class Report:
-    """A collected report: the canonical data (what ``data.json`` holds) and the figures.
-
-    Attributes
-    ----------
-    name : str
-    data : dict
-        JSON-ready, rounded (:func:`canonical`); validated against ``schema.json``.
-    figures : tuple of ReportFigure
-    """
-
-    name: str
-    data: dict[str, Any]
-    figures: tuple[ReportFigure, ...]
-
-    @property
-    def ok(self) -> bool:
-        """True when the paper's initial data show GAS evidence (the simulation converged)."""
-        return self.data["simulation"]["status"] == "converged"
 
 
 # ------------------------------------------------------------------------------------------------ JSON
@@ -152,8 +138,9 @@ _TYPES: dict[str, Callable[[Any], bool]] = {
 }
 
 
-def schema_errors(value: Any, schema: Mapping[str, Any], path: str = "$",
-                  root: Mapping[str, Any] | None = None) -> list[str]:
+def schema_errors(
+    value: Any, schema: Mapping[str, Any], path: str = "$", root: Mapping[str, Any] | None = None
+) -> list[str]:
     """The built-in validator: errors of ``value`` against the subset of JSON Schema (2020-12) that
     ``schema.json`` uses: ``$ref`` to ``#/$defs``, ``type``, ``enum``, ``const``, ``minimum``, ``minLength``,
     ``pattern``, ``required``, ``properties``, ``additionalProperties`` and ``items``."""
@@ -215,8 +202,13 @@ def validate(data: Any, schema: Mapping[str, Any] | None = None) -> list[str]:
 def check_record(check: Check) -> dict[str, Any]:
     """A flat record of a check: ``id``, ``verdict``, ``certified``, ``margin``, ``message`` and its figures
     (the evidence entries named in :data:`FIGURE_KEYS`: Lipschitz ``lower``/``upper``, certificate ``rate``)."""
-    record: dict[str, Any] = {"id": check.id, "verdict": check.verdict, "certified": check.certified,
-                              "margin": jsonable(check.margin), "message": check.message}
+    record: dict[str, Any] = {
+        "id": check.id,
+        "verdict": check.verdict,
+        "certified": check.certified,
+        "margin": jsonable(check.margin),
+        "message": check.message,
+    }
     for key in FIGURE_KEYS:
         if key in check.evidence:
             record[key] = jsonable(check.evidence[key])
@@ -253,8 +245,10 @@ def _linearisation_checks(design: StateFeedbackDesign | OutputFeedbackDesign) ->
     """Exact decay of the linearised dynamics: the delay-free loop, the observer error and the predictor stages
     (:func:`~seqpred_verify.analysis.stages.exact_stage_rates`)."""
     rates = exact_stage_rates(design)
-    parts = [("linearisation.plant", "delay-free closed loop (s2)", _plant_rate(design)),
-             ("linearisation.predictor", "predictor stages (e1)/(ei)", rates.predictor)]
+    parts = [
+        ("linearisation.plant", "delay-free closed loop (s2)", _plant_rate(design)),
+        ("linearisation.predictor", "predictor stages (e1)/(ei)", rates.predictor),
+    ]
     if rates.observer is not None:
         parts.insert(1, ("linearisation.observer", "observer error (de0)", rates.observer))
     out = []
@@ -267,21 +261,41 @@ def _linearisation_checks(design: StateFeedbackDesign | OutputFeedbackDesign) ->
         elif rate < -_CRITICAL:
             verdict, msg = "violated", f"{what}: the linearisation at 0 grows at rate {-rate:.6g} (unstable)"
         else:
-            verdict, msg = "inconclusive", (f"{what}: the linearisation is critical (|rate| = {abs(rate):.2g} <= "
-                                            f"{_CRITICAL:g}, below the accuracy of the difference Jacobian); it "
-                                            "decides nothing")
-        out.append(Check(cid, verdict, msg + " (spectral abscissa; numerical, not a certificate).", certified=False,
-                         margin=rate, evidence={"rate": rate, "rightmost": [[z.real, z.imag] for z in res.rightmost],
-                                                "converged": res.converged}))
+            verdict, msg = (
+                "inconclusive",
+                (
+                    f"{what}: the linearisation is critical (|rate| = {abs(rate):.2g} <= "
+                    f"{_CRITICAL:g}, below the accuracy of the difference Jacobian); it "
+                    "decides nothing"
+                ),
+            )
+        out.append(
+            Check(
+                cid,
+                verdict,
+                msg + " (spectral abscissa; numerical, not a certificate).",
+                certified=False,
+                margin=rate,
+                evidence={
+                    "rate": rate,
+                    "rightmost": [[z.real, z.imag] for z in res.rightmost],
+                    "converged": res.converged,
+                },
+            )
+        )
     return tuple(out)
 
 
 def design_checks(design: StateFeedbackDesign | OutputFeedbackDesign, *, seed: int = 0) -> tuple[Check, ...]:
-    """Every static check of a design: the assumptions (:func:`~seqpred_verify.checks.check_assumptions`)
+    """Every static check of a design: the assumptions (:func:`~seqpred_verify.verify.checks.check_assumptions`)
     and the exact rates of the linearised stage dynamics."""
     if not isinstance(design, (StateFeedbackDesign, OutputFeedbackDesign)):
-        raise InputError("design", design, "must be a StateFeedbackDesign or OutputFeedbackDesign",
-                         "build it with state_feedback(...) or output_feedback(...)")
+        raise InputError(
+            "design",
+            design,
+            "must be a StateFeedbackDesign or OutputFeedbackDesign",
+            "build it with state_feedback(...) or output_feedback(...)",
+        )
     return tuple(check_assumptions(design, seed=seed)) + _linearisation_checks(design)
 
 
@@ -293,32 +307,24 @@ def with_m(design: StateFeedbackDesign | OutputFeedbackDesign, m: int) -> StateF
     m = positive_int("m", m)
     if isinstance(design, StateFeedbackDesign):
         return state_feedback(design.system, design.controller, d=design.d, L_f=design.L_f, eps=design.eps, m=m)
-    return output_feedback(design.system, design.controller, design.observer, d=design.d, tau=design.tau,
-                           L_F=design.L_F, L_h=design.L_h, eps=design.eps, m=m)
-
-
-def _blocks(design: StateFeedbackDesign | OutputFeedbackDesign) -> int:
-    return design.m + (1 if isinstance(design, OutputFeedbackDesign) else 0)
-
-
-def random_histories(rng: np.random.Generator, batch: int, n: int, window: float, amplitude: float) -> FourierHistory:
-    """Seeded random Fourier histories on ``[-window, 0]``: a mean of magnitude in ``[0.1, 1] amplitude`` with
-    random sign (never zero) and two harmonics of size up to ``0.3 amplitude``."""
-    mean = rng.choice([-1.0, 1.0], size=(batch, n)) * rng.uniform(0.1, 1.0, size=(batch, n)) * amplitude
-    cos, sin = (rng.uniform(-0.3, 0.3, size=(batch, 2, n)) * amplitude for _ in range(2))
-    return FourierHistory(mean, cos, sin, period=2.0 * window)
-
-
-def _window(design: StateFeedbackDesign | OutputFeedbackDesign) -> float:
-    tau = design.tau if isinstance(design, OutputFeedbackDesign) else 0.0
-    return max(design.system.max_delay, design.d + tau)
+    return output_feedback(
+        design.system,
+        design.controller,
+        design.observer,
+        d=design.d,
+        tau=design.tau,
+        L_F=design.L_F,
+        L_h=design.L_h,
+        eps=design.eps,
+        m=m,
+    )
 
 
 def _z_blocks(z_history: History, design: StateFeedbackDesign | OutputFeedbackDesign) -> History:
     """The example's predictor history as ``blocks * n`` components (one copy per block)."""
     n = design.system.n
     if z_history.n == n:
-        return concat_histories([z_history] * _blocks(design))
+        return concat_histories([z_history] * design.blocks)
     return z_history
 
 
@@ -336,26 +342,40 @@ class _Labels:
 def _labels(example: Example) -> _Labels:
     system = example.design.system
     if example.name.startswith("pendulum"):
-        return _Labels(fg.SignalLabels(("x_1 = theta (rad)", "x_2 = dtheta/dt (rad/s)"), ("u (N m)",)),
-                       "theta in rad, dtheta/dt in rad/s, u (torque) in N m")
-    return _Labels(fg.SignalLabels(tuple(f"x_{j + 1} (-)" for j in range(system.n)),
-                                   tuple(f"u_{j + 1} (-)" for j in range(system.p))),
-                   "dimensionless state and input")
+        return _Labels(
+            fg.SignalLabels(("x_1 = theta (rad)", "x_2 = dtheta/dt (rad/s)"), ("u (N m)",)),
+            "theta in rad, dtheta/dt in rad/s, u (torque) in N m",
+        )
+    return _Labels(
+        fg.SignalLabels(
+            tuple(f"x_{j + 1} (-)" for j in range(system.n)), tuple(f"u_{j + 1} (-)" for j in range(system.p))
+        ),
+        "dimensionless state and input",
+    )
 
 
 def _parameters(design: StateFeedbackDesign | OutputFeedbackDesign) -> dict[str, Any]:
     system = design.system
-    common = {"kind": "state" if isinstance(design, StateFeedbackDesign) else "output", "d": design.d,
-              "delays": list(system.delays), "m": design.m, "gain": design.gain, "eps": design.eps,
-              "spacing": design.spacing, "n": system.n, "p": system.p, "system": system.name,
-              "controller": design.controller.name}
+    common = {
+        "kind": "state" if isinstance(design, StateFeedbackDesign) else "output",
+        "d": design.d,
+        "delays": list(system.delays),
+        "m": design.m,
+        "gain": design.gain,
+        "eps": design.eps,
+        "spacing": design.spacing,
+        "n": system.n,
+        "p": system.p,
+        "system": system.name,
+        "controller": design.controller.name,
+    }
     if isinstance(design, StateFeedbackDesign):
         return common | {"tau": 0.0, "L_f": design.L_f}
     return common | {"tau": design.tau, "L_F": design.L_F, "L_h": design.L_h, "observer": design.observer.name}
 
 
 def _describe(history: History) -> str:
-    """``(1, 0)`` for a constant history (the paper's data), else :func:`~seqpred_verify.testing.describe_member`."""
+    """``(1, 0)`` for a constant history (the paper's data), else :func:`~seqpred_verify.verify.gas.describe_member`."""
     if isinstance(history, ConstantHistory) and history.batch == 1:
         return "(" + ", ".join(f"{v:g}" for v in np.asarray(history.value, dtype=float).ravel()) + ")"
     return describe_member(history, 0)
@@ -364,11 +384,14 @@ def _describe(history: History) -> str:
 def _caption(example: Example, T: float, h: float) -> str:
     p = _parameters(example.design)
     delta = ", ".join(f"{v:g}" for v in p["delays"]) or "none"
-    consts = (f"L_f = {p['L_f']:g}" if p["kind"] == "state" else f"L_F = {p['L_F']:g}, L_h = {p['L_h']:g}, "
-              f"tau = {p['tau']:g}")
-    return (f"{example.reference}: d = {p['d']:g}, delta = {delta}, m = {p['m']}, gain {p['gain']:g}, {consts}; "
-            f"x(s) = {_describe(example.x_history)}, predictors {_describe(example.z_history)} on [-r, 0]; "
-            f"RK4, h = {h:g} s, T = {T:g} s.")
+    consts = (
+        f"L_f = {p['L_f']:g}" if p["kind"] == "state" else f"L_F = {p['L_F']:g}, L_h = {p['L_h']:g}, tau = {p['tau']:g}"
+    )
+    return (
+        f"{example.reference}: d = {p['d']:g}, delta = {delta}, m = {p['m']}, gain {p['gain']:g}, {consts}; "
+        f"x(s) = {_describe(example.x_history)}, predictors {_describe(example.z_history)} on [-r, 0]; "
+        f"RK4, h = {h:g} s, T = {T:g} s."
+    )
 
 
 def _paper_figures(reference: str) -> tuple[int | None, int | None]:
@@ -378,9 +401,16 @@ def _paper_figures(reference: str) -> tuple[int | None, int | None]:
 
 def _envelope_record(t: np.ndarray, norm: np.ndarray, t_min: float) -> dict[str, Any]:
     fit = fit_envelope(t, norm, t_min=t_min)
-    return {"rate": float(fit.rate), "C": float(fit.C), "kind": str(fit.kind), "power_exponent":
-            float(fit.power_exponent), "t_start": float(fit.t_start), "t_end": float(fit.t_end),
-            "tightness": float(fit.tightness), "message": str(fit.message)}
+    return {
+        "rate": float(fit.rate),
+        "C": float(fit.C),
+        "kind": str(fit.kind),
+        "power_exponent": float(fit.power_exponent),
+        "t_start": float(fit.t_start),
+        "t_end": float(fit.t_end),
+        "tightness": float(fit.tightness),
+        "message": str(fit.message),
+    }
 
 
 def stage_records(table: StageTable) -> list[dict[str, Any]]:
@@ -391,11 +421,23 @@ def stage_records(table: StageTable) -> list[dict[str, Any]]:
     with the printed / corrected constants (None where ``a <= b``), ``violations_*`` the violating samples
     of that inequality on the trajectory.
     """
-    return [{"index": r.stage, "name": "observer" if r.stage == 0 else f"stage {r.stage}", "kind": r.kind,
-             "C": r.C, "rate": r.rate, "t_end": r.t_end, "exact_rate": r.cascade, "exact_homogeneous_rate": r.exact,
-             "guaranteed_printed": r.guaranteed_stated, "guaranteed_corrected": r.guaranteed_corrected,
-             "violations_printed": r.violations_stated, "violations_corrected": r.violations_corrected}
-            for r in table.rows]
+    return [
+        {
+            "index": r.stage,
+            "name": "observer" if r.stage == 0 else f"stage {r.stage}",
+            "kind": r.kind,
+            "C": r.C,
+            "rate": r.rate,
+            "t_end": r.t_end,
+            "exact_rate": r.cascade,
+            "exact_homogeneous_rate": r.exact,
+            "guaranteed_printed": r.guaranteed_stated,
+            "guaranteed_corrected": r.guaranteed_corrected,
+            "violations_printed": r.violations_stated,
+            "violations_corrected": r.violations_corrected,
+        }
+        for r in table.rows
+    ]
 
 
 def _stage_section(table: StageTable) -> tuple[list[dict[str, Any]], fg.StageCurves, list[dict[str, Any]]]:
@@ -404,23 +446,54 @@ def _stage_section(table: StageTable) -> tuple[list[dict[str, Any]], fg.StageCur
     records = stage_records(table)
     norms = [errors.norm(r.stage)[0] for r in table.rows]
     curves = fg.StageCurves(
-        index=tuple(r.stage for r in table.rows), t=tuple(errors.t[np.isfinite(v)] for v in norms),
-        norm=tuple(v[np.isfinite(v)] for v in norms), C=tuple(r.C for r in table.rows),
+        index=tuple(r.stage for r in table.rows),
+        t=tuple(errors.t[np.isfinite(v)] for v in norms),
+        norm=tuple(v[np.isfinite(v)] for v in norms),
+        C=tuple(r.C for r in table.rows),
         fitted=tuple(r.rate for r in table.rows),
-        rates={"exact": [r.cascade for r in table.rows], "printed": [r.guaranteed_stated for r in table.rows],
-               "corrected": [r.guaranteed_corrected for r in table.rows]})
-    inequalities = [{"stage": q.stage, "kind": q.kind, "label": q.constants.label, "a": q.constants.a,
-                     "b": q.constants.b, "window": q.constants.window, "valid": q.constants.valid,
-                     "guaranteed_rate": q.norm_rate, "violations": q.violations.count,
-                     **check_record(q.check)} for q in table.checks]
+        rates={
+            "exact": [r.cascade for r in table.rows],
+            "printed": [r.guaranteed_stated for r in table.rows],
+            "corrected": [r.guaranteed_corrected for r in table.rows],
+        },
+    )
+    inequalities = [
+        {
+            "stage": q.stage,
+            "kind": q.kind,
+            "label": q.constants.label,
+            "a": q.constants.a,
+            "b": q.constants.b,
+            "window": q.constants.window,
+            "valid": q.constants.valid,
+            "guaranteed_rate": q.norm_rate,
+            "violations": q.violations.count,
+            **check_record(q.check),
+        }
+        for q in table.checks
+    ]
     inequalities.append({"stage": None, "kind": "identity", **check_record(table.identity)})
     return records, curves, inequalities
 
 
-def _gas(design: StateFeedbackDesign | OutputFeedbackDesign, x_history: History, z_history: History, T: float,
-         exponential: bool, h_max: float) -> GasEvidence:
-    return gas_evidence(design, x_history, z_history, T=T, allow_power=not exponential,
-                        final_ratio=_FINAL_RATIO[exponential], h_max=h_max, save_derivative=True)
+def _gas(
+    design: StateFeedbackDesign | OutputFeedbackDesign,
+    x_history: History,
+    z_history: History,
+    T: float,
+    exponential: bool,
+    h_max: float,
+) -> GasEvidence:
+    return gas_evidence(
+        design,
+        x_history,
+        z_history,
+        T=T,
+        allow_power=not exponential,
+        final_ratio=_FINAL_RATIO[exponential],
+        h_max=h_max,
+        save_derivative=True,
+    )
 
 
 def _worst(signal_rates: np.ndarray, kinds: np.ndarray) -> float | None:
@@ -428,12 +501,20 @@ def _worst(signal_rates: np.ndarray, kinds: np.ndarray) -> float | None:
     return float(np.nanmin(rates)) if np.isfinite(rates).any() else None
 
 
-def _empirical_m(example: Example, T: float, exponential: bool, h_max: float, seed: int, n_random: int,
-                 m_max: int, progress: Progress) -> dict[str, Any]:
+def _empirical_m(
+    example: Example,
+    T: float,
+    exponential: bool,
+    h_max: float,
+    seed: int,
+    n_random: int,
+    m_max: int,
+    progress: Progress,
+) -> dict[str, Any]:
     """Scan m = 1, 2, ... for the first m whose loop shows GAS evidence from the paper's data and random data."""
     design, n = example.design, example.design.system.n
     rng = np.random.default_rng(seed + 1)
-    window = _window(design)
+    window = design.window
     xs = stack_histories([example.x_history, random_histories(rng, n_random, n, window, 1.0)])
     zs = random_histories(rng, n_random, n, window, 0.5)
     tried = []
@@ -442,22 +523,42 @@ def _empirical_m(example: Example, T: float, exponential: bool, h_max: float, se
         progress.step(f"m-scan m = {m}")
         candidate = with_m(design, m)
         paper_z = _z_blocks(example.z_history, candidate)
-        z = stack_histories([paper_z, concat_histories([zs] * _blocks(candidate))])
+        z = stack_histories([paper_z, concat_histories([zs] * candidate.blocks)])
         ev = _gas(candidate, xs, z, T, exponential, h_max)
         plant = ev.signal("plant")
-        tried.append({"m": m, "converged": bool(ev.passed), "plant_converged": int(plant.passed.sum()),
-                      "members": int(plant.passed.size), "worst_plant_rate": _worst(plant.fit.rate, plant.fit.kind)})
+        tried.append(
+            {
+                "m": m,
+                "converged": bool(ev.passed),
+                "plant_converged": int(plant.passed.sum()),
+                "members": int(plant.passed.size),
+                "worst_plant_rate": _worst(plant.fit.rate, plant.fit.kind),
+            }
+        )
         if ev.passed:
             found = m
             break
-    return {"m_min": found, "m_max_tried": tried[-1]["m"] if tried else 0, "tried": tried,
-            "random_histories": n_random, "seed": seed + 1,
-            "criterion": "smallest m (scanned from 1) for which the paper's data and the random histories show GAS "
-                         "evidence for the plant and every stage (seqpred_verify.testing.gas_evidence)"}
+    return {
+        "m_min": found,
+        "m_max_tried": tried[-1]["m"] if tried else 0,
+        "tried": tried,
+        "random_histories": n_random,
+        "seed": seed + 1,
+        "criterion": "smallest m (scanned from 1) for which the paper's data and the random histories show GAS "
+        "evidence for the plant and every stage (seqpred_verify.verify.gas.gas_evidence)",
+    }
 
 
-def _figures(example: Example, result: ClosedLoopResult, curves: fg.StageCurves, labels: fg.SignalLabels,
-             passed: np.ndarray, *, T: float, seed: int) -> tuple[ReportFigure, ...]:
+def _figures(
+    example: Example,
+    result: ClosedLoopResult,
+    curves: fg.StageCurves,
+    labels: fg.SignalLabels,
+    passed: np.ndarray,
+    *,
+    T: float,
+    seed: int,
+) -> tuple[ReportFigure, ...]:
     """The report's figures (member 0 of ``result`` is the paper's data, members 1.. the property runs)."""
     fig_a, fig_b = _paper_figures(example.reference)
     caption = _caption(example, T, result.raw.h)
@@ -470,56 +571,110 @@ def _figures(example: Example, result: ClosedLoopResult, curves: fg.StageCurves,
     shown = result.t <= example.T + 1e-9  # the paper's figures span the example's horizon
     ahead = result.prediction_t <= example.T - d + 1e-9
     drawn = [
-        ("transient", "Transient response x(t), u(t)", caption, fig_a,
-         fg.plot_transient(result.t[shown], result.x[0, shown], result.u[0, shown], labels,
-                           title=f"{prefix(fig_a)}transient response, {example.name}", caption=caption)),
-        ("prediction", "Predictor z_m(t) beside x(t + d)", caption, fig_b,
-         fg.plot_prediction(result.prediction_t[ahead], result.prediction[0, ahead], result.x_ahead[0, ahead], labels,
-                            d=d, title=f"{prefix(fig_b)}prediction z_m(t) and x(t + {d:g}), {example.name}",
-                            caption=caption)),
-        ("stages", "Stage errors (log scale) and decay rates", caption, None,
-         fg.plot_stage_envelopes(curves, title=f"Stage errors and rates, {example.name}", caption=caption)),
-        ("property", "Random initial histories", prop_caption, None,
-         fg.plot_property_runs(result.t, result.state_norm[1:], passed, title=f"Property runs, {example.name}",
-                               caption=prop_caption)),
+        (
+            "transient",
+            "Transient response x(t), u(t)",
+            caption,
+            fig_a,
+            fg.plot_transient(
+                result.t[shown],
+                result.x[0, shown],
+                result.u[0, shown],
+                labels,
+                title=f"{prefix(fig_a)}transient response, {example.name}",
+                caption=caption,
+            ),
+        ),
+        (
+            "prediction",
+            "Predictor z_m(t) beside x(t + d)",
+            caption,
+            fig_b,
+            fg.plot_prediction(
+                result.prediction_t[ahead],
+                result.prediction[0, ahead],
+                result.x_ahead[0, ahead],
+                labels,
+                d=d,
+                title=f"{prefix(fig_b)}prediction z_m(t) and x(t + {d:g}), {example.name}",
+                caption=caption,
+            ),
+        ),
+        (
+            "stages",
+            "Stage errors (log scale) and decay rates",
+            caption,
+            None,
+            fg.plot_stage_envelopes(curves, title=f"Stage errors and rates, {example.name}", caption=caption),
+        ),
+        (
+            "property",
+            "Random initial histories",
+            prop_caption,
+            None,
+            fg.plot_property_runs(
+                result.t, result.state_norm[1:], passed, title=f"Property runs, {example.name}", caption=prop_caption
+            ),
+        ),
     ]
-    return tuple(ReportFigure(fid, f"fig_{fid}.png", title, cap, number, fg.png_bytes(handles[0]))
-                 for fid, title, cap, number, handles in drawn)
+    return tuple(
+        ReportFigure(fid, f"fig_{fid}.png", title, cap, number, fg.png_bytes(handles[0]))
+        for fid, title, cap, number, handles in drawn
+    )
 
 
-def _property_runs(ev: GasEvidence, xs: History, zs: History, *, seed: int, T: float) -> tuple[dict[str, Any],
-                                                                                          np.ndarray]:
+def _property_runs(
+    ev: GasEvidence, xs: History, zs: History, *, seed: int, T: float
+) -> tuple[dict[str, Any], np.ndarray]:
     """Summary of the random members (1..) of a GAS-evidence batch, and their pass flags."""
     signals = ev.signals
     passed = np.all([s.passed[1:] for s in signals], axis=0)
-    failures = [f"{s.name}, random history {b}: {s.reasons[b]}; x history {describe_member(xs, int(b))}; "
-                f"z history {describe_member(zs, int(b))}"
-                for s in signals for b in np.flatnonzero(~s.passed[1:]) + 1]
+    failures = [
+        f"{s.name}, random history {b}: {s.reasons[b]}; x history {describe_member(xs, int(b))}; "
+        f"z history {describe_member(zs, int(b))}"
+        for s in signals
+        for b in np.flatnonzero(~s.passed[1:]) + 1
+    ]
     plant = signals[0]
     stages = signals[1:]
     record = {
-        "count": int(passed.size), "seed": seed, "T": T, "passed": int(passed.sum()),
+        "count": int(passed.size),
+        "seed": seed,
+        "T": T,
+        "passed": int(passed.sum()),
         "failed": int((~passed).sum()),
         "worst_plant_rate": _worst(plant.fit.rate[1:], plant.fit.kind[1:]),
-        "worst_stage_rate": _worst(np.concatenate([s.fit.rate[1:] for s in stages]),
-                                   np.concatenate([s.fit.kind[1:] for s in stages])) if stages else None,
-        "failures": failures[:5], "failure_count": len(failures),
+        "worst_stage_rate": _worst(
+            np.concatenate([s.fit.rate[1:] for s in stages]), np.concatenate([s.fit.kind[1:] for s in stages])
+        )
+        if stages
+        else None,
+        "failures": failures[:5],
+        "failure_count": len(failures),
         "histories": "x: random Fourier histories (mean of magnitude 0.1..1, two harmonics up to 0.3); every "
-                     "predictor and observer block: independent ones of half that size (all nonzero)",
+        "predictor and observer block: independent ones of half that size (all nonzero)",
         "checks": [check_record(c) for c in ev.checks],
     }
     return record, passed
 
 
-def collect(name: str, *, T: float | None = None, n_random: int = 12, seed: int = 0,
-            m_search: bool = True, m_search_random: int = 3, h_max: float = 0.01,
-            progress: Progress | None = None) -> Report:
+def collect(
+    name: str,
+    *,
+    T: float | None = None,
+    n_random: int = 12,
+    seed: int = 0,
+    m_search: bool = True,
+    m_search_random: int = 3,
+    h_max: float = 0.01,
+    progress: Progress | None = None,
+) -> Report:
     """Collect a report for an example (module docstring for the contents).
 
     Parameters
     ----------
     name : str
-        The example's name (:data:`seqpred_verify.examples.EXAMPLES`).
+        The example's name (:data:`seqpred_verify.control.examples.EXAMPLES`).
     T : float, optional
         Horizon in seconds; default twice the example's ``T``.
     n_random : int
@@ -554,11 +709,14 @@ def collect(name: str, *, T: float | None = None, n_random: int = 12, seed: int 
 
     progress.step("simulate the paper's data and the property runs")
     rng = np.random.default_rng(seed)
-    window = _window(design)
+    window = design.window
     xs = stack_histories([example.x_history, random_histories(rng, n_random, n, window, 1.0)])
-    zs = stack_histories([_z_blocks(example.z_history, design),
-                          concat_histories([random_histories(rng, n_random, n, window, 0.5)
-                                            for _ in range(_blocks(design))])])
+    zs = stack_histories(
+        [
+            _z_blocks(example.z_history, design),
+            concat_histories([random_histories(rng, n_random, n, window, 0.5) for _ in range(design.blocks)]),
+        ]
+    )
     ev = _gas(design, xs, zs, T, exponential, h_max)
     result = ev.result
     t_min = design.d + tau
@@ -568,41 +726,63 @@ def collect(name: str, *, T: float | None = None, n_random: int = 12, seed: int 
     norm = result.state_norm[0]
     paper_ok = bool(all(sig.passed[0] for sig in ev.signals))
     simulation = {
-        "T": float(result.t[-1]), "h": result.raw.h, "samples": int(result.t.size), "message": result.message,
+        "T": float(result.t[-1]),
+        "h": result.raw.h,
+        "samples": int(result.t.size),
+        "message": result.message,
         "status": "converged" if paper_ok else ("blew up" if result.blown_up[0] else "not converged"),
-        "final_state_norm": float(norm[-1]), "max_state_norm": float(np.nanmax(norm)),
+        "final_state_norm": float(norm[-1]),
+        "max_state_norm": float(np.nanmax(norm)),
         "final_prediction_error": float(np.linalg.norm(result.prediction_error[0, -1])),
         "plant_envelope": _envelope_record(result.t, norm, t_min),
-        "criterion": f"GAS evidence (seqpred_verify.testing.gas_evidence): no blow-up, final/peak <= "
-                     f"{_FINAL_RATIO[exponential]:g}, a fitted decay "
-                     f"({'exponential' if exponential else 'exponential or power-law'}) of the plant and every stage",
+        "criterion": f"GAS evidence (seqpred_verify.verify.gas.gas_evidence): no blow-up, final/peak <= "
+        f"{_FINAL_RATIO[exponential]:g}, a fitted decay "
+        f"({'exponential' if exponential else 'exponential or power-law'}) of the plant and every stage",
         "evidence": "simulation (supports, does not certify)",
     }
     properties, passed = _property_runs(ev, xs, zs, seed=seed, T=T)
 
-    empirical = (_empirical_m(example, T, exponential, h_max, seed, m_search_random, 2 * design.m, progress)
-                 if m_search else None)
+    empirical = (
+        _empirical_m(example, T, exponential, h_max, seed, m_search_random, 2 * design.m, progress)
+        if m_search
+        else None
+    )
 
     progress.step("figures")
     figs = _figures(example, result, curves, labels.labels, passed, T=T, seed=seed)
 
     progress.step("data")
     lipschitz = [check_record(c) for c in checks if c.id.startswith("lipschitz.")]
-    certificates = [check_record(c) for c in checks if c.id.startswith(("assumption1", "assumption2", "assumption4",
-                                                                        "linearisation."))]
+    certificates = [
+        check_record(c)
+        for c in checks
+        if c.id.startswith(("assumption1", "assumption2", "assumption4", "linearisation."))
+    ]
     data = {
-        "schema_version": SCHEMA_VERSION, "package_version": __version__,
-        "example": {"name": example.name, "title": example.title, "reference": example.reference,
-                    "notes": list(example.notes), "parameters": _parameters(design),
-                    "initial_data": {"x": _describe(example.x_history), "z": _describe(example.z_history)},
-                    "units": labels.units},
-        "simulation": simulation, "stages": stages, "inequalities": inequalities,
-        "checks": [c.to_json() for c in checks], "lipschitz": lipschitz, "certificates": certificates,
+        "schema_version": SCHEMA_VERSION,
+        "package_version": __version__,
+        "example": {
+            "name": example.name,
+            "title": example.title,
+            "reference": example.reference,
+            "notes": list(example.notes),
+            "parameters": _parameters(design),
+            "initial_data": {"x": _describe(example.x_history), "z": _describe(example.z_history)},
+            "units": labels.units,
+        },
+        "simulation": simulation,
+        "stages": stages,
+        "inequalities": inequalities,
+        "checks": [c.to_json() for c in checks],
+        "lipschitz": lipschitz,
+        "certificates": certificates,
         "verdicts": {v: sum(c.verdict == v for c in checks) for v in ("holds", "violated", "inconclusive")},
         "bounds": {"design": [b.to_json() for b in design.bounds], "empirical": empirical},
         "property_runs": properties,
-        "figures": [{"id": f.id, "file": f.file, "title": f.title, "caption": f.caption,
-                     "paper_figure": f.paper_figure} for f in figs],
+        "figures": [
+            {"id": f.id, "file": f.file, "title": f.title, "caption": f.caption, "paper_figure": f.paper_figure}
+            for f in figs
+        ],
     }
     data = canonical(data)
     problems = validate(data)
@@ -616,11 +796,12 @@ def collect(name: str, *, T: float | None = None, n_random: int = 12, seed: int 
 
 def write_report(report: Report, out_dir: str | os.PathLike[str]) -> dict[str, str]:
     """Write ``data.json``, the PNGs, ``report.md`` and ``report.html`` into ``out_dir``; returns their paths."""
-    from .render import render_html, render_markdown
-
     os.makedirs(out_dir, exist_ok=True)
-    paths = {"data": os.path.join(out_dir, "data.json"), "markdown": os.path.join(out_dir, "report.md"),
-             "html": os.path.join(out_dir, "report.html")}
+    paths = {
+        "data": os.path.join(out_dir, "data.json"),
+        "markdown": os.path.join(out_dir, "report.md"),
+        "html": os.path.join(out_dir, "report.html"),
+    }
     with open(paths["data"], "w", encoding="utf-8") as fh:
         fh.write(canonical_json(report.data))
     for f in report.figures:
@@ -634,15 +815,19 @@ def write_report(report: Report, out_dir: str | os.PathLike[str]) -> dict[str, s
     return paths
 
 
-def build_report(name: str, out_dir: str | os.PathLike[str], **options: Any) -> tuple[Report,
-                                                                                                    dict[str, str]]:
+def build_report(name: str, out_dir: str | os.PathLike[str], **options: Any) -> tuple[Report, dict[str, str]]:
     """:func:`collect` then :func:`write_report`; ``options`` go to :func:`collect`."""
     report = collect(name, **options)
     return report, write_report(report, out_dir)
 
 
-def reproduce(out_root: str | os.PathLike[str] = "reports", names: Sequence[str] = PAPER_CASES, *,
-              show_progress: bool | None = None, **options: Any) -> dict[str, Report]:
+def reproduce(
+    out_root: str | os.PathLike[str] = "reports",
+    names: Sequence[str] = PAPER_CASES,
+    *,
+    show_progress: bool | None = None,
+    **options: Any,
+) -> dict[str, Report]:
     """Build the paper's reports into ``out_root/<name>/`` (default: :data:`PAPER_CASES`)."""
     reports = {}
     for name in names:
@@ -651,4 +836,3 @@ def reproduce(out_root: str | os.PathLike[str] = "reports", names: Sequence[str]
         reports[name], _ = build_report(name, os.path.join(out_root, name), progress=bar, **options)
         bar.close()
     return reports
-

@@ -27,13 +27,20 @@ from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-__all__ = ["SignalLabels", "StageCurves", "plot_transient", "plot_prediction", "plot_stage_envelopes",
-           "plot_property_runs", "save_png", "png_bytes"]
+__all__ = [
+    "SignalLabels",
+    "StageCurves",
+    "plot_transient",
+    "plot_prediction",
+    "plot_stage_envelopes",
+    "plot_property_runs",
+    "save_png",
+    "png_bytes",
+]
 
 _DPI = 110
 _METADATA = {"Software": None}  # no version string, no date: identical bytes on every run
-_RATE_STYLES = {"fitted": ("o-", "C0"), "exact": ("s--", "C2"), "printed": ("v:", "C3"),
-                "corrected": ("^-.", "C1")}
+_RATE_STYLES = {"fitted": ("o-", "C0"), "exact": ("s--", "C2"), "printed": ("v:", "C3"), "corrected": ("^-.", "C1")}
 
 
 @dataclass(frozen=True)
@@ -90,8 +97,9 @@ def _caption(fig: Figure, title: str, caption: str) -> None:
         fig.text(0.5, 0.01, caption, ha="center", va="bottom", fontsize=8, wrap=True)
 
 
-def plot_transient(t: np.ndarray, x: np.ndarray, u: np.ndarray, labels: SignalLabels, *, title: str,
-                   caption: str = "") -> tuple[Figure, np.ndarray]:
+def plot_transient(
+    t: np.ndarray, x: np.ndarray, u: np.ndarray, labels: SignalLabels, *, title: str, caption: str = ""
+) -> tuple[Figure, np.ndarray]:
     """The transient response (the paper's Figs. 1, 3, 5): state components and input against time.
 
     Parameters
@@ -129,8 +137,16 @@ def plot_transient(t: np.ndarray, x: np.ndarray, u: np.ndarray, labels: SignalLa
     return fig, ax[:, 0]
 
 
-def plot_prediction(t: np.ndarray, prediction: np.ndarray, actual: np.ndarray, labels: SignalLabels, *, d: float,
-                    title: str, caption: str = "") -> tuple[Figure, np.ndarray]:
+def plot_prediction(
+    t: np.ndarray,
+    prediction: np.ndarray,
+    actual: np.ndarray,
+    labels: SignalLabels,
+    *,
+    d: float,
+    title: str,
+    caption: str = "",
+) -> tuple[Figure, np.ndarray]:
     """The prediction ``z_m(t)`` beside the actual ``x(t + d)`` (the paper's Figs. 2, 4, 6).
 
     Parameters
@@ -169,8 +185,9 @@ def _anchor_line(a: Axes, t: np.ndarray, C: float, rate: float, **style: object)
     a.plot(t, C * np.exp(-rate * t), **style)
 
 
-def plot_stage_envelopes(curves: StageCurves, *, title: str, caption: str = "",
-                         max_curves: int = 8) -> tuple[Figure, np.ndarray]:
+def plot_stage_envelopes(
+    curves: StageCurves, *, title: str, caption: str = "", max_curves: int = 8
+) -> tuple[Figure, np.ndarray]:
     """Stage errors on a log scale with envelopes, and the rates per stage.
 
     The top panel draws ``||e_i(t)||`` for up to ``max_curves`` stages (evenly chosen, always the first
@@ -203,8 +220,7 @@ def plot_stage_envelopes(curves: StageCurves, *, title: str, caption: str = "",
         if positive.any():
             floor = min(floor, float(norm[positive].min()))
             peak = max(peak, float(norm[positive].max()))
-        top.semilogy(curves.t[pos][positive], norm[positive], color=colour, lw=1.2,
-                     label=f"||e_{curves.index[pos]}||")
+        top.semilogy(curves.t[pos][positive], norm[positive], color=colour, lw=1.2, label=f"||e_{curves.index[pos]}||")
         if np.isfinite(curves.fitted[pos]):
             _anchor_line(top, curves.t[pos], curves.C[pos], curves.fitted[pos], color=colour, lw=0.8, ls="--")
     first = shown[0] if shown else None
@@ -212,8 +228,16 @@ def plot_stage_envelopes(curves: StageCurves, *, title: str, caption: str = "",
         for key, ls in (("exact", (0, (1, 1))), ("corrected", "-.")):
             rate = curves.rates[key][first]
             if rate is not None and np.isfinite(rate):
-                _anchor_line(top, curves.t[first], curves.C[first], rate, color=_RATE_STYLES[key][1], lw=1.0, ls=ls,
-                             label=f"{key} rate {rate:.3g} (stage {curves.index[first]})")
+                _anchor_line(
+                    top,
+                    curves.t[first],
+                    curves.C[first],
+                    rate,
+                    color=_RATE_STYLES[key][1],
+                    lw=1.0,
+                    ls=ls,
+                    label=f"{key} rate {rate:.3g} (stage {curves.index[first]})",
+                )
     if np.isfinite(floor):  # the data set the range; envelopes extrapolated outside their window are clipped
         top.set_ylim(max(floor, 1e-16) * 0.5, peak * 10.0)
     top.set_xlabel("t (s)")
@@ -221,18 +245,39 @@ def plot_stage_envelopes(curves: StageCurves, *, title: str, caption: str = "",
     top.grid(alpha=0.3, which="both")
     top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
     idx = np.array(curves.index)
-    bottom.plot(idx, curves.fitted, _RATE_STYLES["fitted"][0], color=_RATE_STYLES["fitted"][1], ms=4,
-                label="fitted (simulation)")
+    bottom.plot(
+        idx,
+        curves.fitted,
+        _RATE_STYLES["fitted"][0],
+        color=_RATE_STYLES["fitted"][1],
+        ms=4,
+        label="fitted (simulation)",
+    )
     for key in ("exact", "printed", "corrected"):
         vals = np.array([np.nan if v is None else v for v in curves.rates[key]], dtype=float)
         if np.isfinite(vals).any():
-            bottom.plot(idx, vals, _RATE_STYLES[key][0], color=_RATE_STYLES[key][1], ms=4,
-                        label={"exact": "exact (linearised, spectral)", "printed": "guaranteed, printed constants",
-                               "corrected": "guaranteed, corrected constants"}[key])
+            bottom.plot(
+                idx,
+                vals,
+                _RATE_STYLES[key][0],
+                color=_RATE_STYLES[key][1],
+                ms=4,
+                label={
+                    "exact": "exact (linearised, spectral)",
+                    "printed": "guaranteed, printed constants",
+                    "corrected": "guaranteed, corrected constants",
+                }[key],
+            )
     if not any(v is not None for key in ("printed", "corrected") for v in curves.rates[key]):
-        bottom.text(0.02, 0.05, "no guaranteed rate: Halanay's condition a > b fails with the design's\n"
-                    "constants, printed and corrected (the proof gives no rate)", transform=bottom.transAxes,
-                    fontsize=7, color=_RATE_STYLES["corrected"][1])
+        bottom.text(
+            0.02,
+            0.05,
+            "no guaranteed rate: Halanay's condition a > b fails with the design's\n"
+            "constants, printed and corrected (the proof gives no rate)",
+            transform=bottom.transAxes,
+            fontsize=7,
+            color=_RATE_STYLES["corrected"][1],
+        )
     bottom.axhline(0.0, color="0.3", lw=0.6)
     bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
     bottom.set_xlabel("stage i (0 = observer)")
@@ -243,8 +288,9 @@ def plot_stage_envelopes(curves: StageCurves, *, title: str, caption: str = "",
     return fig, ax[:, 0]
 
 
-def plot_property_runs(t: np.ndarray, norms: np.ndarray, passed: np.ndarray, *, title: str,
-                       caption: str = "") -> tuple[Figure, np.ndarray]:
+def plot_property_runs(
+    t: np.ndarray, norms: np.ndarray, passed: np.ndarray, *, title: str, caption: str = ""
+) -> tuple[Figure, np.ndarray]:
     """``||x(t)||`` of a batch of random initial histories on a log scale (failures in red).
 
     Parameters

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .build import Report, ReportFigure
+from .document import Report, ReportFigure
 
 __all__ = ["Heading", "Paragraph", "Table", "FigureBlock", "blocks", "render_markdown", "render_html"]
 
@@ -62,29 +62,51 @@ def _num(value: Any, fmt: str = ".4g") -> str:
 
 
 def _check_rows(records: Sequence[dict[str, Any]], figures: Sequence[str]) -> tuple[tuple[str, ...], ...]:
-    return tuple((r["id"], r["verdict"], _num(r["certified"]), *(_num(r.get(k)) for k in figures), r["message"])
-                 for r in records)
+    return tuple(
+        (r["id"], r["verdict"], _num(r["certified"]), *(_num(r.get(k)) for k in figures), r["message"]) for r in records
+    )
 
 
 def _summary(data: dict[str, Any]) -> list[Block]:
     ex, sim, p = data["example"], data["simulation"], data["example"]["parameters"]
     v = data["verdicts"]
-    consts = ([("L_f (design)", _num(p["L_f"]))] if p["kind"] == "state" else
-              [("tau", _num(p["tau"])), ("L_F (design)", _num(p["L_F"])), ("L_h (design)", _num(p["L_h"])),
-               ("observer", p["observer"])])
-    rows = [("system", p["system"]), ("feedback", p["kind"]), ("controller", p["controller"]), ("d", _num(p["d"])),
-            ("state delays", ", ".join(_num(x) for x in p["delays"]) or "none"), ("m", _num(p["m"])),
-            ("gain", _num(p["gain"])), ("eps", _num(p["eps"])), ("spacing", _num(p["spacing"])), *consts,
-            ("initial x", ex["initial_data"]["x"]), ("initial predictors", ex["initial_data"]["z"]),
-            ("units", ex["units"])]
+    consts = (
+        [("L_f (design)", _num(p["L_f"]))]
+        if p["kind"] == "state"
+        else [
+            ("tau", _num(p["tau"])),
+            ("L_F (design)", _num(p["L_F"])),
+            ("L_h (design)", _num(p["L_h"])),
+            ("observer", p["observer"]),
+        ]
+    )
+    rows = [
+        ("system", p["system"]),
+        ("feedback", p["kind"]),
+        ("controller", p["controller"]),
+        ("d", _num(p["d"])),
+        ("state delays", ", ".join(_num(x) for x in p["delays"]) or "none"),
+        ("m", _num(p["m"])),
+        ("gain", _num(p["gain"])),
+        ("eps", _num(p["eps"])),
+        ("spacing", _num(p["spacing"])),
+        *consts,
+        ("initial x", ex["initial_data"]["x"]),
+        ("initial predictors", ex["initial_data"]["z"]),
+        ("units", ex["units"]),
+    ]
     return [
         Heading(f"Stability report: {ex['name']}", 1),
-        Paragraph(f"{ex['title']} ({ex['reference']}). Schema {data['schema_version']}, seqpred-verify "
-                  f"{data['package_version']}."),
-        Paragraph(f"Simulation from the paper's data: {sim['status']} (T = {_num(sim['T'])} s, h = {_num(sim['h'])} s; "
-                  f"||x(T)|| = {_num(sim['final_state_norm'])}, max ||x|| = {_num(sim['max_state_norm'])}, "
-                  f"||z_m(T - d) - x(T)|| = {_num(sim['final_prediction_error'])}). Criterion: {sim['criterion']}. "
-                  f"A simulation supports, it does not certify."),
+        Paragraph(
+            f"{ex['title']} ({ex['reference']}). Schema {data['schema_version']}, seqpred-verify "
+            f"{data['package_version']}."
+        ),
+        Paragraph(
+            f"Simulation from the paper's data: {sim['status']} (T = {_num(sim['T'])} s, h = {_num(sim['h'])} s; "
+            f"||x(T)|| = {_num(sim['final_state_norm'])}, max ||x|| = {_num(sim['max_state_norm'])}, "
+            f"||z_m(T - d) - x(T)|| = {_num(sim['final_prediction_error'])}). Criterion: {sim['criterion']}. "
+            f"A simulation supports, it does not certify."
+        ),
         Paragraph(f"Checks: {v['holds']} hold, {v['violated']} violated, {v['inconclusive']} inconclusive."),
         Table(("parameter", "value"), tuple(rows)),
         *[Paragraph(f"Note: {note}") for note in ex["notes"]],
@@ -93,56 +115,98 @@ def _summary(data: dict[str, Any]) -> list[Block]:
 
 def _stage_section(data: dict[str, Any], figures: dict[str, ReportFigure]) -> list[Block]:
     plant = data["simulation"]["plant_envelope"]
-    rows = tuple((s["name"], _num(s["rate"]), s["kind"], _num(s["exact_homogeneous_rate"]), _num(s["exact_rate"]),
-                  _num(s["guaranteed_printed"]), _num(s["guaranteed_corrected"]),
-                  f"{_num(s['violations_printed'])} / {_num(s['violations_corrected'])}") for s in data["stages"])
+    rows = tuple(
+        (
+            s["name"],
+            _num(s["rate"]),
+            s["kind"],
+            _num(s["exact_homogeneous_rate"]),
+            _num(s["exact_rate"]),
+            _num(s["guaranteed_printed"]),
+            _num(s["guaranteed_corrected"]),
+            f"{_num(s['violations_printed'])} / {_num(s['violations_corrected'])}",
+        )
+        for s in data["stages"]
+    )
     return [
         Heading("Stage errors and decay rates"),
-        Paragraph("Stage errors of the proofs: state feedback e_i(t) = z_i(t) - z_{i-1}(t + d/m) (z_0 = x); output "
-                  "feedback e_0(t) = zhat_0(t) - x(t - tau), e_i(t) = zhat_i(t) - zhat_{i-1}(t + (d + tau)/m). "
-                  "Fitted: tightest envelope C exp(-r t) on t >= d + tau (simulation). Exact: spectral abscissa of "
-                  "the linearised homogeneous stage dynamics, and of the cascade (the slowest of stages <= i). "
-                  "Guaranteed: Halanay's rate (Lemma 1, half of lambda for the norm) of the stage's inequality "
-                  "(dv1')/(dvi') or (DV12)/(DVi2) with the design's constants as printed and as corrected; n/a "
-                  "where a > b fails, i.e. the proof gives no rate. Violations: samples of the trajectory where the "
-                  "inequality fails (seqpred_verify.analysis.table)."),
+        Paragraph(
+            "Stage errors of the proofs: state feedback e_i(t) = z_i(t) - z_{i-1}(t + d/m) (z_0 = x); output "
+            "feedback e_0(t) = zhat_0(t) - x(t - tau), e_i(t) = zhat_i(t) - zhat_{i-1}(t + (d + tau)/m). "
+            "Fitted: tightest envelope C exp(-r t) on t >= d + tau (simulation). Exact: spectral abscissa of "
+            "the linearised homogeneous stage dynamics, and of the cascade (the slowest of stages <= i). "
+            "Guaranteed: Halanay's rate (Lemma 1, half of lambda for the norm) of the stage's inequality "
+            "(dv1')/(dvi') or (DV12)/(DVi2) with the design's constants as printed and as corrected; n/a "
+            "where a > b fails, i.e. the proof gives no rate. Violations: samples of the trajectory where the "
+            "inequality fails (seqpred_verify.analysis.table)."
+        ),
         FigureBlock(figures["stages"]),
-        Table(("stage", "fitted rate (1/s)", "fit kind", "exact rate (stage)", "exact rate (cascade)",
-               "guaranteed (printed)", "guaranteed (corrected)", "inequality violations (printed / corrected)"),
-              rows),
+        Table(
+            (
+                "stage",
+                "fitted rate (1/s)",
+                "fit kind",
+                "exact rate (stage)",
+                "exact rate (cascade)",
+                "guaranteed (printed)",
+                "guaranteed (corrected)",
+                "inequality violations (printed / corrected)",
+            ),
+            rows,
+        ),
         Paragraph(f"Plant ||x(t)||: {plant['message']}."),
         Heading("The proofs' differential inequalities on the trajectory", 3),
-        Table(("id", "verdict", "certified", "a", "b", "violations", "message"),
-              tuple((r["id"], r["verdict"], _num(r["certified"]), _num(r.get("a")), _num(r.get("b")),
-                     _num(r.get("violations")), r["message"]) for r in data["inequalities"])),
+        Table(
+            ("id", "verdict", "certified", "a", "b", "violations", "message"),
+            tuple(
+                (
+                    r["id"],
+                    r["verdict"],
+                    _num(r["certified"]),
+                    _num(r.get("a")),
+                    _num(r.get("b")),
+                    _num(r.get("violations")),
+                    r["message"],
+                )
+                for r in data["inequalities"]
+            ),
+        ),
     ]
 
 
 def _bounds_section(data: dict[str, Any]) -> list[Block]:
     emp = data["bounds"]["empirical"]
-    rows = [(b["kind"], f"{b['theorem']} {b['label']}", b["formula"], _num(b["value"]), _num(b["m_min"]),
-             _num(b["met"])) for b in data["bounds"]["design"]]
+    rows = [
+        (b["kind"], f"{b['theorem']} {b['label']}", b["formula"], _num(b["value"]), _num(b["m_min"]), _num(b["met"]))
+        for b in data["bounds"]["design"]
+    ]
     out: list[Block] = [Heading("Bounds on the number of predictors m")]
     if emp is None:
         out.append(Paragraph("Empirical minimum m: not searched (m_search=False)."))
     else:
         m_min = _num(emp["m_min"]) if emp["m_min"] is not None else f"none up to {emp['m_max_tried']}"
         rows.append(("empirical", "simulation", emp["criterion"], "", m_min, ""))
-        out.append(Paragraph(f"Design m = {data['example']['parameters']['m']}. The empirical minimum scans m upwards "
-                             f"with the paper's data and {emp['random_histories']} random histories (seed "
-                             f"{emp['seed']}); tried: " + ", ".join(
-                                 f"m = {t['m']}: {'converged' if t['converged'] else 'no'}" for t in emp["tried"])
-                             + "."))
+        out.append(
+            Paragraph(
+                f"Design m = {data['example']['parameters']['m']}. The empirical minimum scans m upwards "
+                f"with the paper's data and {emp['random_histories']} random histories (seed "
+                f"{emp['seed']}); tried: "
+                + ", ".join(f"m = {t['m']}: {'converged' if t['converged'] else 'no'}" for t in emp["tried"])
+                + "."
+            )
+        )
     out.insert(1, Table(("bound", "theorem", "condition", "value", "smallest m", "met by the design"), tuple(rows)))
     return out
 
 
 def _property_section(data: dict[str, Any], figures: dict[str, ReportFigure]) -> list[Block]:
     pr = data["property_runs"]
-    text = (f"{pr['count']} random initial histories (seed {pr['seed']}, T = {_num(pr['T'])} s; {pr['histories']}): "
-            f"{pr['passed']} show GAS evidence, {pr['failed']} do not. Worst fitted plant rate "
-            f"{_num(pr['worst_plant_rate'])}, worst fitted stage rate {_num(pr['worst_stage_rate'])} (exponential "
-            f"fits only).")
+    text = (
+        f"{pr['count']} random initial histories (seed {pr['seed']}, T = {_num(pr['T'])} s; {pr['histories']}): "
+        f"{pr['passed']} show GAS evidence, {pr['failed']} do not. Worst fitted plant rate "
+        f"{_num(pr['worst_plant_rate'])}, worst fitted stage rate {_num(pr['worst_stage_rate'])} (exponential "
+        f"fits only)."
+    )
     out: list[Block] = [Heading("Property runs"), Paragraph(text), FigureBlock(figures["property"])]
     out += [Paragraph(f"Failure: {f}") for f in pr["failures"]]
     if pr["failure_count"] > len(pr["failures"]):
@@ -158,16 +222,29 @@ def blocks(report: Report) -> list[Block]:
     out = _summary(data)
     out += [Heading("The paper's figures reproduced"), *[FigureBlock(f) for f in paper]]
     out += _stage_section(data, figures)
-    out += [Heading("Lipschitz bounds"),
-            Table(("id", "verdict", "certified", "claimed", "lower", "upper", "message"),
-                  _check_rows(data["lipschitz"], ("claimed", "lower", "upper")))]
-    out += [Heading("Stability certificates"),
-            Table(("id", "verdict", "certified", "rate", "exact rate (linearised)", "message"),
-                  _check_rows(data["certificates"], ("rate", "exact_rate_linearised")))]
-    out += [Heading("Every assumption's verdict"),
-            Table(("id", "verdict", "certified", "margin", "message"),
-                  tuple((c["id"], c["verdict"], _num(c["certified"]), _num(c["margin"]), c["message"])
-                        for c in data["checks"]))]
+    out += [
+        Heading("Lipschitz bounds"),
+        Table(
+            ("id", "verdict", "certified", "claimed", "lower", "upper", "message"),
+            _check_rows(data["lipschitz"], ("claimed", "lower", "upper")),
+        ),
+    ]
+    out += [
+        Heading("Stability certificates"),
+        Table(
+            ("id", "verdict", "certified", "rate", "exact rate (linearised)", "message"),
+            _check_rows(data["certificates"], ("rate", "exact_rate_linearised")),
+        ),
+    ]
+    out += [
+        Heading("Every assumption's verdict"),
+        Table(
+            ("id", "verdict", "certified", "margin", "message"),
+            tuple(
+                (c["id"], c["verdict"], _num(c["certified"]), _num(c["margin"]), c["message"]) for c in data["checks"]
+            ),
+        ),
+    ]
     out += _bounds_section(data)
     out += _property_section(data, figures)
     return out
@@ -226,10 +303,13 @@ def render_html(report: Report) -> str:
             f = b.figure
             label = f"Fig. {f.paper_figure} (paper): " if f.paper_figure else ""
             src = "data:image/png;base64," + base64.b64encode(f.png).decode("ascii")
-            body.append(f'<figure id="{f.id}"><img src="{src}" alt="{html.escape(f.title)}">'
-                        f"<figcaption>{html.escape(label + f.title)}. {html.escape(f.caption)}</figcaption></figure>")
+            body.append(
+                f'<figure id="{f.id}"><img src="{src}" alt="{html.escape(f.title)}">'
+                f"<figcaption>{html.escape(label + f.title)}. {html.escape(f.caption)}</figcaption></figure>"
+            )
     title = html.escape(f"Stability report: {report.name}")
-    return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-            "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-            f"<title>{title}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n" + "\n".join(body)
-            + "\n</body>\n</html>\n")
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
+        f"<title>{title}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n" + "\n".join(body) + "\n</body>\n</html>\n"
+    )

@@ -1,16 +1,16 @@
 """Parameter sweeps: the empirical minimal number of predictors m against the theorems' bounds (issue 9).
 
-A :class:`SweepSpec` names a design family -- an example of :mod:`seqpred_verify.examples` or a
+A :class:`SweepSpec` names a design family -- an example of :mod:`seqpred_verify.control.examples` or a
 factory ``(d, delta, eps, gain, m) -> design`` -- and grids over the input delay ``d``, the state
 delay ``delta``, the gain margin ``eps`` (or the gain itself) and ``m``. :func:`run_sweep` simulates
 every grid point once, for a seeded batch of ``N`` random initial histories (one
-:func:`~seqpred_verify.closedloop.simulate` call), and judges it with
-:func:`~seqpred_verify.testing.judge_gas`: a point *converges* when every member shows no blow-up
+:func:`~seqpred_verify.control.simulate.simulate` call), and judges it with
+:func:`~seqpred_verify.verify.gas.judge_gas`: a point *converges* when every member shows no blow-up
 and a decaying fitted envelope (rate > 0) for the plant and every stage error of the proofs.
 
 The empirical minimal m of each ``(d, delta, eps)`` is the smallest m of the grid at which the point
-converges; it is set beside the theorems' bounds (:func:`~seqpred_verify.theorems.state_bounds` /
-:func:`~seqpred_verify.theorems.output_bounds`, the printed bounds (m), (m'), (mo), (mo') and the
+converges; it is set beside the theorems' bounds (:func:`~seqpred_verify.control.theorems.state_bounds` /
+:func:`~seqpred_verify.control.theorems.output_bounds`, the printed bounds (m), (m'), (mo), (mo') and the
 corrected ones). The bounds are sufficient conditions, so an empirical minimum far below them is
 expected; a grid m above a bound that does not converge contradicts the bound (simulation evidence,
 ``certified=False``).
@@ -41,19 +41,36 @@ from typing import Any, Literal, TextIO
 
 import numpy as np
 
-from ._progress import Progress
-from ._validate import positive, positive_int
-from .closedloop import simulate
-from .design import Observer, OutputFeedbackDesign, StateFeedbackDesign, luenberger, output_feedback, state_feedback
-from .errors import InputError
-from .examples import EXAMPLES, get_example
-from .history import concat_histories
-from .system import RetardedSystem, lure_system
-from .testing import SignalEvidence, judge_gas
-from .verdict import Check
+from .._progress import Progress
+from .._validate import positive, positive_int
+from ..control.design import (
+    Observer,
+    OutputFeedbackDesign,
+    StateFeedbackDesign,
+    luenberger,
+    output_feedback,
+    state_feedback,
+)
+from ..control.examples import EXAMPLES, get_example
+from ..control.simulate import simulate
+from ..errors import InputError
+from ..model.history import concat_histories, random_histories
+from ..model.system import RetardedSystem, lure_system
+from ..verdict import Check
+from .gas import SignalEvidence, judge_gas
 
-__all__ = ["Design", "DesignFactory", "SweepSpec", "SweepPoint", "PointRecord", "MinimalM", "SweepResult",
-           "evaluate_point", "load_records", "run_sweep"]
+__all__ = [
+    "Design",
+    "DesignFactory",
+    "SweepSpec",
+    "SweepPoint",
+    "PointRecord",
+    "MinimalM",
+    "SweepResult",
+    "evaluate_point",
+    "load_records",
+    "run_sweep",
+]
 
 Design = StateFeedbackDesign | OutputFeedbackDesign
 DesignFactory = Callable[[float, float | None, float | None, float | None, int], Design]
@@ -73,8 +90,9 @@ def _delay(name: str, value: object) -> float:
     return _rounded(positive(name, value))  # type: ignore[return-value]
 
 
-def _axis(name: str, values: object, convert: Callable[[str, object], Any] = _delay,
-          optional: bool = False) -> tuple[Any, ...]:
+def _axis(
+    name: str, values: object, convert: Callable[[str, object], Any] = _delay, optional: bool = False
+) -> tuple[Any, ...]:
     """A grid axis: a non-empty sequence of distinct values, each checked by ``convert`` (``None`` kept when
     ``optional``)."""
     if isinstance(values, (int, float, np.number, str)) or values is None:
@@ -137,7 +155,7 @@ class SweepSpec:
         Input delays (default: the example's; required with a factory).
     delta : sequence of float or None
         State delays; ``None`` keeps the system's own (default). With an example, a value needs a
-        structured system (:func:`~seqpred_verify.system.lure_system`) with exactly one state delay.
+        structured system (:func:`~seqpred_verify.model.system.lure_system`) with exactly one state delay.
     eps, gain : sequence of float, optional
         Gain margins ``eps`` in (0, 1] or gains ``L_f + eps``; give at most one (default: the
         example's eps).
@@ -151,9 +169,9 @@ class SweepSpec:
     horizon : float
         Multiple used for the default ``T``.
     h_max, engine
-        For :func:`~seqpred_verify.closedloop.simulate`.
+        For :func:`~seqpred_verify.control.simulate.simulate`.
     allow_power, final_ratio
-        For :func:`~seqpred_verify.testing.judge_gas` (accept a power-law decay; largest final/peak).
+        For :func:`~seqpred_verify.verify.gas.judge_gas` (accept a power-law decay; largest final/peak).
     amplitude : float
         Scale of the plant histories.
     """
@@ -177,11 +195,14 @@ class SweepSpec:
     def __post_init__(self) -> None:
         if isinstance(self.design, str):
             if self.design not in EXAMPLES:
-                raise InputError("design", self.design, f"must be one of {sorted(EXAMPLES)} or a factory",
-                                 "pick a listed example or pass a callable (d, delta, eps, gain, m) -> design")
+                raise InputError(
+                    "design",
+                    self.design,
+                    f"must be one of {sorted(EXAMPLES)} or a factory",
+                    "pick a listed example or pass a callable (d, delta, eps, gain, m) -> design",
+                )
         elif not callable(self.design):
-            raise InputError("design", self.design, "must be an example name or a callable",
-                             "pass e.g. 'pendulum-s1'")
+            raise InputError("design", self.design, "must be an example name or a callable", "pass e.g. 'pendulum-s1'")
         if self.eps is not None and self.gain is not None:
             raise InputError("eps", self.eps, "cannot be swept together with gain", "give eps or gain, not both")
         if self.d is None and not isinstance(self.design, str):
@@ -198,8 +219,12 @@ class SweepSpec:
         for name in ("horizon", "h_max", "amplitude", "final_ratio"):
             set_(self, name, positive(name, getattr(self, name)))
         if self.final_ratio > 1:
-            raise InputError("final_ratio", self.final_ratio, "must lie in (0, 1]", "pass e.g. 1.0 (judge by the "
-                             "fitted rate alone) or 0.01")
+            raise InputError(
+                "final_ratio",
+                self.final_ratio,
+                "must lie in (0, 1]",
+                "pass e.g. 1.0 (judge by the fitted rate alone) or 0.01",
+            )
         if self.engine not in ("numpy", "fast", "auto"):
             raise InputError("engine", self.engine, "must be 'numpy', 'fast' or 'auto'", "pick one")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
@@ -216,15 +241,24 @@ class SweepSpec:
             name, coefs = "eps", self.eps
         else:
             name, coefs = "eps", (None if example is None else _delay("eps", example.eps),)
-        return tuple(SweepPoint(d, delta, name, c, m)
-                     for d in ds for delta in self.delta for c in coefs for m in self.m)
+        return tuple(
+            SweepPoint(d, delta, name, c, m) for d in ds for delta in self.delta for c in coefs for m in self.m
+        )
 
     def fingerprint(self) -> str:
         """A hash of every setting but the grids: records with another fingerprint belong to another sweep."""
-        design = self.design if isinstance(self.design, str) else (
-            f"{getattr(self.design, '__module__', '?')}.{getattr(self.design, '__qualname__', repr(self.design))}")
-        settings = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                    if f.name not in ("design", "m", "d", "delta", "eps", "gain")}
+        design = (
+            self.design
+            if isinstance(self.design, str)
+            else (
+                f"{getattr(self.design, '__module__', '?')}.{getattr(self.design, '__qualname__', repr(self.design))}"
+            )
+        )
+        settings = {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.name not in ("design", "m", "d", "delta", "eps", "gain")
+        }
         text = json.dumps({"design": design, **settings}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -234,34 +268,65 @@ class SweepSpec:
         if callable(self.design):
             made = self.design(point.d, point.delta, eps, gain, point.m)
             if not isinstance(made, StateFeedbackDesign | OutputFeedbackDesign):
-                raise InputError("design", self.design, f"returned {type(made).__name__}, not a design",
-                                 "return state_feedback(...) or output_feedback(...)")
+                raise InputError(
+                    "design",
+                    self.design,
+                    f"returned {type(made).__name__}, not a design",
+                    "return state_feedback(...) or output_feedback(...)",
+                )
             return made
         base = get_example(self.design).design
         system = base.system if point.delta is None else _with_delta(base.system, point.delta)
         if isinstance(base, StateFeedbackDesign):
             return state_feedback(system, base.controller, d=point.d, L_f=base.L_f, eps=eps, gain=gain, m=point.m)
         observer = base.observer if point.delta is None else _observer_for(base.observer, system)
-        return output_feedback(system, base.controller, observer, d=point.d, tau=base.tau, L_F=base.L_F,
-                               L_h=base.L_h, eps=eps, gain=gain, m=point.m)
+        return output_feedback(
+            system,
+            base.controller,
+            observer,
+            d=point.d,
+            tau=base.tau,
+            L_F=base.L_F,
+            L_h=base.L_h,
+            eps=eps,
+            gain=gain,
+            m=point.m,
+        )
 
 
 def _with_delta(system: RetardedSystem, delta: float) -> RetardedSystem:
     """``system`` with its single state delay set to ``delta`` (a structured system only)."""
     s = system.structure
     if s is None or system.k != 1 or system.f != s.f:
-        raise InputError("delta", delta, f"can only be swept for a lure_system with one state delay; "
-                         f"{system.name!r} has {system.k} delay(s)"
-                         f"{'' if s is not None else ' and no LureStructure'}",
-                         "leave delta=(None,) or pass a design factory that builds the system")
-    return lure_system(s.A[0], s.B, delayed=[(delta, s.A[1])], E=s.E, C0=s.C[0], C_delayed=[s.C[1]], phi=s.phi,
-                       H=s.H, name=f"{system.name} [delta = {delta:g}]")
+        raise InputError(
+            "delta",
+            delta,
+            f"can only be swept for a lure_system with one state delay; "
+            f"{system.name!r} has {system.k} delay(s)"
+            f"{'' if s is not None else ' and no LureStructure'}",
+            "leave delta=(None,) or pass a design factory that builds the system",
+        )
+    return lure_system(
+        s.A[0],
+        s.B,
+        delayed=[(delta, s.A[1])],
+        E=s.E,
+        C0=s.C[0],
+        C_delayed=[s.C[1]],
+        phi=s.phi,
+        H=s.H,
+        name=f"{system.name} [delta = {delta:g}]",
+    )
 
 
 def _observer_for(observer: Observer, system: RetardedSystem) -> Observer:
     if observer.L is None:
-        raise InputError("delta", system.delays, "cannot be swept for an observer that is not a Luenberger "
-                         "observer (Observer.L is None)", "pass a design factory that builds the observer")
+        raise InputError(
+            "delta",
+            system.delays,
+            "cannot be swept for an observer that is not a Luenberger observer (Observer.L is None)",
+            "pass a design factory that builds the observer",
+        )
     return luenberger(system, observer.L)
 
 
@@ -279,7 +344,7 @@ class PointRecord:
         Prediction step, horizon and integration step.
     n_histories : int
     converged : bool
-        Every member passed :func:`~seqpred_verify.testing.judge_gas` for the plant and every stage.
+        Every member passed :func:`~seqpred_verify.verify.gas.judge_gas` for the plant and every stage.
     verdict : {"holds", "violated", "inconclusive"}
         ``holds`` = converged (simulation evidence); ``violated`` = some member of some signal blew up,
         or its fitted envelope grows and it ends at least at half its peak; else ``inconclusive`` (e.g.
@@ -293,7 +358,7 @@ class PointRecord:
     theorem, label : str
         The theorem whose bound on m applies, and its label ((m), (m'), (mo), (mo')).
     stated_bound, corrected_bound : float
-        ``m > value`` as printed and as corrected (:mod:`seqpred_verify.theorems`).
+        ``m > value`` as printed and as corrected (:mod:`seqpred_verify.control.theorems`).
     seconds : float
         Wall-clock time of the point (not compared).
     """
@@ -359,35 +424,46 @@ def _diverging(sig: SignalEvidence) -> np.ndarray:
 
 def evaluate_point(spec: SweepSpec, point: SweepPoint) -> PointRecord:
     """Simulate and judge one grid point (runs in a worker; deterministic for given ``spec`` and ``point``)."""
-    from .report.build import random_histories
-
     start = time.perf_counter()
     design = spec.build(point)
-    tau = design.tau if isinstance(design, OutputFeedbackDesign) else 0.0
     system = design.system
-    T = spec.T if spec.T is not None else spec.horizon * (design.d + tau + system.max_delay)
-    blocks = design.m + (1 if isinstance(design, OutputFeedbackDesign) else 0)
-    window = max(system.max_delay, design.d + tau)
+    T = spec.T if spec.T is not None else spec.horizon * (design.d + design.tau + system.max_delay)
+    blocks, window = design.blocks, design.window
     rng = np.random.default_rng(_seed(spec, point))
     xs = random_histories(rng, spec.n_histories, system.n, window, spec.amplitude)
     zs = random_histories(rng, spec.n_histories, system.n, window, 0.5 * spec.amplitude)
     result = simulate(design, xs, concat_histories([zs] * blocks), T=T, h_max=spec.h_max, engine=spec.engine)
     ev = judge_gas(result, xs, zs, final_ratio=spec.final_ratio, allow_power=spec.allow_power)
     members = np.logical_and.reduce([s.passed for s in ev.signals])
-    verdict = "holds" if ev.passed else ("violated" if any(_diverging(s).any() for s in ev.signals) else
-                                         "inconclusive")
+    verdict = "holds" if ev.passed else ("violated" if any(_diverging(s).any() for s in ev.signals) else "inconclusive")
     stated = next(b for b in design.bounds if b.kind == "stated")
     corrected = next(b for b in design.bounds if b.kind == "corrected")
     plant, stages = ev.signals[0], ev.signals[1:]
     return PointRecord(
-        key=point.key, spec=spec.fingerprint(), d=point.d, delta=point.delta, coef_name=point.coef_name,
-        coef=point.coef, m=point.m, spacing=float(design.spacing), T=float(T), h=float(result.raw.h),
-        n_histories=spec.n_histories, converged=bool(ev.passed), verdict=verdict,
-        members_converged=int(members.sum()), blown_up=int(np.sum(result.blown_up)),
-        plant_rate=_min_rate([plant.fit.rate]), stage_rate=_min_rate([s.fit.rate for s in stages]),
-        failure=ev.failures[0].splitlines()[0] if ev.failures else "", theorem=stated.theorem, label=stated.label,
-        stated_bound=float(stated.value), corrected_bound=float(corrected.value),
-        seconds=time.perf_counter() - start)
+        key=point.key,
+        spec=spec.fingerprint(),
+        d=point.d,
+        delta=point.delta,
+        coef_name=point.coef_name,
+        coef=point.coef,
+        m=point.m,
+        spacing=float(design.spacing),
+        T=float(T),
+        h=float(result.raw.h),
+        n_histories=spec.n_histories,
+        converged=bool(ev.passed),
+        verdict=verdict,
+        members_converged=int(members.sum()),
+        blown_up=int(np.sum(result.blown_up)),
+        plant_rate=_min_rate([plant.fit.rate]),
+        stage_rate=_min_rate([s.fit.rate for s in stages]),
+        failure=ev.failures[0].splitlines()[0] if ev.failures else "",
+        theorem=stated.theorem,
+        label=stated.label,
+        stated_bound=float(stated.value),
+        corrected_bound=float(corrected.value),
+        seconds=time.perf_counter() - start,
+    )
 
 
 def load_records(path: str | os.PathLike[str], spec: SweepSpec | None = None) -> dict[str, PointRecord]:
@@ -412,12 +488,20 @@ def load_records(path: str | os.PathLike[str], spec: SweepSpec | None = None) ->
         except (ValueError, TypeError) as exc:
             if i == len(lines) - 1:  # the last line has no newline: a write was interrupted
                 break
-            raise InputError("results_path", os.fspath(path), f"line {i + 1} is not a sweep record ({exc})",
-                             "repair or remove the file") from None
+            raise InputError(
+                "results_path",
+                os.fspath(path),
+                f"line {i + 1} is not a sweep record ({exc})",
+                "repair or remove the file",
+            ) from None
         if spec is not None and rec.spec != spec.fingerprint():
-            raise InputError("results_path", os.fspath(path), f"holds records of another sweep (settings "
-                             f"fingerprint {rec.spec}, this spec's is {spec.fingerprint()})",
-                             "use a new results file, or the same settings (only the grids may change)")
+            raise InputError(
+                "results_path",
+                os.fspath(path),
+                f"holds records of another sweep (settings "
+                f"fingerprint {rec.spec}, this spec's is {spec.fingerprint()})",
+                "use a new results file, or the same settings (only the grids may change)",
+            )
         records[rec.key] = rec
     return records
 
@@ -476,13 +560,18 @@ def _dask(spec: SweepSpec, points: Sequence[SweepPoint], workers: int, address: 
     try:
         import distributed
     except ImportError:
-        raise InputError("executor", "dask", "needs the optional dependency dask.distributed, which is not "
-                         "installed", _DASK_FIX) from None
+        raise InputError(
+            "executor", "dask", "needs the optional dependency dask.distributed, which is not installed", _DASK_FIX
+        ) from None
     if isinstance(address, distributed.Client):
         client, own = address, False
     elif address is None:
-        client, own = distributed.Client(distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
-                                                                  dashboard_address=None)), True
+        client, own = (
+            distributed.Client(
+                distributed.LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None)
+            ),
+            True,
+        )
     else:
         client, own = distributed.Client(address), True
     futures = client.map(evaluate_point, [spec] * len(points), list(points), pure=False)
@@ -545,21 +634,38 @@ class MinimalM:
         value = self.stated_bound if kind == "stated" else self.corrected_bound
         above = [(m, v) for m, v in zip(self.m, self.verdicts, strict=True) if m > value]
         where = f"d = {self.d:g}, delta = {self.delta}, {self.coef_name} = {self.coef}"
-        evidence = {"bound": value, "m": [m for m, _ in above], "verdicts": [v for _, v in above],
-                    "empirical_m_min": self.m_min}
+        evidence = {
+            "bound": value,
+            "m": [m for m, _ in above],
+            "verdicts": [v for _, v in above],
+            "empirical_m_min": self.m_min,
+        }
         cid = f"sweep.bound.{kind}"
         if not above:
-            return Check(cid, "inconclusive", f"{self.label} {kind} bound m > {value:.4g} at {where}: no grid m "
-                         "above it was simulated", evidence=evidence)
+            return Check(
+                cid,
+                "inconclusive",
+                f"{self.label} {kind} bound m > {value:.4g} at {where}: no grid m above it was simulated",
+                evidence=evidence,
+            )
         bad = [m for m, v in above if v != "holds"]
         if not bad:
-            return Check(cid, "holds", f"{self.label} {kind} bound m > {value:.4g} at {where}: every grid m above "
-                         f"it converged ({len(above)} m; simulation evidence)", margin=float(len(above)),
-                         evidence=evidence)
+            return Check(
+                cid,
+                "holds",
+                f"{self.label} {kind} bound m > {value:.4g} at {where}: every grid m above "
+                f"it converged ({len(above)} m; simulation evidence)",
+                margin=float(len(above)),
+                evidence=evidence,
+            )
         violated = [m for m, v in above if v == "violated"]
-        return Check(cid, "violated" if violated else "inconclusive",
-                     f"{self.label} {kind} bound m > {value:.4g} at {where}: m = {bad} above it did not converge"
-                     f"{' (diverged)' if violated else ''}", evidence=evidence)
+        return Check(
+            cid,
+            "violated" if violated else "inconclusive",
+            f"{self.label} {kind} bound m > {value:.4g} at {where}: m = {bad} above it did not converge"
+            f"{' (diverged)' if violated else ''}",
+            evidence=evidence,
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -598,10 +704,22 @@ class SweepResult:
             ok = [r.converged for r in recs]
             first = ok.index(True) if any(ok) else None
             r0 = recs[0]
-            out.append(MinimalM(r0.d, r0.delta, r0.coef_name, r0.coef, tuple(r.m for r in recs),
-                                tuple(r.verdict for r in recs), None if first is None else recs[first].m,
-                                first is None or all(ok[first:]), r0.theorem, r0.label, r0.stated_bound,
-                                r0.corrected_bound))
+            out.append(
+                MinimalM(
+                    r0.d,
+                    r0.delta,
+                    r0.coef_name,
+                    r0.coef,
+                    tuple(r.m for r in recs),
+                    tuple(r.verdict for r in recs),
+                    None if first is None else recs[first].m,
+                    first is None or all(ok[first:]),
+                    r0.theorem,
+                    r0.label,
+                    r0.stated_bound,
+                    r0.corrected_bound,
+                )
+            )
         return tuple(out)
 
     def checks(self) -> tuple[Check, ...]:
@@ -611,15 +729,20 @@ class SweepResult:
     def table(self) -> str:
         """A markdown table: per column, the empirical minimal m and the bounds (stated, corrected)."""
         coef = self.records[0].coef_name if self.records else "eps"
-        rows = [f"| d | delta | {coef} | N | m grid | converged at | empirical m_min | monotone | stated bound "
-                "| corrected bound |", "|---|---|---|---|---|---|---|---|---|---|"]
+        rows = [
+            f"| d | delta | {coef} | N | m grid | converged at | empirical m_min | monotone | stated bound "
+            "| corrected bound |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for c in self.minimal_m():
             conv = ", ".join(str(m) for m, v in zip(c.m, c.verdicts, strict=True) if v == "holds") or "none"
-            rows.append(f"| {c.d:g} | {'own' if c.delta is None else f'{c.delta:g}'} | "
-                        f"{'-' if c.coef is None else f'{c.coef:g}'} | {self.spec.n_histories} | "
-                        f"{c.m[0]}..{c.m[-1]} ({len(c.m)}) | {conv} | {c.m_min if c.m_min else 'none'} | "
-                        f"{'yes' if c.monotone else '**no**'} | {c.label} m > {c.stated_bound:.4g} "
-                        f"(m >= {c.stated_m_min}) | m > {c.corrected_bound:.4g} (m >= {c.corrected_m_min}) |")
+            rows.append(
+                f"| {c.d:g} | {'own' if c.delta is None else f'{c.delta:g}'} | "
+                f"{'-' if c.coef is None else f'{c.coef:g}'} | {self.spec.n_histories} | "
+                f"{c.m[0]}..{c.m[-1]} ({len(c.m)}) | {conv} | {c.m_min if c.m_min else 'none'} | "
+                f"{'yes' if c.monotone else '**no**'} | {c.label} m > {c.stated_bound:.4g} "
+                f"(m >= {c.stated_m_min}) | m > {c.corrected_bound:.4g} (m >= {c.corrected_m_min}) |"
+            )
         return "\n".join(rows)
 
     def figure(self) -> tuple[Any, np.ndarray]:
@@ -653,20 +776,36 @@ class SweepResult:
             for j, c in enumerate(group):
                 for m, v in zip(c.m, c.verdicts, strict=True):
                     grid[np.searchsorted(ms, m), j] = code[v]
-            ax.pcolormesh(_edges(ds), _edges(ms.astype(float)), np.ma.masked_invalid(grid), cmap=cmap, vmin=0,
-                          vmax=2, edgecolors="white", linewidth=0.5)
+            ax.pcolormesh(
+                _edges(ds),
+                _edges(ms.astype(float)),
+                np.ma.masked_invalid(grid),
+                cmap=cmap,
+                vmin=0,
+                vmax=2,
+                edgecolors="white",
+                linewidth=0.5,
+            )
             top = ms[-1] + 0.5
             for kind, style in (("stated", "k-"), ("corrected", "b--")):
                 values = np.array([c.stated_bound if kind == "stated" else c.corrected_bound for c in group])
                 name = f"{group[0].label} {kind}" + ("" if values.min() < top else f" (above: m > {values.min():.3g})")
                 ax.plot(ds, values, style, marker="o", label=name)
-            ax.plot(ds, [c.m_min if c.m_min else np.nan for c in group], "w*", markersize=10,
-                    markeredgecolor="k", label="empirical m_min")
+            ax.plot(
+                ds,
+                [c.m_min if c.m_min else np.nan for c in group],
+                "w*",
+                markersize=10,
+                markeredgecolor="k",
+                label="empirical m_min",
+            )
             ax.set_ylim(ms[0] - 0.5, top)
             ax.set_xlabel("d")
             ax.set_ylabel("m")
-            ax.set_title(f"delta = {'own' if delta is None else f'{delta:g}'}, {group[0].coef_name} = "
-                         f"{'-' if coef is None else f'{coef:g}'}")
+            ax.set_title(
+                f"delta = {'own' if delta is None else f'{delta:g}'}, {group[0].coef_name} = "
+                f"{'-' if coef is None else f'{coef:g}'}"
+            )
             ax.legend(fontsize=7, loc="upper left")
         fig.tight_layout()
         return fig, axes

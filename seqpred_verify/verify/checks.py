@@ -23,7 +23,7 @@ id                  claim
 ``assumption5``     a global asymptotic observer with (LF'): from ``assumption2`` and ``lipschitz.F``
 ``gain``            the design's gain exceeds the Lipschitz constant (so ``eps`` in (0, 1] exists)
 ``bound.stated``    the theorem's condition on m as printed, with certified constants
-``bound.corrected`` the corrected condition (:mod:`seqpred_verify.theorems`)
+``bound.corrected`` the corrected condition (:mod:`seqpred_verify.control.theorems`)
 ==================  ===========================================================================
 
 The bound checks use the certified constants: since any upper bound of a Lipschitz constant is a
@@ -43,28 +43,26 @@ from typing import Literal
 
 import numpy as np
 
-from ._validate import positive, positive_int
-from .certificates.lipschitz import (
+from .._validate import positive, positive_int
+from ..certificates import (
     LipschitzBound,
+    StabilityCertificate,
+    closed_loop_dde,
+    iss_certificate,
     lipschitz_exact_linear,
     lipschitz_exact_structured,
     lipschitz_lower,
     lipschitz_sdp,
-)
-from .certificates.lyapunov import (
-    StabilityCertificate,
-    closed_loop_dde,
-    iss_certificate,
     observer_error_dde,
     stability_certificate,
 )
-from .design import Controller, Observer, OutputFeedbackDesign, StateFeedbackDesign
-from .errors import InputError
-from .history import ConstantHistory
-from .integrate import Lag, solve_dde
-from .system import RetardedSystem
-from .theorems import MBound, output_bounds, state_bounds
-from .verdict import Check, jsonable
+from ..control.design import Controller, Observer, OutputFeedbackDesign, StateFeedbackDesign
+from ..control.theorems import MBound, output_bounds, state_bounds
+from ..errors import InputError
+from ..integrate import Lag, solve_dde
+from ..model.history import ConstantHistory
+from ..model.system import RetardedSystem
+from ..verdict import Check, jsonable
 
 __all__ = ["check_assumptions", "checks_to_json", "summarize"]
 
@@ -74,11 +72,18 @@ Method = Literal["krasovskii", "halanay"]
 def _zero(id: str, name: str, value: np.ndarray) -> Check:
     norm = float(np.linalg.norm(value))
     if norm == 0:  # the paper's condition is exact
-        return Check(id, "holds", f"{name} = 0 (evaluated exactly).", certified=True, margin=0.0,
-                     evidence={"value": value})
-    return Check(id, "violated", f"{name} = {np.round(value, 12).tolist()} != 0, so the origin is not an "
-                 "equilibrium and the paper's results do not apply; shift the coordinates to an equilibrium.",
-                 certified=True, margin=-norm, evidence={"value": value, "norm": norm})
+        return Check(
+            id, "holds", f"{name} = 0 (evaluated exactly).", certified=True, margin=0.0, evidence={"value": value}
+        )
+    return Check(
+        id,
+        "violated",
+        f"{name} = {np.round(value, 12).tolist()} != 0, so the origin is not an "
+        "equilibrium and the paper's results do not apply; shift the coordinates to an equilibrium.",
+        certified=True,
+        margin=-norm,
+        evidence={"value": value, "norm": norm},
+    )
 
 
 def _merge(sampled: LipschitzBound, certified: Sequence[LipschitzBound]) -> LipschitzBound:
@@ -89,9 +94,14 @@ def _merge(sampled: LipschitzBound, certified: Sequence[LipschitzBound]) -> Lips
     best = min(good, key=lambda c: c.upper)
     lower = min(sampled.lower, best.upper)
     gap = best.upper / lower - 1.0 if lower > 0 else (0.0 if best.upper == 0 else math.inf)
-    return dataclasses.replace(best, lower=lower, gap=gap, witness=sampled.witness,
-                               exact=bool(best.upper <= lower * (1 + 1e-9)),
-                               message=f"sampled lower bound on the map itself; upper bound: {best.message}")
+    return dataclasses.replace(
+        best,
+        lower=lower,
+        gap=gap,
+        witness=sampled.witness,
+        exact=bool(best.upper <= lower * (1 + 1e-9)),
+        message=f"sampled lower bound on the map itself; upper bound: {best.message}",
+    )
 
 
 def _structured_upper(system: RetardedSystem, A: np.ndarray, extra: np.ndarray, variant: str) -> list[LipschitzBound]:
@@ -103,22 +113,25 @@ def _structured_upper(system: RetardedSystem, A: np.ndarray, extra: np.ndarray, 
 
 
 def _lipschitz_f(system: RetardedSystem, variant: str, n_samples: int, seed: int) -> LipschitzBound:
-    sampled = lipschitz_lower(system.f, n=system.n, k=system.k, p=system.p, variant=variant, n_samples=n_samples,
-                              seed=seed)
+    sampled = lipschitz_lower(
+        system.f, n=system.n, k=system.k, p=system.p, variant=variant, n_samples=n_samples, seed=seed
+    )
     if system.structure is None:
         return sampled
     return _merge(sampled, _structured_upper(system, system.structure.A, system.structure.B, variant))
 
 
-def _lipschitz_map(func: Callable[[np.ndarray], np.ndarray], n: int, q: int, matrix: np.ndarray | None,
-                   n_samples: int, seed: int) -> LipschitzBound:
+def _lipschitz_map(
+    func: Callable[[np.ndarray], np.ndarray], n: int, q: int, matrix: np.ndarray | None, n_samples: int, seed: int
+) -> LipschitzBound:
     sampled = lipschitz_lower(func, n=n, k=0, q=q, variant="output", n_samples=n_samples, seed=seed)
     return sampled if matrix is None else _merge(sampled, [lipschitz_exact_linear(matrix[None])])
 
 
 def _lipschitz_F(system: RetardedSystem, observer: Observer, n_samples: int, seed: int) -> LipschitzBound:
-    sampled = lipschitz_lower(observer.F, n=system.n, k=system.k, p=system.p, q=system.q, variant="observer",
-                              n_samples=n_samples, seed=seed)
+    sampled = lipschitz_lower(
+        observer.F, n=system.n, k=system.k, p=system.p, q=system.q, variant="observer", n_samples=n_samples, seed=seed
+    )
     s = system.structure
     if s is None or s.H is None or observer.L is None:
         return sampled
@@ -127,8 +140,9 @@ def _lipschitz_F(system: RetardedSystem, observer: Observer, n_samples: int, see
     return _merge(sampled, _structured_upper(system, A, np.asarray(observer.L, dtype=float), "observer"))
 
 
-def _simulate_decay(rhs: Callable[..., np.ndarray], system: RetardedSystem, blocks: int, T: float, seed: int,
-                    id: str, what: str) -> Check:
+def _simulate_decay(
+    rhs: Callable[..., np.ndarray], system: RetardedSystem, blocks: int, T: float, seed: int, id: str, what: str
+) -> Check:
     """Simulation evidence of exponential decay (never certified) from random constant histories."""
     n, k = system.n, system.k
     rng = np.random.default_rng(seed)
@@ -142,23 +156,47 @@ def _simulate_decay(rhs: Callable[..., np.ndarray], system: RetardedSystem, bloc
     with np.errstate(divide="ignore", invalid="ignore"):
         rates = -(np.log(norm[:, -1]) - np.log(norm[:, half])) / (res.t[-1] - res.t[half])
         ratio = norm[:, -1] / start
-    evidence = {"T": T, "histories": values, "final_over_initial": ratio, "measured_rates": rates,
-                "blown_up": res.blown_up, "status": res.message}
+    evidence = {
+        "T": T,
+        "histories": values,
+        "final_over_initial": ratio,
+        "measured_rates": rates,
+        "blown_up": res.blown_up,
+        "status": res.message,
+    }
     if np.any(res.blown_up) or np.any(~np.isfinite(ratio)) or np.any(ratio > 1.0):
-        return Check(id, "violated", f"{what}: a simulated trajectory grew or blew up (simulation evidence, not "
-                     "a proof); the histories are in the evidence.", certified=False,
-                     margin=float(-np.nanmax(np.where(np.isfinite(ratio), ratio, np.inf))), evidence=evidence)
+        return Check(
+            id,
+            "violated",
+            f"{what}: a simulated trajectory grew or blew up (simulation evidence, not "
+            "a proof); the histories are in the evidence.",
+            certified=False,
+            margin=float(-np.nanmax(np.where(np.isfinite(ratio), ratio, np.inf))),
+            evidence=evidence,
+        )
     if np.all(ratio < 1e-3):
-        return Check(id, "holds", f"{what}: 8 simulated histories decayed by {float(ratio.max()):.3g} or more over "
-                     f"T = {T:g}, measured rate >= {float(np.min(rates)):.3g} (simulation supports, does not "
-                     "certify; give the structured form and a linear gain for a certificate).", certified=False,
-                     margin=float(np.min(rates)), evidence=evidence)
-    return Check(id, "inconclusive", f"{what}: simulated trajectories did not decay by 1e-3 over T = {T:g}; "
-                 "simulate longer or give the structured form for a certificate.", evidence=evidence)
+        return Check(
+            id,
+            "holds",
+            f"{what}: 8 simulated histories decayed by {float(ratio.max()):.3g} or more over "
+            f"T = {T:g}, measured rate >= {float(np.min(rates)):.3g} (simulation supports, does not "
+            "certify; give the structured form and a linear gain for a certificate).",
+            certified=False,
+            margin=float(np.min(rates)),
+            evidence=evidence,
+        )
+    return Check(
+        id,
+        "inconclusive",
+        f"{what}: simulated trajectories did not decay by 1e-3 over T = {T:g}; "
+        "simulate longer or give the structured form for a certificate.",
+        evidence=evidence,
+    )
 
 
-def _assumption1(system: RetardedSystem, controller: Controller, method: Method, T: float,
-                 seed: int) -> tuple[Check, StabilityCertificate | None]:
+def _assumption1(
+    system: RetardedSystem, controller: Controller, method: Method, T: float, seed: int
+) -> tuple[Check, StabilityCertificate | None]:
     if system.structure is not None and controller.K is not None:
         cert = stability_certificate(closed_loop_dde(system, controller), method)
         return cert.to_check("assumption1"), cert
@@ -171,8 +209,9 @@ def _assumption1(system: RetardedSystem, controller: Controller, method: Method,
     return _simulate_decay(rhs, system, 1, T, seed, "assumption1", "closed loop (s2)"), None
 
 
-def _assumption2(system: RetardedSystem, observer: Observer, controller: Controller | None, method: Method,
-                 T: float, seed: int) -> tuple[Check, StabilityCertificate | None]:
+def _assumption2(
+    system: RetardedSystem, observer: Observer, controller: Controller | None, method: Method, T: float, seed: int
+) -> tuple[Check, StabilityCertificate | None]:
     s = system.structure
     if s is not None and s.H is not None and observer.L is not None:
         cert = stability_certificate(observer_error_dde(system, observer), method)
@@ -188,33 +227,57 @@ def _assumption2(system: RetardedSystem, observer: Observer, controller: Control
     return _simulate_decay(rhs, system, 2, T, seed, "assumption2", "observer error (obs)"), None
 
 
-def _assumption4(cert: StabilityCertificate | None, controller: Controller | None,
-                 system: RetardedSystem) -> Check:
+def _assumption4(cert: StabilityCertificate | None, controller: Controller | None, system: RetardedSystem) -> Check:
     """(s3): ISS with respect to a measurement error: an explicit gain from a Krasovskii certificate at half the
     Assumption 1 rate (:func:`iss_certificate`), else qualitatively from the strict Assumption 1 certificate."""
     if cert is not None and cert.verdict == "holds":
         iss = iss_certificate(cert.dde, system.structure.B @ controller.K, rate=cert.rate / 2)
         if iss.verdict == "holds":
-            return Check("assumption4", "holds", f"ISS w.r.t. mu in alpha(x + mu) = K x + K mu: {iss.message}; "
-                         f"the LMI margin at that rate is m = {iss.margin:.3g} and the gain is "
-                         "||P B K|| / sqrt(2 rate m lambda_min(P)) (Young's inequality on 2 x^T P B K mu).",
-                         certified=True, margin=iss.margin,
-                         evidence={"rate": iss.rate, "gain": iss.gain, "c": iss.c, "lmi_margin": iss.margin,
-                                   "lambda_min_P": iss.lambda_min_P, "norm_PBK": iss.norm_PG,
-                                   "solver_status": iss.solver_status, "assumption1_rate": cert.rate})
-        return Check("assumption4", "holds", "ISS w.r.t. mu in alpha(x + mu) = K x + K mu: the Assumption 1 LMI is "
-                     f"strict (lambda_max = {cert.lambda_max_theta:.3g} = -m < 0); the perturbation adds "
-                     "2 x^T P B K mu <= (m/2) |x|^2 + (2/m) |P B K mu|^2 to the derivative of V (Young): an ISS gain.",
-                     certified=True, margin=-cert.lambda_max_theta, evidence={"lambda_max_theta": cert.lambda_max_theta,
-                                                                              "rate": cert.rate})
-    reason = ("no controller given" if controller is None else
-              "ISS of this loop needs a certificate (structured form with a linear gain); none was obtained")
+            return Check(
+                "assumption4",
+                "holds",
+                f"ISS w.r.t. mu in alpha(x + mu) = K x + K mu: {iss.message}; "
+                f"the LMI margin at that rate is m = {iss.margin:.3g} and the gain is "
+                "||P B K|| / sqrt(2 rate m lambda_min(P)) (Young's inequality on 2 x^T P B K mu).",
+                certified=True,
+                margin=iss.margin,
+                evidence={
+                    "rate": iss.rate,
+                    "gain": iss.gain,
+                    "c": iss.c,
+                    "lmi_margin": iss.margin,
+                    "lambda_min_P": iss.lambda_min_P,
+                    "norm_PBK": iss.norm_PG,
+                    "solver_status": iss.solver_status,
+                    "assumption1_rate": cert.rate,
+                },
+            )
+        return Check(
+            "assumption4",
+            "holds",
+            "ISS w.r.t. mu in alpha(x + mu) = K x + K mu: the Assumption 1 LMI is "
+            f"strict (lambda_max = {cert.lambda_max_theta:.3g} = -m < 0); the perturbation adds "
+            "2 x^T P B K mu <= (m/2) |x|^2 + (2/m) |P B K mu|^2 to the derivative of V (Young): an ISS gain.",
+            certified=True,
+            margin=-cert.lambda_max_theta,
+            evidence={"lambda_max_theta": cert.lambda_max_theta, "rate": cert.rate},
+        )
+    reason = (
+        "no controller given"
+        if controller is None
+        else "ISS of this loop needs a certificate (structured form with a linear gain); none was obtained"
+    )
     return Check("assumption4", "inconclusive", f"(s3) not checked: {reason}.", evidence={"reason": reason})
 
 
-def _bound_checks(bounds_at: Callable[[float], tuple[MBound, ...]], lipschitz: Sequence[LipschitzBound],
-                  combine: Callable[[Sequence[float]], float], gain: float, design_bounds: tuple[MBound, ...],
-                  m: int) -> list[Check]:
+def _bound_checks(
+    bounds_at: Callable[[float], tuple[MBound, ...]],
+    lipschitz: Sequence[LipschitzBound],
+    combine: Callable[[Sequence[float]], float],
+    gain: float,
+    design_bounds: tuple[MBound, ...],
+    m: int,
+) -> list[Check]:
     """``gain``, ``bound.stated`` and ``bound.corrected`` with the certified and the witnessed constants."""
     upper = combine([b.upper for b in lipschitz])
     lower = combine([b.lower for b in lipschitz])
@@ -222,48 +285,110 @@ def _bound_checks(bounds_at: Callable[[float], tuple[MBound, ...]], lipschitz: S
     ev = {"gain": gain, "L_upper": upper, "L_lower": lower, "constants_certified": certified}
     if not gain > lower:
         fix = f"raise the gain above {upper:.6g}" if math.isfinite(upper) else "the map may not be globally Lipschitz"
-        gain_check = Check("gain", "violated", f"the gain {gain:.6g} does not exceed the witnessed Lipschitz value "
-                           f"{lower:.6g}: no eps > 0 exists; {fix}.", certified=True, margin=gain - lower, evidence=ev)
+        gain_check = Check(
+            "gain",
+            "violated",
+            f"the gain {gain:.6g} does not exceed the witnessed Lipschitz value {lower:.6g}: no eps > 0 exists; {fix}.",
+            certified=True,
+            margin=gain - lower,
+            evidence=ev,
+        )
     elif not (certified and gain > upper):
-        why = (f"not the certified upper bound {upper:.6g}" if certified
-               else "no certified upper bound is available")
-        gain_check = Check("gain", "inconclusive", f"the gain {gain:.6g} exceeds the witnessed value {lower:.6g} but "
-                           f"{why}; tighten the Lipschitz bounds or raise the gain.", evidence=ev)
+        why = f"not the certified upper bound {upper:.6g}" if certified else "no certified upper bound is available"
+        gain_check = Check(
+            "gain",
+            "inconclusive",
+            f"the gain {gain:.6g} exceeds the witnessed value {lower:.6g} but "
+            f"{why}; tighten the Lipschitz bounds or raise the gain.",
+            evidence=ev,
+        )
     else:
-        gain_check = Check("gain", "holds", f"the gain {gain:.6g} exceeds the certified Lipschitz value {upper:.6g}: "
-                           f"with L = max({upper:.6g}, gain - 1) the margin eps = {gain - max(upper, gain - 1):.6g} "
-                           "lies in (0, 1].", certified=True, margin=gain - upper, evidence=ev)
+        gain_check = Check(
+            "gain",
+            "holds",
+            f"the gain {gain:.6g} exceeds the certified Lipschitz value {upper:.6g}: "
+            f"with L = max({upper:.6g}, gain - 1) the margin eps = {gain - max(upper, gain - 1):.6g} "
+            "lies in (0, 1].",
+            certified=True,
+            margin=gain - upper,
+            evidence=ev,
+        )
     if gain_check.verdict != "holds":  # the theorem's bound needs eps > 0 before it can be evaluated
         return [gain_check] + [
-            Check(f"bound.{b.kind}", gain_check.verdict, f"{b.kind} bound {b.label} of {b.theorem}: not applicable "
-                  f"with the checked constants ({gain_check.message}); the design's own constants give m > "
-                  f"{b.value:.6g}, which m = {m} {'meets' if b.met else 'fails'}.", certified=gain_check.certified,
-                  evidence={"m": m, "formula": b.formula, "value_design": b.value, "design_claims_met": b.met})
-            for b in design_bounds]
+            Check(
+                f"bound.{b.kind}",
+                gain_check.verdict,
+                f"{b.kind} bound {b.label} of {b.theorem}: not applicable "
+                f"with the checked constants ({gain_check.message}); the design's own constants give m > "
+                f"{b.value:.6g}, which m = {m} {'meets' if b.met else 'fails'}.",
+                certified=gain_check.certified,
+                evidence={"m": m, "formula": b.formula, "value_design": b.value, "design_claims_met": b.met},
+            )
+            for b in design_bounds
+        ]
     checks = [gain_check]
     at_upper, at_lower = bounds_at(max(upper, gain - 1)), bounds_at(max(lower, gain - 1))
     for b_up, b_lo, b_design in zip(at_upper, at_lower, design_bounds, strict=True):
-        evidence = {"m": m, "formula": b_up.formula, "theorem": b_up.theorem, "label": b_up.label,
-                    "value_certified": b_up.value, "value_witnessed": b_lo.value, "value_design": b_design.value,
-                    "m_min_certified": b_up.m_min, "design_claims_met": b_design.met}
+        evidence = {
+            "m": m,
+            "formula": b_up.formula,
+            "theorem": b_up.theorem,
+            "label": b_up.label,
+            "value_certified": b_up.value,
+            "value_witnessed": b_lo.value,
+            "value_design": b_design.value,
+            "m_min_certified": b_up.m_min,
+            "design_claims_met": b_design.met,
+        }
         what = f"{b_up.kind} bound {b_up.label} of {b_up.theorem}: m > {b_up.formula}"
         if b_up.met:
-            checks.append(Check(f"bound.{b_up.kind}", "holds", f"{what} = {b_up.value:.6g} with certified constants; "
-                                f"m = {m} meets it.", certified=True, margin=b_up.margin, evidence=evidence))
+            checks.append(
+                Check(
+                    f"bound.{b_up.kind}",
+                    "holds",
+                    f"{what} = {b_up.value:.6g} with certified constants; m = {m} meets it.",
+                    certified=True,
+                    margin=b_up.margin,
+                    evidence=evidence,
+                )
+            )
         elif not b_lo.met:
-            checks.append(Check(f"bound.{b_up.kind}", "violated", f"{what} = {b_lo.value:.6g} even with the witnessed "
-                                f"constant; m = {m} fails it: use m >= {b_up.m_min}.", certified=True,
-                                margin=b_lo.margin, evidence=evidence))
+            checks.append(
+                Check(
+                    f"bound.{b_up.kind}",
+                    "violated",
+                    f"{what} = {b_lo.value:.6g} even with the witnessed "
+                    f"constant; m = {m} fails it: use m >= {b_up.m_min}.",
+                    certified=True,
+                    margin=b_lo.margin,
+                    evidence=evidence,
+                )
+            )
         else:
-            checks.append(Check(f"bound.{b_up.kind}", "inconclusive", f"{what}: met with the witnessed constant "
-                                f"({b_lo.value:.6g}) but not the certified one ({b_up.value:.6g}); use m >= "
-                                f"{b_up.m_min} or tighten the bounds.", margin=b_up.margin, evidence=evidence))
+            checks.append(
+                Check(
+                    f"bound.{b_up.kind}",
+                    "inconclusive",
+                    f"{what}: met with the witnessed constant "
+                    f"({b_lo.value:.6g}) but not the certified one ({b_up.value:.6g}); use m >= "
+                    f"{b_up.m_min} or tighten the bounds.",
+                    margin=b_up.margin,
+                    evidence=evidence,
+                )
+            )
     return checks
 
 
-def check_assumptions(design_or_system: StateFeedbackDesign | OutputFeedbackDesign | RetardedSystem, *,
-                      controller: Controller | None = None, observer: Observer | None = None, seed: int = 0,
-                      method: Method = "krasovskii", n_samples: int = 1024, T: float = 30.0) -> tuple[Check, ...]:
+def check_assumptions(
+    design_or_system: StateFeedbackDesign | OutputFeedbackDesign | RetardedSystem,
+    *,
+    controller: Controller | None = None,
+    observer: Observer | None = None,
+    seed: int = 0,
+    method: Method = "krasovskii",
+    n_samples: int = 1024,
+    T: float = 30.0,
+) -> tuple[Check, ...]:
     """Check the standing assumptions and the theorem's condition on m (module docstring for the ids).
 
     Parameters
@@ -293,8 +418,12 @@ def check_assumptions(design_or_system: StateFeedbackDesign | OutputFeedbackDesi
     elif isinstance(design_or_system, RetardedSystem):
         system = design_or_system
     else:
-        raise InputError("design_or_system", design_or_system, "must be a design or a RetardedSystem",
-                         "pass state_feedback(...), output_feedback(...) or a system")
+        raise InputError(
+            "design_or_system",
+            design_or_system,
+            "must be a design or a RetardedSystem",
+            "pass state_feedback(...), output_feedback(...) or a system",
+        )
     if controller is not None and not isinstance(controller, Controller):
         raise InputError("controller", controller, "must be a Controller", "use linear_controller(K) or Controller")
     if observer is not None and not isinstance(observer, Observer):
@@ -310,17 +439,25 @@ def check_assumptions(design_or_system: StateFeedbackDesign | OutputFeedbackDesi
     if controller is not None:
         checks.append(_zero("zero.alpha", "alpha(0)", np.asarray(controller(zx), dtype=float)[0]))
     if observer is not None:
-        checks.append(_zero("zero.F", "F(0, 0, 0)", np.asarray(observer.F(zx, zd, zu, np.zeros((1, system.q))),
-                                                                 dtype=float)[0]))
+        checks.append(
+            _zero("zero.F", "F(0, 0, 0)", np.asarray(observer.F(zx, zd, zu, np.zeros((1, system.q))), dtype=float)[0])
+        )
     lf = _lipschitz_f(system, "full", n_samples, seed)
     lff = _lipschitz_f(system, "state", n_samples, seed)
     checks.append(lf.to_check("lipschitz.f", design.L_f if isinstance(design, StateFeedbackDesign) else None))
     checks.append(lff.to_check("lipschitz.f_state"))
-    checks.append(Check("assumption3", "holds" if lff.certified else "inconclusive",
-                        f"(Lff) holds with L_f <= {lff.upper:.6g} (certified)." if lff.certified else
-                        f"(Lff): no certified upper bound (sampled lower bound {lff.lower:.6g}); give the structured "
-                        "form for a certificate.", certified=lff.certified, evidence={"lower": lff.lower,
-                                                                                     "upper": lff.upper}))
+    checks.append(
+        Check(
+            "assumption3",
+            "holds" if lff.certified else "inconclusive",
+            f"(Lff) holds with L_f <= {lff.upper:.6g} (certified)."
+            if lff.certified
+            else f"(Lff): no certified upper bound (sampled lower bound {lff.lower:.6g}); give the structured "
+            "form for a certificate.",
+            certified=lff.certified,
+            evidence={"lower": lff.lower, "upper": lff.upper},
+        )
+    )
     lh = None
     if system.h is not None:
         H = system.structure.H if system.structure is not None else None
@@ -339,20 +476,38 @@ def check_assumptions(design_or_system: StateFeedbackDesign | OutputFeedbackDesi
         check2, _ = _assumption2(system, observer, controller, method, T, seed)
         checks.append(check2)
         ok = check2.verdict == "holds" and check2.certified and lF.certified
-        checks.append(Check("assumption5", "holds" if ok else "inconclusive",
-                            "a global exponential (hence asymptotic) observer with (LF') L_F <= "
-                            f"{lF.upper:.6g} (certified)." if ok else
-                            "needs a certified observer (assumption2) and a certified (LF') bound; "
-                            f"assumption2 is {check2.verdict} (certified={check2.certified}), L_F <= {lF.upper:.6g}.",
-                            certified=ok, evidence={"assumption2": check2.verdict, "L_F_upper": lF.upper}))
+        checks.append(
+            Check(
+                "assumption5",
+                "holds" if ok else "inconclusive",
+                f"a global exponential (hence asymptotic) observer with (LF') L_F <= {lF.upper:.6g} (certified)."
+                if ok
+                else "needs a certified observer (assumption2) and a certified (LF') bound; "
+                f"assumption2 is {check2.verdict} (certified={check2.certified}), L_F <= {lF.upper:.6g}.",
+                certified=ok,
+                evidence={"assumption2": check2.verdict, "L_F_upper": lF.upper},
+            )
+        )
         if isinstance(design, OutputFeedbackDesign) and lh is not None:
-            checks += _bound_checks(lambda S: output_bounds(S, 0.0, design.gain - S, design.d, design.tau, design.m),
-                                    [lF, lh], lambda c: c[0] + c[0] * c[1], design.gain, design.bounds, design.m)
+            checks += _bound_checks(
+                lambda S: output_bounds(S, 0.0, design.gain - S, design.d, design.tau, design.m),
+                [lF, lh],
+                lambda c: c[0] + c[0] * c[1],
+                design.gain,
+                design.bounds,
+                design.m,
+            )
     elif isinstance(design, StateFeedbackDesign):
         # In (e1)/(ei) both f's take the same input, so the proofs use only the state constant (Lff) (Assumption 3;
         # proofs obligation "e1"): it is the constant the gain must exceed, for Theorems 1, 2 and 5 alike.
-        checks += _bound_checks(lambda L: state_bounds(L, design.gain - L, design.d, design.m), [lff],
-                                lambda c: c[0], design.gain, design.bounds, design.m)
+        checks += _bound_checks(
+            lambda L: state_bounds(L, design.gain - L, design.d, design.m),
+            [lff],
+            lambda c: c[0],
+            design.gain,
+            design.bounds,
+            design.m,
+        )
     return tuple(checks)
 
 
@@ -363,8 +518,7 @@ def checks_to_json(checks: Sequence[Check], *, indent: int | None = 2) -> str:
 
 def summarize(checks: Sequence[Check]) -> str:
     """One line per check (verdict, certified flag, id, message) and a count of the verdicts."""
-    lines = [f"{c.verdict:<12} {'certified' if c.certified else 'evidence':<9}  {c.id:<18} {c.message}"
-             for c in checks]
+    lines = [f"{c.verdict:<12} {'certified' if c.certified else 'evidence':<9}  {c.id:<18} {c.message}" for c in checks]
     counts = {v: sum(c.verdict == v for c in checks) for v in ("holds", "violated", "inconclusive")}
     lines.append(", ".join(f"{count} {v}" for v, count in counts.items()))
     return "\n".join(lines)

@@ -1,4 +1,4 @@
-"""The compiled closed-loop kernel of :mod:`seqpred_verify.fast` (imported only when numba is installed).
+"""The compiled closed-loop kernel of :mod:`seqpred_verify.control.fast` (imported only when numba is installed).
 
 Classical RK4 on the half-step grid of :func:`seqpred_verify.integrate.solve_dde`, for ``lanes``
 trajectories at a time, one per SIMD lane: while it is computed, every per-trajectory number is a
@@ -37,8 +37,7 @@ LANES = 16
 #: pi/2 = _PIO2[0] + _PIO2[1] + _PIO2[2] to 1e-37 (Cody and Waite's split): the first two have 33
 #: significant bits, so ``q * _PIO2[0]`` and ``q * _PIO2[1]`` are exact for integers ``|q| < 2^20``
 #: (tests/test_fast.py re-derives them with mpmath).
-_PIO2 = (float.fromhex("0x1.921fb544p+0"), float.fromhex("0x1.0b4611a6p-34"),
-         float.fromhex("0x1.3198a2e037073p-69"))
+_PIO2 = (float.fromhex("0x1.921fb544p+0"), float.fromhex("0x1.0b4611a6p-34"), float.fromhex("0x1.3198a2e037073p-69"))
 _TWO_OVER_PI = 0.6366197723675814
 #: |x| up to which :func:`_sin1` is used (its reduction is exact far beyond: up to 2^20 pi / 2).
 _SIN_REDUCED = 1e5
@@ -80,8 +79,10 @@ def _sin1(x: float) -> float:
     sn = r + r * r2 * (_S3 + r2 * (_S5 + r2 * (_S7 + r2 * (_S9 + r2 * (_S11 + r2 * (_S13 + r2 * (_S15 + r2 * _S17)))))))
     hz = 0.5 * r2
     one_hz = 1.0 - hz  # and its rounding error, added back below
-    cs = one_hz + (((1.0 - one_hz) - hz)
-                   + r2 * r2 * (_C4 + r2 * (_C6 + r2 * (_C8 + r2 * (_C10 + r2 * (_C12 + r2 * (_C14 + r2 * _C16)))))))
+    cs = one_hz + (
+        ((1.0 - one_hz) - hz)
+        + r2 * r2 * (_C4 + r2 * (_C6 + r2 * (_C8 + r2 * (_C10 + r2 * (_C12 + r2 * (_C14 + r2 * _C16))))))
+    )
     k = int(q) & 3
     res = cs if k & 1 else sn
     return -res if k & 2 else res
@@ -98,8 +99,10 @@ _LANEWISE: dict[str, tuple[str, str]] = {
     "_axpy": ("acc, a, arr, slot, row", "acc[{w}] + a * arr[slot, row, {w}]"),
     "_add": ("x, y", "x[{w}] + y[{w}]"),
     "_coupling": ("acc, gain, ahead, prev", "acc[{w}] - gain * (ahead[{w}] - prev[{w}])"),
-    "_combine": ("y, h, c, k1, k2, k3, k4", "y[{w}] + h * (c[0] * k1[{w}] + c[1] * k2[{w}] + c[2] * k3[{w}] "
-                 "+ c[3] * k4[{w}])"),
+    "_combine": (
+        "y, h, c, k1, k2, k3, k4",
+        "y[{w}] + h * (c[0] * k1[{w}] + c[1] * k2[{w}] + c[2] * k3[{w}] + c[3] * k4[{w}])",
+    ),
     "_sin_poly": ("x", "_sin1(x[{w}])"),
     "_sin_libm": ("x", "math.sin(x[{w}])"),
     "_tanh": ("x", "math.tanh(x[{w}])"),
@@ -116,13 +119,14 @@ def _lanewise(lanes: int, space: dict[str, Any]) -> tuple[Callable[..., Any], ..
     lines += ["def _store(arr, slot, row, x):"] + [f"    arr[slot, row, {w}] = x[{w}]" for w in range(lanes)]
     lines += ["def _within(x):", "    return " + " and ".join(f"abs(x[{w}]) <= {_SIN_REDUCED!r}" for w in range(lanes))]
     made: dict[str, Any] = {}
-    exec(compile("\n".join(lines), f"<seqpred_verify._lanes helpers, {lanes} lanes>", "exec"), space, made)
+    exec(compile("\n".join(lines), f"<seqpred_verify.integrate._lanes helpers, {lanes} lanes>", "exec"), space, made)
     return tuple(made[name] for name in (*_LANEWISE, "_store", "_within"))
 
 
 #: The helpers for ``LANES`` lanes as plain Python (what :func:`_build` compiles is made the same way).
-(_zero, _load, _axpy, _add, _coupling, _combine, _sin_poly, _sin_libm, _tanh, _sat, _store,
- _within) = _lanewise(LANES, globals())
+(_zero, _load, _axpy, _add, _coupling, _combine, _sin_poly, _sin_libm, _tanh, _sat, _store, _within) = _lanewise(
+    LANES, globals()
+)
 
 
 def _phi(code: int, x: tuple[float, ...]) -> tuple[float, ...]:
@@ -140,8 +144,9 @@ def _phi(code: int, x: tuple[float, ...]) -> tuple[float, ...]:
     return _sat(x)
 
 
-def _positions(now: int, step: int, L: int, Kin: np.ndarray, Kd: np.ndarray, Ks: int, Ktau: int,
-               pos: np.ndarray) -> None:
+def _positions(
+    now: int, step: int, L: int, Kin: np.ndarray, Kd: np.ndarray, Ks: int, Ktau: int, pos: np.ndarray
+) -> None:
     """Ring slots of the delayed reads at a stage node of ``step`` whose own slot is ``now``.
 
     A read ``t - D`` (``D = K h``) at half-step slot ``now`` is slot ``now - 2 K`` (mod ``L``). ``pos``
@@ -169,15 +174,33 @@ def _ahead(now: int, half_steps: int, L: int) -> int:
     return s - L if s >= L else s
 
 
-def _rhs(st: np.ndarray, slot: int, ring: np.ndarray, pos: np.ndarray, n: int, Kin: np.ndarray,
-         A: np.ndarray, Bm: np.ndarray, E: np.ndarray, C: np.ndarray, phic: np.ndarray, Kc: np.ndarray,
-         Hm: np.ndarray, Lg: np.ndarray, c0: int, gain: float, obs_blk: int, u: np.ndarray, v: np.ndarray,
-         innov: np.ndarray) -> None:
+def _rhs(
+    st: np.ndarray,
+    slot: int,
+    ring: np.ndarray,
+    pos: np.ndarray,
+    n: int,
+    Kin: np.ndarray,
+    A: np.ndarray,
+    Bm: np.ndarray,
+    E: np.ndarray,
+    C: np.ndarray,
+    phic: np.ndarray,
+    Kc: np.ndarray,
+    Hm: np.ndarray,
+    Lg: np.ndarray,
+    c0: int,
+    gain: float,
+    obs_blk: int,
+    u: np.ndarray,
+    v: np.ndarray,
+    innov: np.ndarray,
+) -> None:
     """The closed-loop right-hand side at one stage for ``LANES`` trajectories, delayed reads at ring slots ``pos``.
 
     The stage value is ``st[1]`` and the slope goes to ``st[slot]`` (``st`` is (6, N, LANES): y, the
     stage value, k1 .. k4); ``ring`` is (L, N, LANES); ``u``, ``v``, ``innov`` are scratch. Block
-    ``b`` of the state (``n`` components) obeys, as in :mod:`seqpred_verify.closedloop`,
+    ``b`` of the state (``n`` components) obeys, as in :mod:`seqpred_verify.control.closedloop`,
     ``X_b' = f(X_b, X_b(t - delta), u(t - D_b)) [+ L (H x(t - tau) - H X_b)]
     - gain (X_b(t - spacing) - X_{b-1}(t))`` with ``u = K z_m`` (``K zhat_m``); the bracket only for the
     observer block ``zhat_0`` ((sqo')), the last term only for the coupled blocks ``b >= c0``. Every
@@ -255,11 +278,39 @@ def _rhs(st: np.ndarray, slot: int, ring: np.ndarray, pos: np.ndarray, n: int, K
             _store(st, slot, base + i, acc)
 
 
-def _chunk(first: int, y_out: np.ndarray, blown: np.ndarray, t_blow: np.ndarray, shared: np.ndarray,
-           varying: np.ndarray, col: np.ndarray, nsteps: int, save_every: int, h: float, L: int, n: int,
-           A: np.ndarray, Bm: np.ndarray, E: np.ndarray, C: np.ndarray, phic: np.ndarray, Kc: np.ndarray,
-           Hm: np.ndarray, Lg: np.ndarray, Kin: np.ndarray, Kd: np.ndarray, c0: int, Ks: int, gain: float,
-           obs_blk: int, Ktau: int, threshold: float, a: np.ndarray, bw: np.ndarray, mw: np.ndarray) -> None:
+def _chunk(
+    first: int,
+    y_out: np.ndarray,
+    blown: np.ndarray,
+    t_blow: np.ndarray,
+    shared: np.ndarray,
+    varying: np.ndarray,
+    col: np.ndarray,
+    nsteps: int,
+    save_every: int,
+    h: float,
+    L: int,
+    n: int,
+    A: np.ndarray,
+    Bm: np.ndarray,
+    E: np.ndarray,
+    C: np.ndarray,
+    phic: np.ndarray,
+    Kc: np.ndarray,
+    Hm: np.ndarray,
+    Lg: np.ndarray,
+    Kin: np.ndarray,
+    Kd: np.ndarray,
+    c0: int,
+    Ks: int,
+    gain: float,
+    obs_blk: int,
+    Ktau: int,
+    threshold: float,
+    a: np.ndarray,
+    bw: np.ndarray,
+    mw: np.ndarray,
+) -> None:
     """RK4 over ``nsteps`` steps for trajectories ``first .. first + LANES - 1`` (those below ``B``).
 
     Lanes beyond the batch (the last chunk's padding) integrate a copy of trajectory ``B - 1`` and
@@ -319,18 +370,43 @@ def _chunk(first: int, y_out: np.ndarray, blown: np.ndarray, t_blow: np.ndarray,
                     bad = bad or not abs(st[0, i, w]) <= threshold  # as ~(max|y| <= threshold): NaN counts as bad
                 if bad:
                     live[w], blown[first + w], t_blow[first + w] = False, True, (step + 1) * h
-                    y_out[first + w, (step + save_every) // save_every:, :] = np.nan
+                    y_out[first + w, (step + save_every) // save_every :, :] = np.nan
                     ring[:, :, w] = 0.0
                     st[:, :, w] = 0.0
         if not live.any():
             break
 
 
-def _integrate(shared: np.ndarray, varying: np.ndarray, col: np.ndarray, B: int, nsteps: int, save_every: int,
-               h: float, L: int, n: int, A: np.ndarray, Bm: np.ndarray, E: np.ndarray, C: np.ndarray,
-               phic: np.ndarray, Kc: np.ndarray, Hm: np.ndarray, Lg: np.ndarray, Kin: np.ndarray, Kd: np.ndarray,
-               c0: int, Ks: int, gain: float, obs_blk: int, Ktau: int, threshold: float, a: np.ndarray,
-               bw: np.ndarray, mw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _integrate(
+    shared: np.ndarray,
+    varying: np.ndarray,
+    col: np.ndarray,
+    B: int,
+    nsteps: int,
+    save_every: int,
+    h: float,
+    L: int,
+    n: int,
+    A: np.ndarray,
+    Bm: np.ndarray,
+    E: np.ndarray,
+    C: np.ndarray,
+    phic: np.ndarray,
+    Kc: np.ndarray,
+    Hm: np.ndarray,
+    Lg: np.ndarray,
+    Kin: np.ndarray,
+    Kd: np.ndarray,
+    c0: int,
+    Ks: int,
+    gain: float,
+    obs_blk: int,
+    Ktau: int,
+    threshold: float,
+    a: np.ndarray,
+    bw: np.ndarray,
+    mw: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """RK4 over ``nsteps`` steps for ``B`` trajectories, ``LANES`` at a time (:func:`_chunk`).
 
     The chunks are shared out over numba's threads (``numba.prange``; ``NUMBA_NUM_THREADS``, by
@@ -342,8 +418,39 @@ def _integrate(shared: np.ndarray, varying: np.ndarray, col: np.ndarray, B: int,
     blown = np.zeros(B, dtype=np.bool_)
     t_blow = np.full(B, np.nan)
     for chunk in numba.prange((B + LANES - 1) // LANES):
-        _chunk(np.int64(chunk) * LANES, y_out, blown, t_blow, shared, varying, col, nsteps, save_every, h, L, n, A,
-               Bm, E, C, phic, Kc, Hm, Lg, Kin, Kd, c0, Ks, gain, obs_blk, Ktau, threshold, a, bw, mw)
+        _chunk(
+            np.int64(chunk) * LANES,
+            y_out,
+            blown,
+            t_blow,
+            shared,
+            varying,
+            col,
+            nsteps,
+            save_every,
+            h,
+            L,
+            n,
+            A,
+            Bm,
+            E,
+            C,
+            phic,
+            Kc,
+            Hm,
+            Lg,
+            Kin,
+            Kd,
+            c0,
+            Ks,
+            gain,
+            obs_blk,
+            Ktau,
+            threshold,
+            a,
+            bw,
+            mw,
+        )
     return y_out, blown, t_blow
 
 

@@ -1,7 +1,7 @@
 """Designs: the delay-free controller, the observer, and the sequential-predictor parameters.
 
 A design records the gain, m, the spacing (``d/m`` or ``(d + tau)/m``) and, for its theorem, the bound
-on m as printed and as corrected (:mod:`seqpred_verify.theorems`), with whether and by how much it is
+on m as printed and as corrected (:mod:`seqpred_verify.control.theorems`), with whether and by how much it is
 met. Asking for a guarantee (``require="stated"`` or ``"corrected"``) raises
 :class:`~seqpred_verify.errors.GuaranteeError` when m is below that bound.
 """
@@ -10,13 +10,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 
-from ._validate import as_array, nonnegative, positive, positive_int
-from .errors import GuaranteeError, InputError
-from .system import RetardedSystem
+from .._validate import as_array, nonnegative, positive, positive_int
+from ..errors import GuaranteeError, InputError
+from ..model.system import RetardedSystem
 from .theorems import MBound, output_bounds, state_bounds
 
 __all__ = [
@@ -28,6 +28,7 @@ __all__ = [
     "OutputFeedbackDesign",
     "state_feedback",
     "output_feedback",
+    "Design",
 ]
 
 Require = Literal["stated", "corrected"] | None
@@ -79,11 +80,16 @@ def luenberger(system: RetardedSystem, L: object) -> Observer:
     ``(A - L C) e + G_0`` as the paper's text states (proofs/ERRATA.md, entry "pob-sign").
     """
     if not isinstance(system, RetardedSystem):
-        raise InputError("system", system, "must be a RetardedSystem",
-                         "build it with RetardedSystem(...) or lure_system(...)")
+        raise InputError(
+            "system", system, "must be a RetardedSystem", "build it with RetardedSystem(...) or lure_system(...)"
+        )
     if system.h is None:
-        raise InputError("system", system.name, "must have an output map h for an observer",
-                         "build the system with h (or H for a Lur'e system)")
+        raise InputError(
+            "system",
+            system.name,
+            "must have an output map h for an observer",
+            "build the system with h (or H for a Lur'e system)",
+        )
     Lm = as_array("L", L)
     Lm = Lm[:, None] if Lm.ndim == 1 else Lm
     if Lm.shape != (system.n, system.q):
@@ -99,21 +105,33 @@ def luenberger(system: RetardedSystem, L: object) -> Observer:
 
 def _check_controller(system: RetardedSystem, controller: Controller) -> None:
     if not isinstance(system, RetardedSystem):
-        raise InputError("system", system, "must be a RetardedSystem",
-                         "build it with RetardedSystem(...) or lure_system(...)")
+        raise InputError(
+            "system", system, "must be a RetardedSystem", "build it with RetardedSystem(...) or lure_system(...)"
+        )
     if not isinstance(controller, Controller):
-        raise InputError("controller", controller, "must be a Controller",
-                         "wrap alpha with Controller(alpha) or use linear_controller(K)")
+        raise InputError(
+            "controller",
+            controller,
+            "must be a Controller",
+            "wrap alpha with Controller(alpha) or use linear_controller(K)",
+        )
     probe = np.zeros((2, 3, system.n))
     try:
         out = np.asarray(controller(probe))
     except Exception as exc:  # the user's law failed on a (2, 3, n) batch: say so with the shapes
-        raise InputError("controller", controller.name, f"raised {type(exc).__name__}: {exc} on input of shape "
-                         f"{probe.shape}", f"make alpha map (..., n={system.n}) to (..., p={system.p})") from exc
+        raise InputError(
+            "controller",
+            controller.name,
+            f"raised {type(exc).__name__}: {exc} on input of shape {probe.shape}",
+            f"make alpha map (..., n={system.n}) to (..., p={system.p})",
+        ) from exc
     if out.shape != (2, 3, system.p):
-        raise InputError("controller", controller.name, f"must map (..., n={system.n}) to (..., p={system.p}); "
-                         f"returned shape {out.shape} for input {probe.shape}",
-                         "vectorise alpha over leading axes")
+        raise InputError(
+            "controller",
+            controller.name,
+            f"must map (..., n={system.n}) to (..., p={system.p}); returned shape {out.shape} for input {probe.shape}",
+            "vectorise alpha over leading axes",
+        )
 
 
 def _basis(basis: object) -> None:
@@ -128,9 +146,12 @@ def _require(bounds: tuple[MBound, ...], require: Require, m: int) -> None:
         raise InputError("require", require, "must be None, 'stated' or 'corrected'", "pick one")
     b = next(b for b in bounds if b.kind == require)
     if not b.met:
-        raise GuaranteeError("m", m, f"must satisfy the {require} bound {b.label} of {b.theorem}: "
-                             f"m > {b.formula} = {b.value:.6g}",
-                             f"use m >= {b.m_min}, a smaller gain margin, or require=None for no guarantee")
+        raise GuaranteeError(
+            "m",
+            m,
+            f"must satisfy the {require} bound {b.label} of {b.theorem}: m > {b.formula} = {b.value:.6g}",
+            f"use m >= {b.m_min}, a smaller gain margin, or require=None for no guarantee",
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,10 +171,32 @@ class StateFeedbackDesign:
     eps: float
     bounds: tuple[MBound, ...]
 
+    kind: ClassVar[Literal["state", "output"]] = "state"
+
     @property
     def spacing(self) -> float:
         """The prediction step ``d / m``."""
         return self.d / self.m
+
+    @property
+    def tau(self) -> float:
+        """The output delay: none for state feedback."""
+        return 0.0
+
+    @property
+    def observer(self) -> None:
+        """No observer for state feedback."""
+        return None
+
+    @property
+    def blocks(self) -> int:
+        """Predictor-state blocks of the closed loop: ``z_1..z_m``."""
+        return self.m
+
+    @property
+    def window(self) -> float:
+        """The longest look-back of the closed loop, ``max(delta_j, d)``: every initial history covers it."""
+        return max(self.system.max_delay, self.d)
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,10 +220,27 @@ class OutputFeedbackDesign:
     eps: float
     bounds: tuple[MBound, ...]
 
+    kind: ClassVar[Literal["state", "output"]] = "output"
+
     @property
     def spacing(self) -> float:
         """The prediction step ``(d + tau) / m``."""
         return (self.d + self.tau) / self.m
+
+    @property
+    def blocks(self) -> int:
+        """Observer and predictor-state blocks of the closed loop: ``zhat_0..zhat_m``."""
+        return self.m + 1
+
+    @property
+    def window(self) -> float:
+        """The longest look-back of the closed loop, ``max(delta_j, d + tau)``: every initial history covers it."""
+        return max(self.system.max_delay, self.d + self.tau)
+
+
+Design = StateFeedbackDesign | OutputFeedbackDesign
+"""Either design; both expose ``kind``, ``m``, ``d``, ``tau``, ``spacing``, ``gain``, ``blocks``, ``window``,
+``observer`` (None for state feedback), ``system``, ``controller`` and ``bounds``."""
 
 
 def state_feedback(
@@ -250,8 +310,9 @@ def output_feedback(
     _check_controller(system, controller)
     _basis(basis)
     if system.h is None:
-        raise InputError("system", system.name, "must have an output map h for output feedback",
-                         "build the system with an output")
+        raise InputError(
+            "system", system.name, "must have an output map h for output feedback", "build the system with an output"
+        )
     if not isinstance(observer, Observer):
         raise InputError("observer", observer, "must be an Observer", "use luenberger(system, L) or Observer(F)")
     d, tau = positive("d", d), positive("tau", tau)
@@ -262,8 +323,9 @@ def output_feedback(
         m_val = next(b for b in output_bounds(L_F, L_h, eps, d, tau, 1) if b.kind == basis).m_min
     bounds = output_bounds(L_F, L_h, eps, d, tau, m_val)
     _require(bounds, require, m_val)
-    return OutputFeedbackDesign(system, controller, observer, d, tau, m_val, L_F + L_F * L_h + eps,
-                                L_F, L_h, eps, bounds)
+    return OutputFeedbackDesign(
+        system, controller, observer, d, tau, m_val, L_F + L_F * L_h + eps, L_F, L_h, eps, bounds
+    )
 
 
 def _resolve_eps(eps: float | None, gain: float | None, base: float, base_name: str) -> float:
@@ -273,7 +335,11 @@ def _resolve_eps(eps: float | None, gain: float | None, base: float, base_name: 
         gain = positive("gain", gain)
         eps = gain - base
         if not 0 < eps <= 1:
-            raise InputError("gain", gain, f"must exceed {base_name} = {base:.6g} by eps in (0, 1] "
-                             f"(eps = {eps:.6g})", f"use a gain in ({base:.6g}, {base + 1:.6g}]")
+            raise InputError(
+                "gain",
+                gain,
+                f"must exceed {base_name} = {base:.6g} by eps in (0, 1] (eps = {eps:.6g})",
+                f"use a gain in ({base:.6g}, {base + 1:.6g}]",
+            )
         return eps
     return 1.0 if eps is None else eps

@@ -23,15 +23,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from hypothesis import strategies as st
 
-from ._validate import positive
-from .certificates.lipschitz import lipschitz_exact_linear
-from .design import (
+from .._validate import positive
+from ..control.design import (
     OutputFeedbackDesign,
     StateFeedbackDesign,
     linear_controller,
@@ -39,8 +37,8 @@ from .design import (
     output_feedback,
     state_feedback,
 )
-from .errors import InputError
-from .history import (
+from ..errors import InputError
+from ..model.history import (
     ConstantHistory,
     FourierHistory,
     History,
@@ -48,17 +46,16 @@ from .history import (
     concat_histories,
     stack_histories,
 )
-from .system import SAT, SIN, TANH, Nonlinearity, RetardedSystem, lure_system
+from ..model.system import SAT, SIN, TANH, Nonlinearity, RetardedSystem, lure_system
+from .linear_fields import LinearField, scaled_linear_field
 
 __all__ = [
     "HISTORY_KINDS",
-    "LinearField",
     "design_window",
     "designs",
     "histories",
     "lipschitz_linear_systems",
     "predictor_histories",
-    "scaled_linear_field",
     "structured_systems",
 ]
 
@@ -71,16 +68,21 @@ _MAX_SIZE = 1000  # largest dimension, batch, knot or harmonic count a strategy 
 
 
 def _nonneg_float(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(float(value)) or float(value) < 0:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not math.isfinite(float(value))
+        or float(value) < 0
+    ):
         raise InputError(name, value, "must be a finite real number >= 0", f"pass a non-negative {name}")
     return float(value)
 
 
 def _int_arg(name: str, value: object, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not minimum <= int(value) <= _MAX_SIZE:
-        raise InputError(name, value, f"must be an integer in [{minimum}, {_MAX_SIZE}]",
-                         f"pass an integer {name} >= {minimum}")
+        raise InputError(
+            name, value, f"must be an integer in [{minimum}, {_MAX_SIZE}]", f"pass an integer {name} >= {minimum}"
+        )
     return int(value)
 
 
@@ -88,16 +90,24 @@ def _int_choices(name: str, value: object, minimum: int) -> tuple[int, ...]:
     """An int or a non-empty sequence of ints, each >= minimum, as a sorted tuple (simplest first)."""
     items = (value,) if isinstance(value, (int, np.integer)) and not isinstance(value, bool) else value
     if isinstance(items, (str, bytes)) or not isinstance(items, Sequence) or not items:
-        raise InputError(name, value, "must be an integer or a non-empty sequence of integers",
-                         f"pass e.g. {name}={minimum} or {name}=({minimum}, {minimum + 1})")
+        raise InputError(
+            name,
+            value,
+            "must be an integer or a non-empty sequence of integers",
+            f"pass e.g. {name}={minimum} or {name}=({minimum}, {minimum + 1})",
+        )
     return tuple(sorted({_int_arg(name, v, minimum) for v in items}))
 
 
 def _kinds(value: object) -> tuple[str, ...]:
     items = (value,) if isinstance(value, str) else value
     if not isinstance(items, Sequence) or not items or any(k not in HISTORY_KINDS for k in items):
-        raise InputError("kind", value, f"must be a non-empty sequence drawn from {HISTORY_KINDS}",
-                         "pass e.g. kind=('constant', 'piecewise_linear')")
+        raise InputError(
+            "kind",
+            value,
+            f"must be a non-empty sequence drawn from {HISTORY_KINDS}",
+            "pass e.g. kind=('constant', 'piecewise_linear')",
+        )
     return tuple(dict.fromkeys(items))
 
 
@@ -116,6 +126,7 @@ def _floats(bound: float) -> st.SearchStrategy[float]:
 
 def _anchor(n: int, amplitude: float, min_amplitude: float) -> st.SearchStrategy[np.ndarray]:
     """phi(0): components in [-amplitude, amplitude], one of them (index j) with |phi_j(0)| >= min_amplitude."""
+
     @st.composite
     def draw(data: st.DrawFn) -> np.ndarray:
         v = np.array(data(st.lists(_floats(amplitude), min_size=n, max_size=n)), dtype=float)
@@ -125,31 +136,39 @@ def _anchor(n: int, amplitude: float, min_amplitude: float) -> st.SearchStrategy
             negative = data(st.booleans())  # shrinks to False: +min_amplitude
             v[j] = -magnitude if negative else magnitude
         return v
+
     return draw()
 
 
-def _member(kind: str, n: int, r: float, amplitude: float, min_amplitude: float, max_knots: int,
-            max_harmonics: int) -> st.SearchStrategy[History]:
+def _member(
+    kind: str, n: int, r: float, amplitude: float, min_amplitude: float, max_knots: int, max_harmonics: int
+) -> st.SearchStrategy[History]:
     """One history (batch 1) of the given kind, |phi_j| <= amplitude on [-r, 0], phi(0) the anchor."""
+
     @st.composite
     def draw(data: st.DrawFn) -> History:
         if kind == "constant":
             return ConstantHistory(data(_anchor(n, amplitude, min_amplitude)))
         if kind == "piecewise_linear":
             knots = data(st.integers(2, max_knots))
-            earlier = data(st.lists(st.lists(_floats(amplitude), min_size=n, max_size=n),
-                                    min_size=knots - 1, max_size=knots - 1))
-            values = np.vstack([np.array(earlier, dtype=float).reshape(knots - 1, n),
-                                data(_anchor(n, amplitude, min_amplitude))[None]])
+            earlier = data(
+                st.lists(st.lists(_floats(amplitude), min_size=n, max_size=n), min_size=knots - 1, max_size=knots - 1)
+            )
+            values = np.vstack(
+                [np.array(earlier, dtype=float).reshape(knots - 1, n), data(_anchor(n, amplitude, min_amplitude))[None]]
+            )
             return PiecewiseLinearHistory(np.linspace(-r, 0.0, knots), values)
         # fourier: phi(s) = phi(0) + sum_k a_k (cos(w k s) - 1) + b_k sin(w k s); |phi(0)| <= A/2 and the
         # variation <= 3 K c <= A/2 with coefficients |a_k|, |b_k| <= c = A / (6 K)
-        K = data(st.integers(1, max_harmonics))
-        c = amplitude / (6.0 * K)
-        coef = data(st.lists(_floats(c), min_size=2 * K * n, max_size=2 * K * n))
-        ab = np.array(coef, dtype=float).reshape(2, 1, K, n)
+        # harmonics as a list of unit coefficient pairs, scaled once their number K is known: deleting a
+        # harmonic while shrinking keeps the others' shapes, so examples shrink toward fewer harmonics
+        unit = st.lists(_floats(1.0), min_size=2 * n, max_size=2 * n)
+        pairs = data(st.lists(unit, min_size=1, max_size=max_harmonics))
+        K = len(pairs)
+        ab = np.array(pairs, dtype=float).reshape(K, 2, n).transpose(1, 0, 2)[:, None] * (amplitude / (6.0 * K))
         phi0 = data(_anchor(n, amplitude / 2.0, min_amplitude))
         return FourierHistory(phi0[None] - ab[0].sum(axis=1), ab[0], ab[1], period=2.0 * r)
+
     return draw()
 
 
@@ -202,9 +221,12 @@ def histories(
     low = _nonneg_float("min_amplitude", min_amplitude)
     cap = amplitude / 2.0 if "fourier" in kinds else amplitude
     if low > cap:
-        raise InputError("min_amplitude", min_amplitude, f"must be <= {cap:g} (max_amplitude"
-                         f"{' / 2 for Fourier histories' if 'fourier' in kinds else ''})",
-                         "lower min_amplitude or raise max_amplitude")
+        raise InputError(
+            "min_amplitude",
+            min_amplitude,
+            f"must be <= {cap:g} (max_amplitude{' / 2 for Fourier histories' if 'fourier' in kinds else ''})",
+            "lower min_amplitude or raise max_amplitude",
+        )
     knots = _int_arg("max_knots", max_knots, 2)
     harmonics = _int_arg("max_harmonics", max_harmonics, 1)
     member = st.one_of(*[_member(k, n, r, amplitude, low, knots, harmonics) for k in kinds])
@@ -214,10 +236,13 @@ def histories(
 def design_window(design: StateFeedbackDesign | OutputFeedbackDesign) -> float:
     """The longest look-back of the closed loop: ``max(delta_j, d + tau)`` (every history must cover it)."""
     if not isinstance(design, (StateFeedbackDesign, OutputFeedbackDesign)):
-        raise InputError("design", design, "must be a StateFeedbackDesign or OutputFeedbackDesign",
-                         "build it with state_feedback(...) or output_feedback(...)")
-    tau = design.tau if isinstance(design, OutputFeedbackDesign) else 0.0
-    return max(design.system.max_delay, design.d + tau)
+        raise InputError(
+            "design",
+            design,
+            "must be a StateFeedbackDesign or OutputFeedbackDesign",
+            "build it with state_feedback(...) or output_feedback(...)",
+        )
+    return design.window
 
 
 def predictor_histories(
@@ -239,52 +264,30 @@ def predictor_histories(
     Other arguments as in :func:`histories`.
     """
     r = design_window(design)
-    blocks = design.m + (1 if isinstance(design, OutputFeedbackDesign) else 0)
+    blocks = design.blocks
     if _nonneg_float("min_amplitude", min_amplitude) <= 0:
-        raise InputError("min_amplitude", min_amplitude, "must be > 0 (predictor histories are nonzero)",
-                         "pass a positive min_amplitude such as 0.05")
-    block = histories(n=design.system.n, r=r, batch=batch, kind=kind, max_amplitude=max_amplitude,
-                      min_amplitude=min_amplitude, max_knots=max_knots, max_harmonics=max_harmonics)
+        raise InputError(
+            "min_amplitude",
+            min_amplitude,
+            "must be > 0 (predictor histories are nonzero)",
+            "pass a positive min_amplitude such as 0.05",
+        )
+    block = histories(
+        n=design.system.n,
+        r=r,
+        batch=batch,
+        kind=kind,
+        max_amplitude=max_amplitude,
+        min_amplitude=min_amplitude,
+        max_knots=max_knots,
+        max_harmonics=max_harmonics,
+    )
     return st.lists(block, min_size=blocks, max_size=blocks).map(concat_histories)
-
-
-@dataclass(frozen=True, eq=False)
-class LinearField:
-    """A linear retarded field ``x' = A_0 x + sum_j A_j x(t - delta_j)`` with its Lipschitz constant.
-
-    Attributes
-    ----------
-    A0 : ndarray (n, n)
-    delayed : tuple of (float, ndarray (n, n))
-        ``(delta_j, A_j)`` pairs, the form :func:`seqpred_verify.certificates.spectral.spectral_abscissa` takes.
-    L : float
-        Certified upper bound of the constant of (Lf) in the state (max of block norms), the value the
-        field was scaled to.
-    L_lower : float
-        Certified lower bound (a witness direction attains it); ``L_lower = L`` up to ~1e-9 when exact.
-    complex_spectrum : bool
-        Whether ``A_0`` has a non-real eigenvalue.
-    """
-
-    A0: np.ndarray
-    delayed: tuple[tuple[float, np.ndarray], ...]
-    L: float
-    L_lower: float
-    complex_spectrum: bool
-
-    @property
-    def n(self) -> int:
-        """State dimension."""
-        return self.A0.shape[0]
-
-    @property
-    def blocks(self) -> np.ndarray:
-        """``(k + 1, n, n)``: ``A_0`` then the ``A_j``."""
-        return np.stack([self.A0] + [A for _, A in self.delayed])
 
 
 def _spectrum_block(n: int, complex_spectrum: bool) -> st.SearchStrategy[np.ndarray]:
     """Block-diagonal ``Lambda`` (n, n): real eigenvalues, or a leading rotation block [[a, b], [-b, a]], b != 0."""
+
     @st.composite
     def draw(data: st.DrawFn) -> np.ndarray:
         lam = np.diag(np.array(data(st.lists(_grid(-1.0, 1.0), min_size=n, max_size=n)), dtype=float))
@@ -293,6 +296,7 @@ def _spectrum_block(n: int, complex_spectrum: bool) -> st.SearchStrategy[np.ndar
             lam[0, 1], lam[1, 0] = b, -b
             lam[1, 1] = lam[0, 0]
         return lam
+
     return draw()
 
 
@@ -311,7 +315,8 @@ def _delays(k: int, lo: float, hi: float) -> st.SearchStrategy[list[float]]:
 
 def _unit_matrix(n: int) -> st.SearchStrategy[np.ndarray]:
     return st.lists(_grid(-1.0, 1.0), min_size=n * n, max_size=n * n).map(
-        lambda v: np.array(v, dtype=float).reshape(n, n))
+        lambda v: np.array(v, dtype=float).reshape(n, n)
+    )
 
 
 def lipschitz_linear_systems(
@@ -374,26 +379,8 @@ def lipschitz_linear_systems(
         deltas = data(_delays(k, lo, hi))
         mats = [data(_unit_matrix(dim)) for _ in deltas]
         return scaled_linear_field(A0, list(zip(deltas, mats, strict=True)), L)
+
     return draw()
-
-
-def scaled_linear_field(A0: np.ndarray, delayed: Sequence[tuple[float, np.ndarray]], L: float) -> LinearField:
-    """Scale ``x' = A0 x + sum_j A_j x(t - delta_j)`` so that its certified (Lf) state constant is ``L``.
-
-    The certified upper bound of :func:`~seqpred_verify.certificates.lipschitz.lipschitz_exact_linear`
-    becomes ``L`` (the field is then ``L``-Lipschitz); the zero field is replaced by the identity.
-    """
-    blocks = np.stack([np.asarray(A0, dtype=float)] + [np.asarray(A, dtype=float) for _, A in delayed])
-    if not np.any(blocks):
-        blocks[0] = np.eye(blocks.shape[1])
-    bound = lipschitz_exact_linear(blocks)
-    scale = positive("L", L) / bound.upper
-    blocks = blocks * scale
-    for b in blocks:
-        b.setflags(write=False)
-    imaginary = np.abs(np.linalg.eigvals(blocks[0]).imag)
-    return LinearField(blocks[0], tuple((float(dl), b) for (dl, _), b in zip(delayed, blocks[1:], strict=True)),
-                       L, bound.lower * scale, bool(np.any(imaginary > 1e-6 * L)))
 
 
 def structured_systems(
@@ -427,14 +414,16 @@ def structured_systems(
     rs, ks, qs = _int_choices("r", r, 0), _int_choices("k_delays", k_delays, 0), _int_choices("q", q, 0)
     phis = tuple(nonlinearities) if isinstance(nonlinearities, Sequence) else ()
     if not phis or not all(isinstance(v, Nonlinearity) for v in phis):
-        raise InputError("nonlinearities", nonlinearities, "must be a non-empty sequence of Nonlinearity",
-                         "pass e.g. (SIN, TANH)")
+        raise InputError(
+            "nonlinearities", nonlinearities, "must be a non-empty sequence of Nonlinearity", "pass e.g. (SIN, TANH)"
+        )
     bound = positive("max_entry", max_entry)
     lo, hi = _interval("delay_range", delay_range)
 
     def mat(rows: int, cols: int) -> st.SearchStrategy[np.ndarray]:
         return st.lists(_floats(bound), min_size=rows * cols, max_size=rows * cols).map(
-            lambda v: np.array(v, dtype=float).reshape(rows, cols))
+            lambda v: np.array(v, dtype=float).reshape(rows, cols)
+        )
 
     @st.composite
     def draw(data: st.DrawFn) -> RetardedSystem:
@@ -442,12 +431,21 @@ def structured_systems(
         deltas = data(_delays(k, lo, hi))
         kwargs: dict[str, object] = {}
         if nl:
-            kwargs = {"E": data(mat(dim, nl)), "C0": data(mat(nl, dim)),
-                      "C_delayed": [data(mat(nl, dim)) for _ in deltas],
-                      "phi": [data(st.sampled_from(phis)) for _ in range(nl)]}
-        return lure_system(data(mat(dim, dim)), data(mat(dim, inputs)),
-                           delayed=[(dl, data(mat(dim, dim))) for dl in deltas],
-                           H=data(mat(outputs, dim)) if outputs else None, name="drawn Lur'e system", **kwargs)
+            kwargs = {
+                "E": data(mat(dim, nl)),
+                "C0": data(mat(nl, dim)),
+                "C_delayed": [data(mat(nl, dim)) for _ in deltas],
+                "phi": [data(st.sampled_from(phis)) for _ in range(nl)],
+            }
+        return lure_system(
+            data(mat(dim, dim)),
+            data(mat(dim, inputs)),
+            delayed=[(dl, data(mat(dim, dim))) for dl in deltas],
+            H=data(mat(outputs, dim)) if outputs else None,
+            name="drawn Lur'e system",
+            **kwargs,
+        )
+
     return draw()
 
 
@@ -461,8 +459,10 @@ def _lipschitz_upper(system: RetardedSystem, A0: np.ndarray, extra: np.ndarray) 
     assert s is not None
     slope = float(np.max(np.abs(np.concatenate([s.slope_min, s.slope_max])))) if s.phi else 0.0
     mats = [A0, *s.A[1:]]
-    state = sum(float(np.linalg.norm(A, 2)) + slope * float(np.linalg.norm(s.E, 2) * np.linalg.norm(C, 2))
-                for A, C in zip(mats, s.C, strict=True))
+    state = sum(
+        float(np.linalg.norm(A, 2)) + slope * float(np.linalg.norm(s.E, 2) * np.linalg.norm(C, 2))
+        for A, C in zip(mats, s.C, strict=True)
+    )
     return max(state, float(np.linalg.norm(extra, 2)))
 
 
@@ -499,8 +499,9 @@ def designs(
     if systems is None:
         systems = structured_systems(q=1 if kind == "output" else 0)
     elif not isinstance(systems, st.SearchStrategy):
-        raise InputError("systems", systems, "must be a hypothesis strategy of RetardedSystem",
-                         "pass e.g. structured_systems()")
+        raise InputError(
+            "systems", systems, "must be a hypothesis strategy of RetardedSystem", "pass e.g. structured_systems()"
+        )
     d_lo, d_hi = _interval("d_range", d_range)
     t_lo, t_hi = _interval("tau_range", tau_range)
     e_lo, e_hi = _interval("eps_range", eps_range)
@@ -508,16 +509,25 @@ def designs(
         raise InputError("eps_range", eps_range, "must lie in (0, 1]", "pass e.g. (0.05, 1.0)")
     ms = _int_choices("m", m, 1)
     if d_hi - d_lo < max(ms) * DELAY_GRID:
-        raise InputError("d_range", d_range, f"must be at least max(m) * {DELAY_GRID:g} = {max(ms) * DELAY_GRID:g} "
-                         "wide (the spacing is drawn on a grid)", "widen d_range")
+        raise InputError(
+            "d_range",
+            d_range,
+            f"must be at least max(m) * {DELAY_GRID:g} = {max(ms) * DELAY_GRID:g} "
+            "wide (the spacing is drawn on a grid)",
+            "widen d_range",
+        )
     _grid(t_lo, t_hi, DELAY_GRID)  # raises InputError when tau_range holds no grid point
 
     @st.composite
     def draw(data: st.DrawFn) -> StateFeedbackDesign | OutputFeedbackDesign:
         system = data(systems)
         if system.structure is None:
-            raise InputError("systems", system.name, "must draw Lur'e systems (with a structure)",
-                             "build them with lure_system or structured_systems")
+            raise InputError(
+                "systems",
+                system.name,
+                "must draw Lur'e systems (with a structure)",
+                "build them with lure_system or structured_systems",
+            )
         gains = st.lists(st.floats(-1.0, 1.0), min_size=system.p * system.n, max_size=system.p * system.n)
         controller = linear_controller(np.array(data(gains), dtype=float).reshape(system.p, system.n))
         eps, count = data(st.floats(e_lo, e_hi)), data(st.sampled_from(ms))
@@ -526,15 +536,28 @@ def designs(
         d = round(count * spacing - tau, 12)
         s = system.structure
         if kind == "state":
-            return state_feedback(system, controller, d=d, L_f=_lipschitz_upper(system, s.A[0], s.B), m=count,
-                                  eps=eps)
+            return state_feedback(system, controller, d=d, L_f=_lipschitz_upper(system, s.A[0], s.B), m=count, eps=eps)
         if system.h is None or s.H is None:
-            raise InputError("systems", system.name, "must draw systems with an output for output feedback",
-                             "pass structured_systems(q=1)")
-        Lg = np.array(data(st.lists(st.floats(-1.0, 1.0), min_size=system.n * system.q,
-                                    max_size=system.n * system.q)), dtype=float).reshape(system.n, system.q)
-        return output_feedback(system, controller, luenberger(system, Lg), d=d, tau=tau,
-                               L_F=_lipschitz_upper(system, s.A[0] - Lg @ s.H, Lg),
-                               L_h=float(np.linalg.norm(s.H, 2)), m=count, eps=eps)
-    return draw()
+            raise InputError(
+                "systems",
+                system.name,
+                "must draw systems with an output for output feedback",
+                "pass structured_systems(q=1)",
+            )
+        Lg = np.array(
+            data(st.lists(st.floats(-1.0, 1.0), min_size=system.n * system.q, max_size=system.n * system.q)),
+            dtype=float,
+        ).reshape(system.n, system.q)
+        return output_feedback(
+            system,
+            controller,
+            luenberger(system, Lg),
+            d=d,
+            tau=tau,
+            L_F=_lipschitz_upper(system, s.A[0] - Lg @ s.H, Lg),
+            L_h=float(np.linalg.norm(s.H, 2)),
+            m=count,
+            eps=eps,
+        )
 
+    return draw()

@@ -3,7 +3,7 @@
 Subcommands: ``examples``; ``check NAME|package.module:factory`` (every assumption and certificate of a
 design); ``simulate NAME [--T seconds]``; ``report NAME [--out DIR]``; ``reproduce`` (the paper's reports
 into ``reports/<name>/``); ``proofs`` (``proofs.run.main``); ``sweep NAME --m ...`` (the empirical minimal m
-against the theorems' bounds, resumable: :mod:`seqpred_verify.sweep`). ``--json`` prints one JSON document.
+against the theorems' bounds, resumable: :mod:`seqpred_verify.verify.sweep`). ``--json`` prints one JSON document.
 
 Exit codes: 0 success (every verdict holds, every simulation converged), 1 a check was violated or a
 simulation failed, 2 bad usage or input, 3 inconclusive checks only (nothing violated). ``report`` and
@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from .design import OutputFeedbackDesign, StateFeedbackDesign
-from .errors import InputError, SeqpredError
-from .examples import EXAMPLES, Example, get_example
-from .verdict import jsonable
+from ..control.design import OutputFeedbackDesign, StateFeedbackDesign
+from ..control.examples import EXAMPLES, Example, get_example
+from ..errors import InputError, SeqpredError
+from ..verdict import jsonable
 
 __all__ = ["main"]
 
@@ -45,10 +45,10 @@ def _cmd_examples(args: argparse.Namespace) -> int:
 
 
 def _simulate_record(name: str, T: float | None, h_max: float) -> dict[str, object]:
-    from .analysis.table import stage_table
-    from .closedloop import simulate
-    from .report.build import stage_records
-    from .testing import judge_gas
+    from ..analysis.table import stage_table
+    from ..control.simulate import simulate
+    from ..report.build import stage_records
+    from ..verify.gas import judge_gas
 
     ex = get_example(name)
     T = ex.T if T is None else T
@@ -88,36 +88,53 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def load_design(spec: str) -> StateFeedbackDesign | OutputFeedbackDesign:
     """The design named by ``spec``: an example name, or ``package.module:factory`` (a callable returning a
-    design or an :class:`~seqpred_verify.examples.Example`, called without arguments)."""
+    design or an :class:`~seqpred_verify.control.examples.Example`, called without arguments)."""
     if spec in EXAMPLES:
         return get_example(spec).design
     module_name, sep, attr = spec.partition(":")
     if not sep or not module_name or not attr:
-        raise InputError("design", spec, f"must be an example name ({', '.join(sorted(EXAMPLES))}) or "
-                         "package.module:factory", "pass e.g. pendulum-s1 or mypkg.designs:make_design")
+        raise InputError(
+            "design",
+            spec,
+            f"must be an example name ({', '.join(sorted(EXAMPLES))}) or package.module:factory",
+            "pass e.g. pendulum-s1 or mypkg.designs:make_design",
+        )
     try:
         factory = getattr(importlib.import_module(module_name), attr)
     except (ImportError, AttributeError) as exc:
-        raise InputError("design", spec, f"could not be imported ({type(exc).__name__}: {exc})",
-                         "check the module path (it must be importable) and the factory name") from None
+        raise InputError(
+            "design",
+            spec,
+            f"could not be imported ({type(exc).__name__}: {exc})",
+            "check the module path (it must be importable) and the factory name",
+        ) from None
     made: Any = factory()
     made = made.design if isinstance(made, Example) else made
     if not isinstance(made, (StateFeedbackDesign, OutputFeedbackDesign)):
-        raise InputError("design", spec, f"factory returned {type(made).__name__}, not a design",
-                         "return state_feedback(...) or output_feedback(...) from the factory")
+        raise InputError(
+            "design",
+            spec,
+            f"factory returned {type(made).__name__}, not a design",
+            "return state_feedback(...) or output_feedback(...) from the factory",
+        )
     return made
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from .report.build import check_record, design_checks, exit_code
+    from ..report.build import check_record, design_checks, exit_code
 
     checks = design_checks(load_design(args.design), seed=args.seed)
     code = exit_code(checks)
     if args.json:
-        print(json.dumps({"design": args.design, "exit_code": code, "checks": [check_record(c) for c in checks]},
-                         indent=2, allow_nan=False))
+        print(
+            json.dumps(
+                {"design": args.design, "exit_code": code, "checks": [check_record(c) for c in checks]},
+                indent=2,
+                allow_nan=False,
+            )
+        )
     else:
-        from .checks import summarize
+        from ..verify.checks import summarize
 
         print(summarize(checks))
     return code
@@ -130,21 +147,36 @@ def _report_options(args: argparse.Namespace) -> dict[str, Any]:
 def _print_reports(reports: dict[str, Any], paths: dict[str, dict[str, str]], as_json: bool) -> int:
     ok = all(r.ok for r in reports.values())
     if as_json:
-        print(json.dumps({"ok": ok, "reports": {name: {"status": r.data["simulation"]["status"],
-                                                      "verdicts": r.data["verdicts"], "files": paths[name]}
-                                               for name, r in reports.items()}}, indent=2))
+        print(
+            json.dumps(
+                {
+                    "ok": ok,
+                    "reports": {
+                        name: {
+                            "status": r.data["simulation"]["status"],
+                            "verdicts": r.data["verdicts"],
+                            "files": paths[name],
+                        }
+                        for name, r in reports.items()
+                    },
+                },
+                indent=2,
+            )
+        )
     else:
         for name, r in reports.items():
             v = r.data["verdicts"]
-            print(f"{name:<14} {r.data['simulation']['status']:<14} {v['holds']} holds, {v['violated']} violated, "
-                  f"{v['inconclusive']} inconclusive -> {paths[name]['html']}")
+            print(
+                f"{name:<14} {r.data['simulation']['status']:<14} {v['holds']} holds, {v['violated']} violated, "
+                f"{v['inconclusive']} inconclusive -> {paths[name]['html']}"
+            )
     return 0 if ok else 1
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
     import os
 
-    from .report.build import Progress, build_report
+    from ..report.build import Progress, build_report
 
     out = args.out or os.path.join("reports", args.name)
     bar = Progress(5 + (0 if args.no_m_search else 2 * get_example(args.name).design.m), args.name)
@@ -156,47 +188,67 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     import os
 
-    from .report.build import PAPER_CASES, reproduce
+    from ..report.build import PAPER_CASES, reproduce
 
     names = args.only or list(PAPER_CASES)
     reports = reproduce(args.out, names, **_report_options(args))
-    paths = {name: {"html": os.path.join(args.out, name, "report.html"),
-                    "data": os.path.join(args.out, name, "data.json")} for name in names}
+    paths = {
+        name: {"html": os.path.join(args.out, name, "report.html"), "data": os.path.join(args.out, name, "data.json")}
+        for name in names
+    }
     return _print_reports(reports, paths, args.json)
 
 
 def _cmd_proofs(args: argparse.Namespace) -> int:
-    try:
-        run = importlib.import_module("proofs.run")
-    except ImportError as exc:
-        print(f"error: proofs.run is not available ({exc}); run from the repository root", file=sys.stderr)
-        return 1
+    run = importlib.import_module("seqpred_verify._proofs.run")
     return int(run.main(args.args))
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import SweepSpec, run_sweep
+    from ..verify.sweep import SweepSpec, run_sweep
 
-    spec = SweepSpec(args.name, m=tuple(args.m), d=None if args.d is None else tuple(args.d),
-                     delta=(None,) if args.delta is None else tuple(args.delta),
-                     eps=None if args.eps is None else tuple(args.eps),
-                     gain=None if args.gain is None else tuple(args.gain), n_histories=args.N, seed=args.seed,
-                     T=args.T, h_max=args.h_max)
-    result = run_sweep(spec, args.out or f"sweep-{args.name}.jsonl", executor=args.executor, workers=args.workers,
-                       dask_address=args.dask_address)
+    spec = SweepSpec(
+        args.name,
+        m=tuple(args.m),
+        d=None if args.d is None else tuple(args.d),
+        delta=(None,) if args.delta is None else tuple(args.delta),
+        eps=None if args.eps is None else tuple(args.eps),
+        gain=None if args.gain is None else tuple(args.gain),
+        n_histories=args.N,
+        seed=args.seed,
+        T=args.T,
+        h_max=args.h_max,
+    )
+    result = run_sweep(
+        spec,
+        args.out or f"sweep-{args.name}.jsonl",
+        executor=args.executor,
+        workers=args.workers,
+        dask_address=args.dask_address,
+    )
     columns = result.minimal_m()
     ok = result.complete and all(c.m_min is not None for c in columns)
     if args.figure:
         fig, _ = result.figure()
         fig.savefig(args.figure, dpi=120)
     if args.json:
-        print(json.dumps(jsonable({"ok": ok, "results": result.path, "computed": result.computed,
-                                   "columns": [c.__dict__ for c in columns],
-                                   "checks": [c.to_json() for c in result.checks()]}), indent=2))
+        print(
+            json.dumps(
+                jsonable(
+                    {
+                        "ok": ok,
+                        "results": result.path,
+                        "computed": result.computed,
+                        "columns": [c.__dict__ for c in columns],
+                        "checks": [c.to_json() for c in result.checks()],
+                    }
+                ),
+                indent=2,
+            )
+        )
     else:
         print(result.table())
-        print(f"\n{result.computed} point(s) computed, {len(result.records) - result.computed} read from "
-              f"{result.path}")
+        print(f"\n{result.computed} point(s) computed, {len(result.records) - result.computed} read from {result.path}")
     return 0 if ok else 1
 
 
@@ -217,8 +269,10 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=int, default=0, help="seed of the sampled bounds (default 0)")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=_cmd_check)
-    for name, helptext, func in (("report", "write a stability report for an example", _cmd_report),
-                                 ("reproduce", "write the paper's reports into reports/<name>/", _cmd_reproduce)):
+    for name, helptext, func in (
+        ("report", "write a stability report for an example", _cmd_report),
+        ("reproduce", "write the paper's reports into reports/<name>/", _cmd_reproduce),
+    ):
         r = sub.add_parser(name, help=helptext)
         if name == "report":
             r.add_argument("name", choices=sorted(EXAMPLES))
@@ -232,8 +286,10 @@ def _parser() -> argparse.ArgumentParser:
         r.add_argument("--seed", type=int, default=0, help="seed of the random histories (default 0)")
         r.add_argument("--json", action="store_true")
         r.set_defaults(func=func)
-    sw = sub.add_parser("sweep", help="sweep d, delta, eps and m: the empirical minimal m against the bounds "
-                        "(resumable JSON-lines results)")
+    sw = sub.add_parser(
+        "sweep",
+        help="sweep d, delta, eps and m: the empirical minimal m against the bounds (resumable JSON-lines results)",
+    )
     sw.add_argument("name", choices=sorted(EXAMPLES))
     sw.add_argument("--m", type=int, nargs="+", required=True, help="numbers of predictors")
     sw.add_argument("--d", type=float, nargs="+", default=None, help="input delays (default: the example's)")
@@ -252,8 +308,11 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--figure", default=None, help="write the stability maps to this image file")
     sw.add_argument("--json", action="store_true")
     sw.set_defaults(func=_cmd_sweep)
-    pr = sub.add_parser("proofs", help="run the proof obligations (proofs.run.main; writes proofs/REPORT.md); "
-                        "further arguments go to proofs.run.main")
+    pr = sub.add_parser(
+        "proofs",
+        help="run the proof obligations (proofs.run.main; writes proofs/REPORT.md); "
+        "further arguments go to proofs.run.main",
+    )
     pr.set_defaults(func=_cmd_proofs)
     return p
 
@@ -270,7 +329,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SeqpredError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -1,6 +1,6 @@
 """A numba-compiled fast path for structured closed loops (issues 2.7 and 3.7).
 
-It integrates the same closed loops as :mod:`seqpred_verify.closedloop` -- state feedback (u)+(sq')
+It integrates the same closed loops as :mod:`seqpred_verify.control.closedloop` -- state feedback (u)+(sq')
 and output feedback (uo)+(sqo') -- with the same numerical method as
 :func:`seqpred_verify.integrate.solve_dde`: classical RK4, every delay an integer multiple of the
 step ``h`` so that each delayed stage value is a lookup on the half-step grid, a ring of
@@ -12,16 +12,16 @@ in max norm over all saved states 5e-13 on S1 and 2e-12 on O1 of Section VI; S2 
 
 What it covers (:func:`supports` says why a design is not covered):
 
-* the plant is a :class:`~seqpred_verify.system.LureStructure` system built by
-  :func:`~seqpred_verify.system.lure_system`,
+* the plant is a :class:`~seqpred_verify.model.system.LureStructure` system built by
+  :func:`~seqpred_verify.model.system.lure_system`,
   ``f = A_0 x + sum_j A_j x(t - delta_j) + B u + E phi(C_0 x + sum_j C_j x(t - delta_j))``, with every
   ``phi`` one of the elementwise nonlinearities in :data:`COMPILED_PHI` (sin, tanh, sat);
-* the controller is linear, ``alpha(x) = K x`` (:func:`~seqpred_verify.design.linear_controller`);
+* the controller is linear, ``alpha(x) = K x`` (:func:`~seqpred_verify.control.design.linear_controller`);
 * for output feedback, the observer is a Luenberger observer ``F = f + L (y - H xhat)``
-  (:func:`~seqpred_verify.design.luenberger`) and the output is linear, ``y = H x(t - tau)``;
+  (:func:`~seqpred_verify.control.design.luenberger`) and the output is linear, ``y = H x(t - tau)``;
 * the step aligns every delay (the automatic step always does).
 
-Every closed loop is one compiled kernel (:mod:`seqpred_verify._lanes`) with the batch loop
+Every closed loop is one compiled kernel (:mod:`seqpred_verify.integrate._lanes`) with the batch loop
 inside: a batch of 8 or more trajectories is integrated 16 at a time, one per SIMD lane, the chunks
 shared out over numba's threads; smaller batches one trajectory at a time. The two widths agree to
 a few ulp of sin (the lanes use a vectorisable polynomial sin, within 2 ulp of the exact one). numba
@@ -40,14 +40,14 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import positive
-from .closedloop import ClosedLoopResult, _histories, _save_stride, finish
+from .._validate import positive
+from ..errors import InputError
+from ..integrate.grid import aligned_step, alignment
+from ..integrate.result import STATUS_MESSAGES, DDEResult
+from ..integrate.tableau import RK4
+from ..model.history import ConcatHistory, History
 from .design import OutputFeedbackDesign, StateFeedbackDesign
-from .errors import InputError
-from .history import ConcatHistory, History
-from .integrate.grid import aligned_step, alignment
-from .integrate.result import STATUS_MESSAGES, DDEResult
-from .integrate.tableau import RK4
+from .result import ClosedLoopResult, finish, initial_histories, save_stride
 
 __all__ = ["numba_available", "COMPILED_PHI", "supports", "simulate_fast"]
 
@@ -84,8 +84,9 @@ def supports(design: object) -> tuple[bool, str]:
         return False, f"system {system.name!r} has a vector field f other than its LureStructure's"
     for phi in s.phi:
         if phi.name not in COMPILED_PHI:
-            return False, (f"nonlinearity {phi.name!r} has no compiled version (compiled: "
-                           f"{', '.join(sorted(COMPILED_PHI))})")
+            return False, (
+                f"nonlinearity {phi.name!r} has no compiled version (compiled: {', '.join(sorted(COMPILED_PHI))})"
+            )
         if not np.array_equal(np.asarray(phi.func(_PROBE), dtype=float), COMPILED_PHI[phi.name][1](_PROBE)):
             return False, f"nonlinearity {phi.name!r} does not compute the function of that name"
     ctrl = design.controller
@@ -93,7 +94,8 @@ def supports(design: object) -> tuple[bool, str]:
         return False, f"controller {ctrl.name!r} is not linear (Controller.K is None)"
     probe = np.random.default_rng(12345).standard_normal((7, system.n))
     if np.asarray(ctrl.K).shape != (system.p, system.n) or not np.allclose(
-            ctrl(probe), probe @ np.asarray(ctrl.K).T, rtol=1e-14, atol=1e-14):
+        ctrl(probe), probe @ np.asarray(ctrl.K).T, rtol=1e-14, atol=1e-14
+    ):
         return False, f"controller {ctrl.name!r} does not compute alpha(x) = K x with its K"
     if isinstance(design, OutputFeedbackDesign):
         if design.observer.L is None:
@@ -110,13 +112,14 @@ def numba_available() -> bool:
 
 @functools.cache
 def _kernel() -> Callable[..., Any]:
-    """The compiled closed-loop kernel (:func:`seqpred_verify._lanes.compiled`); numba imported here."""
+    """The compiled closed-loop kernel (:func:`seqpred_verify.integrate._lanes.compiled`); numba imported here."""
     try:
         import numba  # noqa: F401
     except ImportError:
-        raise InputError("numba", None, "must be installed for the compiled fast path",
-                         "pip install seqpred-verify[fast]") from None
-    from . import _lanes
+        raise InputError(
+            "numba", None, "must be installed for the compiled fast path", "pip install seqpred-verify[fast]"
+        ) from None
+    from ..integrate import _lanes
 
     return _lanes.compiled
 
@@ -151,8 +154,11 @@ def _history_values(hist: History, s: np.ndarray) -> tuple[np.ndarray, np.ndarra
         col.extend(range(start, start + leaf.n) if is_shared else range(-1 - start, -1 - start - leaf.n, -1))
     shared = np.concatenate(blocks[True], axis=-1) if blocks[True] else np.zeros((1, S, 0))
     varying = np.concatenate(blocks[False], axis=-1) if blocks[False] else np.zeros((1, S, 0))
-    return (np.array(shared, dtype=float, order="C"), np.array(varying, dtype=float, order="C"),
-            np.array(col, dtype=np.int64))
+    return (
+        np.array(shared, dtype=float, order="C"),
+        np.array(varying, dtype=float, order="C"),
+        np.array(col, dtype=np.int64),
+    )
 
 
 def _plan(design: StateFeedbackDesign | OutputFeedbackDesign) -> dict[str, Any]:
@@ -160,13 +166,34 @@ def _plan(design: StateFeedbackDesign | OutputFeedbackDesign) -> dict[str, Any]:
     system, m = design.system, design.m
     if isinstance(design, StateFeedbackDesign):
         d, hp = design.d, design.spacing
-        return dict(kind="state", nb=m + 1, pred_blocks=m, u_delays=[d - i * hp for i in range(m)] + [0.0],
-                    c0=1, spacing=hp, obs_blk=-1, tau=0.0, spans=[hp, d], d=d,
-                    delays=[d - i * hp for i in range(m)] + [hp] + list(system.delays))
+        return dict(
+            kind="state",
+            nb=m + 1,
+            pred_blocks=m,
+            u_delays=[d - i * hp for i in range(m)] + [0.0],
+            c0=1,
+            spacing=hp,
+            obs_blk=-1,
+            tau=0.0,
+            spans=[hp, d],
+            d=d,
+            delays=[d - i * hp for i in range(m)] + [hp] + list(system.delays),
+        )
     d, tau, H = design.d, design.tau, design.spacing
     sched = [d, d + tau] + [d + tau - i * H for i in range(1, m)]
-    return dict(kind="output", nb=m + 2, pred_blocks=m + 1, u_delays=sched + [0.0], c0=2, spacing=H, obs_blk=1,
-                tau=tau, spans=[H, d, tau], d=d, delays=sched + [H, tau] + list(system.delays))
+    return dict(
+        kind="output",
+        nb=m + 2,
+        pred_blocks=m + 1,
+        u_delays=sched + [0.0],
+        c0=2,
+        spacing=H,
+        obs_blk=1,
+        tau=tau,
+        spans=[H, d, tau],
+        d=d,
+        delays=sched + [H, tau] + list(system.delays),
+    )
 
 
 def simulate_fast(
@@ -182,7 +209,7 @@ def simulate_fast(
 ) -> ClosedLoopResult:
     """Simulate a state- or output-feedback design with the compiled kernel.
 
-    Same closed loops, arguments and result as :func:`seqpred_verify.closedloop.simulate` (without
+    Same closed loops, arguments and result as :func:`seqpred_verify.control.simulate.simulate` (without
     ``save_derivative``): (s1) under (u)+(sq') or (s1)-(y) under (uo)+(sqo').
 
     Parameters
@@ -190,7 +217,7 @@ def simulate_fast(
     design : StateFeedbackDesign or OutputFeedbackDesign
         Must satisfy :func:`supports`.
     x_history, z_history : History or array_like
-        Plant and predictor (observer) histories, as in :func:`~seqpred_verify.closedloop.simulate`.
+        Plant and predictor (observer) histories, as in :func:`~seqpred_verify.control.simulate.simulate`.
     T : float
         Final time.
     h_max, h : float
@@ -212,8 +239,12 @@ def simulate_fast(
     """
     ok, why = supports(design)
     if not ok:
-        raise InputError("design", design, f"must be supported by the compiled path: {why}",
-                         "use seqpred_verify.simulate (the numpy path), which takes any design")
+        raise InputError(
+            "design",
+            design,
+            f"must be supported by the compiled path: {why}",
+            "use seqpred_verify.simulate (the numpy path), which takes any design",
+        )
     kernel = _kernel()
     T, save_dt = positive("T", T), positive("save_dt", save_dt)
     threshold = positive("blowup_threshold", blowup_threshold)
@@ -224,12 +255,16 @@ def simulate_fast(
     else:
         h = positive("h", h)
         if not alignment(delays, h)[1].all() or min(delays) < h * (1 - 1e-12):
-            raise InputError("h", h, f"must divide every delay of the loop ({min(delays):g} is the smallest) "
-                             "for the compiled path", "pass h=None (automatic step) or use seqpred_verify.simulate")
+            raise InputError(
+                "h",
+                h,
+                f"must divide every delay of the loop ({min(delays):g} is the smallest) for the compiled path",
+                "pass h=None (automatic step) or use seqpred_verify.simulate",
+            )
     system = design.system
     s, n = system.structure, system.n
     assert s is not None
-    save_every = _save_stride(h, save_dt, plan["spans"])
+    save_every = save_stride(h, save_dt, plan["spans"])
     nsteps = int(math.ceil(T / (h * save_every) - 1e-9)) * save_every
     Kin = np.rint(np.asarray(plan["u_delays"]) / h).astype(np.int64)
     Kd = alignment(system.delays, h)[0] if system.k else np.zeros(0, dtype=np.int64)
@@ -237,7 +272,7 @@ def simulate_fast(
     Ktau = int(round(plan["tau"] / h))
     back = int(max(Kin.max(), Ks, Ktau, Kd.max(initial=0)))
     L = 2 * back + 3
-    hist = _histories(system, x_history, z_history, plan["pred_blocks"])
+    hist = initial_histories(system, x_history, z_history, plan["pred_blocks"])
     shared, varying, col = _history_values(hist, np.arange(-2 * back, 1) * (h / 2))
     if isinstance(design, OutputFeedbackDesign):
         Hm, Lg, gain = s.H, np.asarray(design.observer.L, dtype=float), design.gain
@@ -247,18 +282,63 @@ def simulate_fast(
     a = np.array([RK4.a[1][0], RK4.a[2][1], RK4.a[3][2]])
     phic = np.array([COMPILED_PHI[p.name][0] for p in s.phi], dtype=np.int64)
     y, blown, t_blow = kernel(
-        shared, varying, col, hist.batch, nsteps, save_every, float(h), L, n, f64(s.A), f64(s.B), f64(s.E), f64(s.C),
-        phic, f64(design.controller.K), f64(Hm), f64(Lg), Kin, np.ascontiguousarray(Kd, dtype=np.int64), plan["c0"],
-        Ks, float(gain), plan["obs_blk"], Ktau, threshold, a, np.array(RK4.b), np.array(RK4.mid))
+        shared,
+        varying,
+        col,
+        hist.batch,
+        nsteps,
+        save_every,
+        float(h),
+        L,
+        n,
+        f64(s.A),
+        f64(s.B),
+        f64(s.E),
+        f64(s.C),
+        phic,
+        f64(design.controller.K),
+        f64(Hm),
+        f64(Lg),
+        Kin,
+        np.ascontiguousarray(Kd, dtype=np.int64),
+        plan["c0"],
+        Ks,
+        float(gain),
+        plan["obs_blk"],
+        Ktau,
+        threshold,
+        a,
+        np.array(RK4.b),
+        np.array(RK4.mid),
+    )
     status = 1 if blown.any() else 0
     message = f"{STATUS_MESSAGES[status]} Step h = {h:.6g}; every delay is a multiple of h (compiled path)."
     if status:
-        message += (f" {int(blown.sum())} of {hist.batch} trajectories blew up (first at t = "
-                    f"{np.nanmin(t_blow):.6g}).")
-    res = DDEResult(t=np.arange(y.shape[1]) * (h * save_every), y=y, dy=None, status=status, message=message,
-                    success=status == 0, blown_up=blown, t_blowup=t_blow, h=h, aligned=True, nfev=4 * nsteps,
-                    nsteps=nsteps, history_slots=L)
-    return finish(plan["kind"], res, design.system, design.controller, x_history, plan["d"], plan["tau"],
-                  design.spacing, design.m, False)
-
-
+        message += f" {int(blown.sum())} of {hist.batch} trajectories blew up (first at t = {np.nanmin(t_blow):.6g})."
+    res = DDEResult(
+        t=np.arange(y.shape[1]) * (h * save_every),
+        y=y,
+        dy=None,
+        status=status,
+        message=message,
+        success=status == 0,
+        blown_up=blown,
+        t_blowup=t_blow,
+        h=h,
+        aligned=True,
+        nfev=4 * nsteps,
+        nsteps=nsteps,
+        history_slots=L,
+    )
+    return finish(
+        plan["kind"],
+        res,
+        design.system,
+        design.controller,
+        x_history,
+        plan["d"],
+        plan["tau"],
+        design.spacing,
+        design.m,
+        False,
+    )

@@ -10,8 +10,8 @@ Profiles (registered on import):
 
 Select one with ``pytest --seqpred-thorough`` or Hypothesis's own ``pytest --hypothesis-profile
 seqpred-thorough``; an explicit ``--hypothesis-profile`` is always respected. The plugin is enabled by
-the ``pytest11`` entry point ``seqpred_verify`` or ``pytest -p seqpred_verify.pytest_plugin`` (or
-``pytest_plugins = ["seqpred_verify.pytest_plugin"]`` in a conftest).
+the ``pytest11`` entry point ``seqpred_verify`` or ``pytest -p seqpred_verify.verify.pytest_plugin`` (or
+``pytest_plugins = ["seqpred_verify.verify.pytest_plugin"]`` in a conftest).
 
 Settings a test fixes itself with ``@settings(...)`` override the profile for that test only.
 
@@ -28,10 +28,20 @@ from functools import cache
 import pytest
 from hypothesis import HealthCheck, settings
 
-from .examples import Example, get_example
+from ..control.examples import Example, get_example
 
-__all__ = ["FAST", "THOROUGH", "FAST_EXAMPLES", "THOROUGH_EXAMPLES", "active_profile", "pytest_addoption",
-           "pytest_configure", "seqpred_example", "seqpred_profile", "seqpred_thorough"]
+__all__ = [
+    "FAST",
+    "THOROUGH",
+    "FAST_EXAMPLES",
+    "THOROUGH_EXAMPLES",
+    "active_profile",
+    "pytest_addoption",
+    "pytest_configure",
+    "seqpred_example",
+    "seqpred_profile",
+    "seqpred_thorough",
+]
 
 FAST, THOROUGH = "seqpred-fast", "seqpred-thorough"
 FAST_EXAMPLES = 5
@@ -39,10 +49,22 @@ FAST_EXAMPLES = 5
 THOROUGH_EXAMPLES = 60
 """Examples per property in the thorough profile."""
 
-settings.register_profile(FAST, max_examples=FAST_EXAMPLES, deadline=None, derandomize=True, database=None,
-                          print_blob=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-settings.register_profile(THOROUGH, max_examples=THOROUGH_EXAMPLES, deadline=timedelta(seconds=60),
-                          print_blob=True, suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile(
+    FAST,
+    max_examples=FAST_EXAMPLES,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+settings.register_profile(
+    THOROUGH,
+    max_examples=THOROUGH_EXAMPLES,
+    deadline=timedelta(seconds=60),
+    print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 
 _active: list[str] = [FAST]
 
@@ -55,9 +77,13 @@ def active_profile() -> str:
 def pytest_addoption(parser: pytest.Parser) -> None:
     """Add ``--seqpred-thorough``."""
     group = parser.getgroup("seqpred_verify")
-    group.addoption("--seqpred-thorough", action="store_true", default=False,
-                    help=f"run the property suites with the Hypothesis profile {THOROUGH!r} "
-                         f"({THOROUGH_EXAMPLES} examples each) instead of {FAST!r} ({FAST_EXAMPLES})")
+    group.addoption(
+        "--seqpred-thorough",
+        action="store_true",
+        default=False,
+        help=f"run the property suites with the Hypothesis profile {THOROUGH!r} "
+        f"({THOROUGH_EXAMPLES} examples each) instead of {FAST!r} ({FAST_EXAMPLES})",
+    )
 
 
 def pytest_configure(config: pytest.Config) -> None:

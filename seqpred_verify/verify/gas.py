@@ -27,16 +27,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import nonnegative, positive
-from .analysis import EnvelopeFit, fit_envelope
-from .closedloop import ClosedLoopResult, simulate
-from .design import OutputFeedbackDesign, StateFeedbackDesign
-from .errors import InputError
-from .history import CallableHistory, ConcatHistory, History, StackedHistory
-from .verdict import Check
+from .._validate import nonnegative, positive
+from ..analysis import EnvelopeFit, fit_envelope
+from ..control.design import OutputFeedbackDesign, StateFeedbackDesign
+from ..control.result import ClosedLoopResult
+from ..control.simulate import simulate
+from ..errors import InputError
+from ..model.history import CallableHistory, ConcatHistory, History, StackedHistory
+from ..verdict import Check
 
-__all__ = ["SignalEvidence", "GasEvidence", "stage_errors", "gas_evidence", "judge_gas", "assert_gas",
-           "describe_member"]
+__all__ = [
+    "SignalEvidence",
+    "GasEvidence",
+    "stage_errors",
+    "gas_evidence",
+    "judge_gas",
+    "assert_gas",
+    "describe_member",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,12 +133,12 @@ def stage_errors(result: ClosedLoopResult) -> tuple[tuple[str, np.ndarray, np.nd
     out = []
     if result.kind == "output":
         lag = int(round(result.tau / dt))
-        out.append(("observer", t[lag:], z[:, lag:, 0] - x[:, :S - lag]))
+        out.append(("observer", t[lag:], z[:, lag:, 0] - x[:, : S - lag]))
         chain = z  # zhat_0 .. zhat_m
     else:
         chain = np.concatenate([x[:, :, None], z], axis=2)  # z_0 = x, z_1 .. z_m
     for i in range(1, chain.shape[2]):
-        out.append((f"stage {i}", t[:S - shift], chain[:, :S - shift, i] - chain[:, shift:, i - 1]))
+        out.append((f"stage {i}", t[: S - shift], chain[:, : S - shift, i] - chain[:, shift:, i - 1]))
     return tuple(out)
 
 
@@ -159,8 +167,17 @@ def describe_member(history: object, b: int) -> str:
     return f"{type(history).__name__}({', '.join(items)})"
 
 
-def _judge(name: str, t: np.ndarray, e: np.ndarray, *, t_min: float, final_ratio: float, min_rate: float,
-           allow_power: bool, atol: float) -> SignalEvidence:
+def _judge(
+    name: str,
+    t: np.ndarray,
+    e: np.ndarray,
+    *,
+    t_min: float,
+    final_ratio: float,
+    min_rate: float,
+    allow_power: bool,
+    atol: float,
+) -> SignalEvidence:
     """Evidence of decay of one signal ``e`` (B, S, n)."""
     norm = np.linalg.norm(e, axis=-1)
     fit = fit_envelope(t, norm, t_min=t_min)
@@ -176,16 +193,20 @@ def _judge(name: str, t: np.ndarray, e: np.ndarray, *, t_min: float, final_ratio
         elif peak[b] <= atol:
             reasons.append("")
         elif final[b] > final_ratio * peak[b] + atol:
-            reasons.append(f"final norm {final[b]:.4g} > {final_ratio:g} x peak {peak[b]:.4g} "
-                           f"(initial {initial[b]:.4g}); fit: {fb}")
+            reasons.append(
+                f"final norm {final[b]:.4g} > {final_ratio:g} x peak {peak[b]:.4g} "
+                f"(initial {initial[b]:.4g}); fit: {fb}"
+            )
         elif fit.kind[b] in ("exponential", "power") and fit.rate[b] > min_rate:
             reasons.append("")  # the exponential envelope (an upper bound on the window) decays
         elif fit.kind[b] == "power" and allow_power and fit.power_exponent[b] > 0:
             reasons.append("")  # the power-law envelope decays
         else:
             want = f"an envelope rate > {min_rate:g}" + (" or a power-law decay" if allow_power else "")
-            reasons.append(f"fitted decay is {fit.kind[b]} with rate {fit.rate[b]:.4g}, need {want} "
-                           f"(final {final[b]:.4g}, peak {peak[b]:.4g}); fit: {fb}")
+            reasons.append(
+                f"fitted decay is {fit.kind[b]} with rate {fit.rate[b]:.4g}, need {want} "
+                f"(final {final[b]:.4g}, peak {peak[b]:.4g}); fit: {fb}"
+            )
     passed = np.array([not r for r in reasons], dtype=bool)
     return SignalEvidence(name, t, norm, fit, initial, peak, final, passed, tuple(reasons))
 
@@ -196,13 +217,28 @@ def _check(sig: SignalEvidence, min_rate: float) -> Check:
     verdict = "holds" if sig.passed.all() else ("violated" if growing.any() else "inconclusive")
     margin = float(np.nanmin(rates) - min_rate) if np.isfinite(rates).any() else None
     bad = np.flatnonzero(~sig.passed)
-    message = (f"{sig.name}: every member decays (simulation evidence, not a certificate)" if not bad.size else
-               f"{sig.name}: {bad.size} of {sig.passed.size} member(s) fail; first, member {bad[0]}: "
-               f"{sig.reasons[bad[0]]}")
-    return Check(f"gas.{sig.name.replace(' ', '_')}", verdict, message, certified=False, margin=margin,
-                 evidence={"rate": sig.fit.rate, "kind": sig.fit.kind.tolist(), "power_exponent":
-                           sig.fit.power_exponent, "initial": sig.initial, "peak": sig.peak, "final": sig.final,
-                           "failing_members": bad})
+    message = (
+        f"{sig.name}: every member decays (simulation evidence, not a certificate)"
+        if not bad.size
+        else f"{sig.name}: {bad.size} of {sig.passed.size} member(s) fail; first, member {bad[0]}: "
+        f"{sig.reasons[bad[0]]}"
+    )
+    return Check(
+        f"gas.{sig.name.replace(' ', '_')}",
+        verdict,
+        message,
+        certified=False,
+        margin=margin,
+        evidence={
+            "rate": sig.fit.rate,
+            "kind": sig.fit.kind.tolist(),
+            "power_exponent": sig.fit.power_exponent,
+            "initial": sig.initial,
+            "peak": sig.peak,
+            "final": sig.final,
+            "failing_members": bad,
+        },
+    )
 
 
 def gas_evidence(
@@ -275,24 +311,34 @@ def judge_gas(
     return _evidence(result, x_history, z_history, stages, _options(final_ratio, min_rate, allow_power, t_min, atol))
 
 
-def _options(final_ratio: float, min_rate: float, allow_power: bool, t_min: float | None,
-             atol: float) -> dict[str, object]:
+def _options(
+    final_ratio: float, min_rate: float, allow_power: bool, t_min: float | None, atol: float
+) -> dict[str, object]:
     """Validated criteria of :func:`gas_evidence` (``t_min`` None: resolved per result)."""
     final_ratio = positive("final_ratio", final_ratio)
     if final_ratio > 1:
         raise InputError("final_ratio", final_ratio, "must lie in (0, 1]", "pass e.g. 0.01")
-    return {"final_ratio": final_ratio, "min_rate": nonnegative("min_rate", min_rate),
-            "allow_power": bool(allow_power), "t_min": None if t_min is None else nonnegative("t_min", t_min),
-            "atol": nonnegative("atol", atol)}
+    return {
+        "final_ratio": final_ratio,
+        "min_rate": nonnegative("min_rate", min_rate),
+        "allow_power": bool(allow_power),
+        "t_min": None if t_min is None else nonnegative("t_min", t_min),
+        "atol": nonnegative("atol", atol),
+    }
 
 
-def _evidence(result: ClosedLoopResult, x_history: object, z_history: object, stages: bool,
-              options: dict[str, object]) -> GasEvidence:
+def _evidence(
+    result: ClosedLoopResult, x_history: object, z_history: object, stages: bool, options: dict[str, object]
+) -> GasEvidence:
     """Judge every signal of ``result`` with validated ``options``."""
     shift = max(result.spacing, result.tau) if stages and result.m else 0.0
     if result.t.size < 2 or result.t[-1] <= shift:
-        raise InputError("T", float(result.t[-1]), f"must exceed the predictor spacing and tau ({shift:g}) so that "
-                         "the stage errors have samples", "simulate over a longer horizon")
+        raise InputError(
+            "T",
+            float(result.t[-1]),
+            f"must exceed the predictor spacing and tau ({shift:g}) so that the stage errors have samples",
+            "simulate over a longer horizon",
+        )
     opts = dict(options)
     if opts["t_min"] is None:
         opts["t_min"] = result.d + result.tau
@@ -302,9 +348,11 @@ def _evidence(result: ClosedLoopResult, x_history: object, z_history: object, st
     failures = []
     for sig in signals:
         for b in np.flatnonzero(~sig.passed):
-            failures.append(f"{sig.name}, batch member {b}: {sig.reasons[b]}"
-                            f"\n    x history: {describe_member(x_history, int(b))}"
-                            f"\n    z history: {describe_member(z_history, int(b))}")
+            failures.append(
+                f"{sig.name}, batch member {b}: {sig.reasons[b]}"
+                f"\n    x history: {describe_member(x_history, int(b))}"
+                f"\n    z history: {describe_member(z_history, int(b))}"
+            )
     min_rate = float(opts["min_rate"])  # type: ignore[arg-type]
     return GasEvidence(result, tuple(signals), tuple(_check(s, min_rate) for s in signals), tuple(failures))
 
@@ -328,8 +376,10 @@ def assert_gas(
     """
     evidence = gas_evidence(design, x_history, z_history, T=T, **options)  # type: ignore[arg-type]
     if not evidence.passed:
-        head = (f"no GAS evidence for {design.system.name} (m = {design.m}, d = {design.d:g}"
-                f"{f', tau = {design.tau:g}' if isinstance(design, OutputFeedbackDesign) else ''}, T = {T:g}): "
-                f"{len(evidence.failures)} failure(s)")
+        head = (
+            f"no GAS evidence for {design.system.name} (m = {design.m}, d = {design.d:g}"
+            f"{f', tau = {design.tau:g}' if isinstance(design, OutputFeedbackDesign) else ''}, T = {T:g}): "
+            f"{len(evidence.failures)} failure(s)"
+        )
         raise AssertionError("\n".join([head, *evidence.failures]))
     return evidence

@@ -29,7 +29,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from ._validate import positive, positive_int
+from .._validate import positive, positive_int
+from ..errors import InputError
+from ..model.history import ConstantHistory, History
+from ..model.system import SIN, TANH, RetardedSystem, lure_system
 from .design import (
     Controller,
     OutputFeedbackDesign,
@@ -39,12 +42,18 @@ from .design import (
     output_feedback,
     state_feedback,
 )
-from .errors import InputError
-from .history import ConstantHistory, History
-from .system import SIN, TANH, RetardedSystem, lure_system
 
-__all__ = ["Example", "EXAMPLES", "get_example", "pendulum", "PENDULUM_ALPHA", "strict_feedback_chain",
-           "scalar_cubic_system", "linear_scalar_system", "random_lure_system"]
+__all__ = [
+    "Example",
+    "EXAMPLES",
+    "get_example",
+    "pendulum",
+    "PENDULUM_ALPHA",
+    "strict_feedback_chain",
+    "scalar_cubic_system",
+    "linear_scalar_system",
+    "random_lure_system",
+]
 
 M_, L_, G_, ZETA = 0.1, 10.0, 9.8, 0.5
 PENDULUM_ALPHA = np.array([[-25.0, -25.0]])
@@ -54,17 +63,23 @@ def pendulum(delta: float) -> RetardedSystem:
     """The pendulum (pen) with state delay ``delta`` and output ``y = x_1`` (delayed in the loop)."""
     J = M_ * L_**2
     return lure_system(
-        A0=[[0.0, 1.0], [0.0, 0.0]], B=[[0.0], [1.0 / J]],
+        A0=[[0.0, 1.0], [0.0, 0.0]],
+        B=[[0.0], [1.0 / J]],
         delayed=[(positive("delta", delta), [[0.0, 0.0], [0.0, -ZETA / J]])],
-        E=[[0.0], [G_ / L_]], C0=[[1.0, 0.0]], phi=SIN, H=[[1.0, 0.0]],
+        E=[[0.0], [G_ / L_]],
+        C0=[[1.0, 0.0]],
+        phi=SIN,
+        H=[[1.0, 0.0]],
         name=f"pendulum (delta = {delta:g})",
     )
 
 
 def scalar_cubic_system() -> RetardedSystem:
     """Section V's Example (cex): ``x' = sin(x^5) / (1 + x^4) + u^3`` (no state delay)."""
+
     def f(x: np.ndarray, xd: np.ndarray, u: np.ndarray) -> np.ndarray:
         return np.sin(x**5) / (1.0 + x**4) + u**3
+
     return RetardedSystem(f=f, n=1, p=1, name="scalar cubic (cex)")
 
 
@@ -73,15 +88,16 @@ def linear_scalar_system() -> RetardedSystem:
     return lure_system(A0=[[1.0]], B=[[0.5]], H=[[1.0]], name="linear scalar")
 
 
-def strict_feedback_chain(n: int, *, delta: float = 0.5, c: float = 0.2) -> tuple[RetardedSystem, np.ndarray,
-                                                                                   np.ndarray]:
+def strict_feedback_chain(
+    n: int, *, delta: float = 0.5, c: float = 0.2
+) -> tuple[RetardedSystem, np.ndarray, np.ndarray]:
     """Remark 2's strict-feedback chain (lts)-(lto) and gains computed for it.
 
     ``x_i' = x_{i+1} + c sin(x_i(t - delta))`` (``x_{n+1} = u(t - d)``), ``y = x_1(t - tau)``; the
     nonlinearity is GLC with constant ``c``. Returns ``(system, K, L)``: the state-feedback gain ``K``
     (LQR for the chain of integrators with Q = I, R = 1) and observer gains ``L = (l_1..l_n)`` (the dual
     LQR), for the Luenberger observer with error matrix ``A - L C``. Whether they satisfy Assumptions
-    1 and 2 with the nonlinearity is for :mod:`seqpred_verify.checks` to decide.
+    1 and 2 with the nonlinearity is for :mod:`seqpred_verify.verify.checks` to decide.
     """
     n = positive_int("n", n)
     A = np.eye(n, k=1)
@@ -93,9 +109,17 @@ def strict_feedback_chain(n: int, *, delta: float = 0.5, c: float = 0.2) -> tupl
     K = -(B.T @ P)
     Po = scipy.linalg.solve_continuous_are(A.T, Cy.T, np.eye(n), np.eye(1))
     Lg = Po @ Cy.T
-    system = lure_system(A0=A, B=B, delayed=[(positive("delta", delta), np.zeros((n, n)))],
-                         E=c * np.eye(n), C0=np.zeros((n, n)), C_delayed=[np.eye(n)], phi=[SIN] * n, H=Cy,
-                         name=f"strict-feedback chain (n = {n})")
+    system = lure_system(
+        A0=A,
+        B=B,
+        delayed=[(positive("delta", delta), np.zeros((n, n)))],
+        E=c * np.eye(n),
+        C0=np.zeros((n, n)),
+        C_delayed=[np.eye(n)],
+        phi=[SIN] * n,
+        H=Cy,
+        name=f"strict-feedback chain (n = {n})",
+    )
     return system, K, Lg
 
 
@@ -112,8 +136,16 @@ def random_lure_system(seed: int, n: int = 10, r: int = 4) -> RetardedSystem:
     A0 = -2 * np.eye(n) + 0.3 * rng.standard_normal((n, n))
     A1, A2 = 0.1 * rng.standard_normal((n, n)), 0.1 * rng.standard_normal((n, n))
     B, E, C0 = rng.standard_normal((n, 2)), 0.3 * rng.standard_normal((n, r)), 0.3 * rng.standard_normal((r, n))
-    return lure_system(A0, B, delayed=[(0.5, A1), (1.0, A2)], E=E, C0=C0,
-                       C_delayed=[0.1 * rng.standard_normal((r, n))] * 2, phi=[TANH] * r, name=f"random-lure-{seed}")
+    return lure_system(
+        A0,
+        B,
+        delayed=[(0.5, A1), (1.0, A2)],
+        E=E,
+        C0=C0,
+        C_delayed=[0.1 * rng.standard_normal((r, n))] * 2,
+        phi=[TANH] * r,
+        name=f"random-lure-{seed}",
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,49 +164,108 @@ class Example:
 
 def _pendulum_state(name: str, d: float, delta: float, m: int, figs: str) -> Example:
     sys_ = pendulum(delta)
-    design = state_feedback(sys_, linear_controller(PENDULUM_ALPHA, "alpha = -25 (x1 + x2)"), d=d, L_f=1.0,
-                            gain=1.3, m=m)
-    return Example(name, f"Pendulum, state feedback: d = {d:g}, delta = {delta:g}, m = {m}, gain 1.3", design,
-                   ConstantHistory([1.0, 0.0]), ConstantHistory([0.2, 0.1]), 30.0, f"Section VI, {figs}",
-                   ("L_f = 1 as the paper states (the certified value is about 1.03).",))
+    design = state_feedback(
+        sys_, linear_controller(PENDULUM_ALPHA, "alpha = -25 (x1 + x2)"), d=d, L_f=1.0, gain=1.3, m=m
+    )
+    return Example(
+        name,
+        f"Pendulum, state feedback: d = {d:g}, delta = {delta:g}, m = {m}, gain 1.3",
+        design,
+        ConstantHistory([1.0, 0.0]),
+        ConstantHistory([0.2, 0.1]),
+        30.0,
+        f"Section VI, {figs}",
+        ("L_f = 1 as the paper states (the certified value is about 1.03).",),
+    )
 
 
 def _pendulum_output() -> Example:
     sys_ = pendulum(2.0)
-    design = output_feedback(sys_, linear_controller(PENDULUM_ALPHA, "alpha = -25 (x1 + x2)"),
-                             luenberger(sys_, [1.0, 1.5]), d=1.0, tau=1.0, L_F=1.5, L_h=1.0, gain=3.1, m=20)
-    return Example("pendulum-o1", "Pendulum, output feedback: d = tau = 1, delta = 2, m = 20, gain 3.1, "
-                   "L = [1, 1.5]", design, ConstantHistory([1.0, 0.0]), ConstantHistory([0.2, 0.1]), 30.0,
-                   "Section VI, Figs. 5-6",
-                   ("Observer sign: + L (y - xhat_1) (the paper prints -; see proofs/ERRATA.md).",
-                    "L_F = 1.5 as the paper states (not a valid Lipschitz constant: see proofs/ERRATA.md)."))
+    design = output_feedback(
+        sys_,
+        linear_controller(PENDULUM_ALPHA, "alpha = -25 (x1 + x2)"),
+        luenberger(sys_, [1.0, 1.5]),
+        d=1.0,
+        tau=1.0,
+        L_F=1.5,
+        L_h=1.0,
+        gain=3.1,
+        m=20,
+    )
+    return Example(
+        "pendulum-o1",
+        "Pendulum, output feedback: d = tau = 1, delta = 2, m = 20, gain 3.1, L = [1, 1.5]",
+        design,
+        ConstantHistory([1.0, 0.0]),
+        ConstantHistory([0.2, 0.1]),
+        30.0,
+        "Section VI, Figs. 5-6",
+        (
+            "Observer sign: + L (y - xhat_1) (the paper prints -; see proofs/ERRATA.md).",
+            "L_F = 1.5 as the paper states (not a valid Lipschitz constant: see proofs/ERRATA.md).",
+        ),
+    )
 
 
 def _scalar_cubic() -> Example:
-    design = state_feedback(scalar_cubic_system(), Controller(lambda x: -x, name="alpha = -x"), d=0.25, L_f=5.0,
-                            eps=1.0, m=10)
-    return Example("scalar-cubic", "Scalar non-affine system (cex), alpha(x) = -x, d = 0.25, m = 10 (Theorem 5)",
-                   design, ConstantHistory([1.0]), ConstantHistory([0.0]), 40.0, "Section V, Example",
-                   ("The paper gives no delay or m; d = 0.25 and m = 10 > (L_f + 1)^2 d = 9 are chosen here.",
-                    "L_f = sup |d/dx sin(x^5)/(1+x^4)| = 5 (approached as |x| -> inf).",
-                    "The closed loop is GAS but not exponentially stable (x' ~ -x^3 near 0)."))
+    design = state_feedback(
+        scalar_cubic_system(), Controller(lambda x: -x, name="alpha = -x"), d=0.25, L_f=5.0, eps=1.0, m=10
+    )
+    return Example(
+        "scalar-cubic",
+        "Scalar non-affine system (cex), alpha(x) = -x, d = 0.25, m = 10 (Theorem 5)",
+        design,
+        ConstantHistory([1.0]),
+        ConstantHistory([0.0]),
+        40.0,
+        "Section V, Example",
+        (
+            "The paper gives no delay or m; d = 0.25 and m = 10 > (L_f + 1)^2 d = 9 are chosen here.",
+            "L_f = sup |d/dx sin(x^5)/(1+x^4)| = 5 (approached as |x| -> inf).",
+            "The closed loop is GAS but not exponentially stable (x' ~ -x^3 near 0).",
+        ),
+    )
 
 
 def _linear_scalar() -> Example:
-    design = state_feedback(linear_scalar_system(), linear_controller([[-4.0]], "alpha = -4 x"), d=1.0, L_f=1.0,
-                            eps=1.0, m=5)
-    return Example("linear-scalar", "x' = x + 0.5 u(t - 1), alpha = -4x, m = 5 (Theorem 1)", design,
-                   ConstantHistory([1.0]), ConstantHistory([0.0]), 20.0, "reference system",
-                   ("Error dynamics e_1' = e_1 - 2 e_1(t - 0.2): rate from the Lambert W function.",))
+    design = state_feedback(
+        linear_scalar_system(), linear_controller([[-4.0]], "alpha = -4 x"), d=1.0, L_f=1.0, eps=1.0, m=5
+    )
+    return Example(
+        "linear-scalar",
+        "x' = x + 0.5 u(t - 1), alpha = -4x, m = 5 (Theorem 1)",
+        design,
+        ConstantHistory([1.0]),
+        ConstantHistory([0.0]),
+        20.0,
+        "reference system",
+        ("Error dynamics e_1' = e_1 - 2 e_1(t - 0.2): rate from the Lambert W function.",),
+    )
 
 
 def _chain3() -> Example:
     sys_, K, Lg = strict_feedback_chain(3)
-    design = output_feedback(sys_, linear_controller(K, "LQR gain"), luenberger(sys_, Lg), d=0.5, tau=0.5,
-                             L_F=float(np.linalg.norm(Lg)) + 2.0, L_h=1.0, eps=0.5, m=40)
-    return Example("chain-3", "Remark 2 strict-feedback chain, n = 3, d = tau = 0.5", design,
-                   ConstantHistory([0.5, 0.0, 0.0]), ConstantHistory([0.0, 0.0, 0.0]), 30.0, "Remark 2",
-                   ("L_F here is a rough value for the gain; check_assumptions gives certified bounds.",))
+    design = output_feedback(
+        sys_,
+        linear_controller(K, "LQR gain"),
+        luenberger(sys_, Lg),
+        d=0.5,
+        tau=0.5,
+        L_F=float(np.linalg.norm(Lg)) + 2.0,
+        L_h=1.0,
+        eps=0.5,
+        m=40,
+    )
+    return Example(
+        "chain-3",
+        "Remark 2 strict-feedback chain, n = 3, d = tau = 0.5",
+        design,
+        ConstantHistory([0.5, 0.0, 0.0]),
+        ConstantHistory([0.0, 0.0, 0.0]),
+        30.0,
+        "Remark 2",
+        ("L_F here is a rough value for the gain; check_assumptions gives certified bounds.",),
+    )
 
 
 EXAMPLES: dict[str, Callable[[], Example]] = {

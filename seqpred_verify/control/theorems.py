@@ -29,11 +29,18 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from ._validate import nonnegative, positive, positive_int
-from .errors import InputError
+from .._validate import nonnegative, positive, positive_int
+from ..errors import InputError
 
-__all__ = ["BoundKind", "MBound", "StageConstants", "output_bounds", "output_stage_constants", "state_bounds",
-           "state_stage_constants"]
+__all__ = [
+    "BoundKind",
+    "MBound",
+    "StageConstants",
+    "output_bounds",
+    "output_stage_constants",
+    "state_bounds",
+    "state_stage_constants",
+]
 
 BoundKind = Literal["stated", "corrected"]
 
@@ -81,8 +88,12 @@ class MBound:
 
 def _bound(theorem: str, label: str, kind: BoundKind, formula: str, value: float, m: int) -> MBound:
     if not math.isfinite(value) or value > 1e15:
-        raise InputError("constants", value, f"give a bound {label} of {value:.3g}, beyond any usable m (> 1e15)",
-                         "check the Lipschitz constants and delays (they overflow the bound)")
+        raise InputError(
+            "constants",
+            value,
+            f"give a bound {label} of {value:.3g}, beyond any usable m (> 1e15)",
+            "check the Lipschitz constants and delays (they overflow the bound)",
+        )
     return MBound(theorem, label, kind, formula, value, math.floor(value) + 1, m, m > value, m - value)
 
 
@@ -90,8 +101,9 @@ def _eps(eps: float) -> float:
     """eps = 1 is Theorem 1 / 3; eps in (0, 1) Theorem 2 / 4 (Corollary 2 allows (0, 1])."""
     eps = positive("eps", eps)
     if eps > 1:
-        raise InputError("eps", eps, "must lie in (0, 1]", "use eps = 1 for Theorems 1 and 3, a value in (0, 1) "
-                         "for Theorems 2 and 4")
+        raise InputError(
+            "eps", eps, "must lie in (0, 1]", "use eps = 1 for Theorems 1 and 3, a value in (0, 1) for Theorems 2 and 4"
+        )
     return eps
 
 
@@ -131,8 +143,14 @@ def output_bounds(L_F: float, L_h: float, eps: float, d: float, tau: float, m: i
         thm, label, stated = "Theorem 4 / Corollary 2", "(mo')", "(L_F + L_F L_h + eps)^2 (d + tau)"
     return (
         _bound(thm, label, "stated", stated, K * K * (d + tau), m),
-        _bound(thm, label, "corrected", "K (L_F + L_F L_h + K) (d + tau) / eps, K = L_F + L_F L_h + eps",
-               K * (s + K) * (d + tau) / eps, m),
+        _bound(
+            thm,
+            label,
+            "corrected",
+            "K (L_F + L_F L_h + K) (d + tau) / eps, K = L_F + L_F L_h + eps",
+            K * (s + K) * (d + tau) / eps,
+            m,
+        ),
     )
 
 
@@ -167,8 +185,9 @@ class StageConstants:
     valid: bool
 
 
-def state_stage_constants(L_f: float, eps: float, d: float, m: int, delta: float, stage: int,
-                          kind: BoundKind) -> StageConstants:
+def state_stage_constants(
+    L_f: float, eps: float, d: float, m: int, delta: float, stage: int, kind: BoundKind
+) -> StageConstants:
     """Constants of (dv1') (stage 1) and (dvi') (stages >= 2) for gain ``k = L_f + eps``.
 
     Printed: ``int ||e_i'|| <= k (d/m) max||e_i||`` (e1cs)/(eics), hence ``b = 2 (L_f + k^2 d/m)``; the
@@ -182,12 +201,14 @@ def state_stage_constants(L_f: float, eps: float, d: float, m: int, delta: float
     b = 2.0 * (L_f + growth * hp)
     young = 0.0 if stage == 1 else 0.5 * (eps - growth * hp)
     a = 2.0 * (k - young)
-    return StageConstants(stage, kind, "(dv1')" if stage == 1 else "(dvi')", a, b, delta + 2 * hp, young,
-                          a > b and young >= 0)
+    return StageConstants(
+        stage, kind, "(dv1')" if stage == 1 else "(dvi')", a, b, delta + 2 * hp, young, a > b and young >= 0
+    )
 
 
-def output_stage_constants(L_F: float, L_h: float, eps: float, d: float, tau: float, m: int, delta: float,
-                           stage: int, kind: BoundKind) -> StageConstants:
+def output_stage_constants(
+    L_F: float, L_h: float, eps: float, d: float, tau: float, m: int, delta: float, stage: int, kind: BoundKind
+) -> StageConstants:
     """Constants of (DV12) (stage 1) and (DVi2) (stages >= 2) for gain ``K = L_F + L_F L_h + eps``.
 
     ``a = 2 (K - eps_1)``, ``b = 2 (L_F + L_F L_h + g H)`` with ``H = (d + tau)/m``, ``g = K^2`` as printed
@@ -200,5 +221,6 @@ def output_stage_constants(L_F: float, L_h: float, eps: float, d: float, tau: fl
     growth = K * K if kind == "stated" else K * (s + K)
     young = 0.5 * (eps - growth * H)
     a, b = 2.0 * (K - young), 2.0 * (s + growth * H)
-    return StageConstants(stage, kind, "(DV12)" if stage == 1 else "(DVi2)", a, b, delta + 2 * H, young,
-                          a > b and young >= 0)
+    return StageConstants(
+        stage, kind, "(DV12)" if stage == 1 else "(DVi2)", a, b, delta + 2 * H, young, a > b and young >= 0
+    )

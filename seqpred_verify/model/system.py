@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import as_array, delays_tuple, positive_int
-from .errors import InputError
+from .._validate import as_array, delays_tuple, positive_int
+from ..errors import InputError
 
 __all__ = [
     "VectorField",
@@ -59,8 +59,12 @@ class Nonlinearity:
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
                 raise InputError(name, v, "must be a real number", "declare the slope bounds as floats")
         if not (np.isfinite(self.slope_min) and np.isfinite(self.slope_max) and self.slope_min <= self.slope_max):
-            raise InputError("slope bounds", (self.slope_min, self.slope_max),
-                             "must be finite with slope_min <= slope_max", "declare the sector of phi' ")
+            raise InputError(
+                "slope bounds",
+                (self.slope_min, self.slope_max),
+                "must be finite with slope_min <= slope_max",
+                "declare the sector of phi' ",
+            )
         grid = np.linspace(-20.0, 20.0, 4001)
         vals = np.asarray(self.func(grid), dtype=float)
         if vals.shape != grid.shape or not np.all(np.isfinite(vals)):
@@ -70,9 +74,13 @@ class Nonlinearity:
         slopes = np.diff(vals) / np.diff(grid)
         tol = 1e-9 * max(1.0, abs(self.slope_min), abs(self.slope_max))
         if slopes.min() < self.slope_min - tol or slopes.max() > self.slope_max + tol:
-            raise InputError("slope bounds", (self.slope_min, self.slope_max),
-                             f"are violated by {self.name}: sampled difference quotients span "
-                             f"[{slopes.min():.6g}, {slopes.max():.6g}]", "declare bounds that contain them")
+            raise InputError(
+                "slope bounds",
+                (self.slope_min, self.slope_max),
+                f"are violated by {self.name}: sampled difference quotients span "
+                f"[{slopes.min():.6g}, {slopes.max():.6g}]",
+                "declare bounds that contain them",
+            )
 
     def __call__(self, v: np.ndarray) -> np.ndarray:
         return self.func(v)
@@ -148,7 +156,7 @@ class RetardedSystem:
     ----------
     f : callable
         ``f(x, xd, u)``, vectorised (module docstring). The paper requires ``f(0, 0) = 0`` and global
-        Lipschitz continuity (Lf); these are checked by :mod:`seqpred_verify.checks`, not here.
+        Lipschitz continuity (Lf); these are checked by :mod:`seqpred_verify.verify.checks`, not here.
     n, p : int
         State and input dimensions.
     delays : tuple of float
@@ -177,8 +185,9 @@ class RetardedSystem:
             raise InputError("f", self.f, "must be callable as f(x, xd, u)", "pass a vectorised function")
         object.__setattr__(self, "n", positive_int("n", self.n))
         object.__setattr__(self, "p", positive_int("p", self.p))
-        object.__setattr__(self, "delays", delays_tuple("delays", self.delays) if len(np.atleast_1d(self.delays))
-                           else ())
+        object.__setattr__(
+            self, "delays", delays_tuple("delays", self.delays) if len(np.atleast_1d(self.delays)) else ()
+        )
         if self.h is not None:
             object.__setattr__(self, "q", positive_int("q", self.q))
         elif self.q:
@@ -204,23 +213,43 @@ class RetardedSystem:
         try:
             out = np.asarray(self.f(x, xd, u), dtype=float)
         except Exception as exc:  # the user's function failed: say where and with which shapes
-            raise InputError("f", self.f, f"raised {type(exc).__name__}: {exc} when called with x{x.shape}, "
-                             f"xd{xd.shape}, u{u.shape}", "vectorise f over leading batch axes") from exc
+            raise InputError(
+                "f",
+                self.f,
+                f"raised {type(exc).__name__}: {exc} when called with x{x.shape}, xd{xd.shape}, u{u.shape}",
+                "vectorise f over leading batch axes",
+            ) from exc
         if out.shape != (3, self.n):
-            raise InputError("f", self.f, f"must return shape (..., n) = (3, {self.n}) for a batch of 3, "
-                             f"returned {out.shape}", "return one derivative per state component")
+            raise InputError(
+                "f",
+                self.f,
+                f"must return shape (..., n) = (3, {self.n}) for a batch of 3, returned {out.shape}",
+                "return one derivative per state component",
+            )
         if not np.all(np.isfinite(out)):
-            raise InputError("f", self.f, "returned non-finite values on a standard normal batch",
-                             "make f finite everywhere (the paper's f is globally Lipschitz)")
+            raise InputError(
+                "f",
+                self.f,
+                "returned non-finite values on a standard normal batch",
+                "make f finite everywhere (the paper's f is globally Lipschitz)",
+            )
         if self.h is not None:
             try:
                 y = np.asarray(self.h(x), dtype=float)
             except Exception as exc:
-                raise InputError("h", self.h, f"raised {type(exc).__name__}: {exc} when called with x{x.shape}",
-                                 "vectorise h over leading batch axes") from exc
+                raise InputError(
+                    "h",
+                    self.h,
+                    f"raised {type(exc).__name__}: {exc} when called with x{x.shape}",
+                    "vectorise h over leading batch axes",
+                ) from exc
             if y.shape != (3, self.q):
-                raise InputError("h", self.h, f"must return shape (..., q) = (3, {self.q}), returned {y.shape}",
-                                 "return q outputs per batch member")
+                raise InputError(
+                    "h",
+                    self.h,
+                    f"must return shape (..., q) = (3, {self.q}), returned {y.shape}",
+                    "return q outputs per batch member",
+                )
 
 
 def lure_system(
@@ -265,8 +294,9 @@ def lure_system(
         raise InputError("B", B, f"must have shape ({n}, p)", "pass an (n, p) input matrix")
     delayed = list(delayed)
     if not all(isinstance(pair, (tuple, list)) and len(pair) == 2 for pair in delayed):
-        raise InputError("delayed", delayed, "must be a sequence of (delta_j, A_j) pairs",
-                         "pass e.g. delayed=[(1.0, A1)]")
+        raise InputError(
+            "delayed", delayed, "must be a sequence of (delta_j, A_j) pairs", "pass e.g. delayed=[(1.0, A1)]"
+        )
     delays = delays_tuple("delayed delays", [d for d, _ in delayed]) if delayed else ()
     A = np.stack([A0] + [as_array(f"A_{j + 1}", M, shape=(n, n)) for j, (_, M) in enumerate(delayed)])
     phis = (phi,) if isinstance(phi, Nonlinearity) else tuple(phi)
@@ -274,11 +304,18 @@ def lure_system(
     if r:
         E = as_array("E", E, shape=(n, r))
         C0 = as_array("C0", C0, shape=(r, n))
-        Cd = [np.zeros((r, n))] * len(delays) if C_delayed is None else [
-            as_array(f"C_delayed[{j}]", M, shape=(r, n)) for j, M in enumerate(C_delayed)]
+        Cd = (
+            [np.zeros((r, n))] * len(delays)
+            if C_delayed is None
+            else [as_array(f"C_delayed[{j}]", M, shape=(r, n)) for j, M in enumerate(C_delayed)]
+        )
         if len(Cd) != len(delays):
-            raise InputError("C_delayed", C_delayed, f"must have one matrix per delay ({len(delays)})",
-                             "pass zeros for delays that do not enter phi")
+            raise InputError(
+                "C_delayed",
+                C_delayed,
+                f"must have one matrix per delay ({len(delays)})",
+                "pass zeros for delays that do not enter phi",
+            )
         C = np.stack([C0] + Cd)
     else:
         E, C = np.zeros((n, 0)), np.zeros((len(delays) + 1, 0, n))
@@ -288,5 +325,13 @@ def lure_system(
     for arr in (A, B, E, C) + ((Hm,) if Hm is not None else ()):
         arr.setflags(write=False)
     s = LureStructure(A=A, B=B, E=E, C=C, phi=phis, H=Hm)
-    return RetardedSystem(f=s.f, n=n, p=B.shape[1], delays=delays, h=None if Hm is None else s.h,
-                          q=0 if Hm is None else Hm.shape[0], name=name, structure=s)
+    return RetardedSystem(
+        f=s.f,
+        n=n,
+        p=B.shape[1],
+        delays=delays,
+        h=None if Hm is None else s.h,
+        q=0 if Hm is None else Hm.shape[0],
+        name=name,
+        structure=s,
+    )

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ._validate import as_array, positive, positive_int
-from .errors import InputError
+from .._validate import as_array, positive, positive_int
+from ..errors import InputError
 
 __all__ = [
     "History",
@@ -34,6 +34,7 @@ __all__ = [
     "stack_histories",
     "concat_histories",
     "as_history",
+    "random_histories",
 ]
 
 
@@ -60,8 +61,12 @@ def _batch_values(name: str, value: object) -> np.ndarray:
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] == 0 or arr.shape[0] == 0:
-        raise InputError(name, value, "must have shape (n,) or (batch, n) with n >= 1 and batch >= 1",
-                         "pass one vector per batch member")
+        raise InputError(
+            name,
+            value,
+            "must have shape (n,) or (batch, n) with n >= 1 and batch >= 1",
+            "pass one vector per batch member",
+        )
     return arr
 
 
@@ -96,14 +101,22 @@ class PiecewiseLinearHistory(History):
     def __post_init__(self) -> None:
         t = as_array("times", self.times, ndim=1)
         if t.size < 1 or np.any(np.diff(t) <= 0):
-            raise InputError("times", self.times, "must be a non-empty, strictly increasing 1-D array",
-                             "sort the knots and remove duplicates")
+            raise InputError(
+                "times",
+                self.times,
+                "must be a non-empty, strictly increasing 1-D array",
+                "sort the knots and remove duplicates",
+            )
         v = as_array("values", self.values)
         if v.ndim == 2:
             v = v[None]
         if v.ndim != 3 or v.shape[1] != t.size or v.shape[2] == 0:
-            raise InputError("values", self.values, f"must have shape ({t.size}, n) or (batch, {t.size}, n)",
-                             "give one value per knot")
+            raise InputError(
+                "values",
+                self.values,
+                f"must have shape ({t.size}, n) or (batch, {t.size}, n)",
+                "give one value per knot",
+            )
         for a in (t, v):
             a.setflags(write=False)
         object.__setattr__(self, "times", t)
@@ -138,9 +151,13 @@ class FourierHistory(History):
         c = as_array("cos", self.cos, ndim=3)
         s = as_array("sin", self.sin, ndim=3)
         if c.shape != s.shape or c.shape[0] != mean.shape[0] or c.shape[2] != mean.shape[1]:
-            raise InputError("cos", self.cos, f"cos and sin must both have shape (batch, K, n) = "
-                             f"({mean.shape[0]}, K, {mean.shape[1]}); got {c.shape} and {s.shape}",
-                             "give coefficient arrays matching mean")
+            raise InputError(
+                "cos",
+                self.cos,
+                f"cos and sin must both have shape (batch, K, n) = "
+                f"({mean.shape[0]}, K, {mean.shape[1]}); got {c.shape} and {s.shape}",
+                "give coefficient arrays matching mean",
+            )
         for a in (mean, c, s):
             a.setflags(write=False)
         object.__setattr__(self, "mean", mean)
@@ -153,8 +170,11 @@ class FourierHistory(History):
     def _evaluate(self, s: np.ndarray) -> np.ndarray:
         k = np.arange(1, self.cos.shape[1] + 1)
         arg = 2.0 * np.pi * np.outer(s, k) / self.period  # (S, K)
-        return (self.mean[:, None, :] + np.einsum("sk,bkn->bsn", np.cos(arg), self.cos)
-                + np.einsum("sk,bkn->bsn", np.sin(arg), self.sin))
+        return (
+            self.mean[:, None, :]
+            + np.einsum("sk,bkn->bsn", np.cos(arg), self.cos)
+            + np.einsum("sk,bkn->bsn", np.sin(arg), self.sin)
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,8 +188,12 @@ class PolynomialHistory(History):
         if c.ndim == 2:
             c = c[None]
         if c.ndim != 3 or c.shape[1] == 0 or c.shape[2] == 0:
-            raise InputError("coeffs", self.coeffs, "must have shape (deg+1, n) or (batch, deg+1, n)",
-                             "give the coefficients of s**0, s**1, ... per component")
+            raise InputError(
+                "coeffs",
+                self.coeffs,
+                "must have shape (deg+1, n) or (batch, deg+1, n)",
+                "give the coefficients of s**0, s**1, ... per component",
+            )
         c.setflags(write=False)
         object.__setattr__(self, "coeffs", c)
         object.__setattr__(self, "batch", c.shape[0])
@@ -206,9 +230,13 @@ class CallableHistory(History):
         try:
             out = np.broadcast_to(out, (self.batch, s.size, self.n))
         except ValueError:
-            raise InputError("func", self.func, f"must return an array broadcastable to (batch, S, n) = "
-                             f"({self.batch}, {s.size}, {self.n}); got shape {out.shape}",
-                             "vectorise the history over s and return (batch, len(s), n)") from None
+            raise InputError(
+                "func",
+                self.func,
+                f"must return an array broadcastable to (batch, S, n) = "
+                f"({self.batch}, {s.size}, {self.n}); got shape {out.shape}",
+                "vectorise the history over s and return (batch, len(s), n)",
+            ) from None
         if not np.all(np.isfinite(out)):
             raise InputError("func", self.func, "returned non-finite values", "return finite values on [-r, 0]")
         return out
@@ -225,8 +253,12 @@ class StackedHistory(History):
             raise InputError("histories", self.parts, "must contain at least one history", "pass a history")
         ns = {p.n for p in self.parts}
         if len(ns) != 1:
-            raise InputError("histories", self.parts, f"must all have the same n, got {sorted(ns)}",
-                             "stack histories of the same dimension")
+            raise InputError(
+                "histories",
+                self.parts,
+                f"must all have the same n, got {sorted(ns)}",
+                "stack histories of the same dimension",
+            )
         object.__setattr__(self, "batch", sum(p.batch for p in self.parts))
         object.__setattr__(self, "n", ns.pop())
 
@@ -245,8 +277,12 @@ class ConcatHistory(History):
             raise InputError("histories", self.parts, "must contain at least one history", "pass a history")
         batches = {p.batch for p in self.parts} - {1}
         if len(batches) > 1:
-            raise InputError("histories", self.parts, f"batch sizes must agree (or be 1), got {sorted(batches)}",
-                             "give every part the same batch size")
+            raise InputError(
+                "histories",
+                self.parts,
+                f"batch sizes must agree (or be 1), got {sorted(batches)}",
+                "give every part the same batch size",
+            )
         object.__setattr__(self, "batch", batches.pop() if batches else 1)
         object.__setattr__(self, "n", sum(p.n for p in self.parts))
 
@@ -265,8 +301,12 @@ def _histories_arg(histories: object) -> tuple[History, ...]:
     except TypeError:
         parts = ()
     if not parts or not all(isinstance(h, History) for h in parts):
-        raise InputError("histories", histories, "must be a non-empty sequence of History objects",
-                         "build them with seqpred_verify.history (e.g. ConstantHistory)")
+        raise InputError(
+            "histories",
+            histories,
+            "must be a non-empty sequence of History objects",
+            "build them with seqpred_verify.model.history (e.g. ConstantHistory)",
+        )
     return parts
 
 
@@ -290,6 +330,18 @@ def as_history(name: str, value: object, n: int) -> History:
         arr = as_array(name, value)
         hist = ConstantHistory(np.full(n, float(arr)) if arr.ndim == 0 else arr)
     if hist.n != n:
-        raise InputError(name, value, f"must have n = {n} components, got {hist.n}",
-                         f"give a history with {n} components per batch member")
+        raise InputError(
+            name,
+            value,
+            f"must have n = {n} components, got {hist.n}",
+            f"give a history with {n} components per batch member",
+        )
     return hist
+
+
+def random_histories(rng: np.random.Generator, batch: int, n: int, window: float, amplitude: float) -> FourierHistory:
+    """Seeded random Fourier histories on ``[-window, 0]``: a mean of magnitude in ``[0.1, 1] amplitude`` with
+    random sign (never zero) and two harmonics of size up to ``0.3 amplitude``."""
+    mean = rng.choice([-1.0, 1.0], size=(batch, n)) * rng.uniform(0.1, 1.0, size=(batch, n)) * amplitude
+    cos, sin = (rng.uniform(-0.3, 0.3, size=(batch, 2, n)) * amplitude for _ in range(2))
+    return FourierHistory(mean, cos, sin, period=2.0 * window)

@@ -21,19 +21,19 @@ Output feedback (sqo') with a linear output ``y = H x(t - tau)`` and the Luenber
 
 Every trial satisfies its theorem's hypotheses:
 
-* the field is ``L``-Lipschitz in the norm of (Lf) exactly (:func:`seqpred_verify.strategies.scaled_linear_field`);
+* the field is ``L``-Lipschitz in the norm of (Lf) exactly (:func:`~.linear_fields.scaled_linear_field`);
   with ``B = L I`` (so ``||B|| = L`` and (Lf) holds with ``L_f = L``) the law
   ``alpha(x) = -(A_0 + c I) x / L``, ``c = 1 + sum_j ||A_j||``, makes the delay-free loop
   ``x' = -c x + sum_j A_j x(t - delta_j)`` GES (Halanay, ``c > sum_j ||A_j||``): Assumption 1; its
   abscissa is recorded too;
 * ``m`` satisfies the stated bound ((m) for Theorem 1, (m') for Theorem 2 / Corollary 1, (mo') for
-  Theorem 4), computed by :func:`seqpred_verify.theorems.state_bounds` / ``output_bounds``; the
+  Theorem 4), computed by :func:`seqpred_verify.control.theorems.state_bounds` / ``output_bounds``; the
   trial draws ``rho in (0, 1)`` and sets ``h = rho / k^2`` (so ``k^2 d < m`` with ``d = m h``), the
   worst case of the bound being ``rho -> 1``;
 * Theorem 4: the observer error is exponentially stable (checked; trials without are skipped).
 
 The search is deterministic (seeded numpy generator): random trials, then a hill climb from the best
-ones on the abscissa. Run ``python -m seqpred_verify.counterexamples`` to confirm the known candidate
+ones on the abscissa. Run ``python -m seqpred_verify.verify.counterexamples`` to confirm the known candidate
 ``A_0 = J = [[0, 1], [-1, 0]]``, ``eps = 0.1``, ``d = 1.6``, ``m = 2`` (abscissa ~ +0.065) and search.
 """
 
@@ -46,16 +46,14 @@ from typing import Literal
 
 import numpy as np
 
-from ._validate import as_array, positive_int
-from .certificates.lipschitz import lipschitz_exact_linear
-from .certificates.spectral import spectral_abscissa
-from .errors import InputError
-from .strategies import LinearField, scaled_linear_field
-from .theorems import MBound, output_bounds, state_bounds
-from .verdict import Check
+from .._validate import as_array, positive_int
+from ..certificates import lipschitz_exact_linear, spectral_abscissa
+from ..control.theorems import MBound, output_bounds, state_bounds
+from ..errors import InputError
+from ..verdict import Check
+from .linear_fields import LinearField, scaled_linear_field
 
-__all__ = ["THEOREMS", "Trial", "SearchResult", "state_trial", "output_trial", "known_candidate", "search",
-           "main"]
+__all__ = ["THEOREMS", "Trial", "SearchResult", "state_trial", "output_trial", "known_candidate", "search", "main"]
 
 Theorem = Literal["1", "2", "3", "4"]
 THEOREMS: tuple[Theorem, ...] = ("1", "2", "3", "4")
@@ -126,8 +124,11 @@ class Trial:
     @property
     def valid(self) -> bool:
         """The theorem's hypotheses hold (bound met, Assumptions 1 and 2 verified)."""
-        return (self.bound.met and self.controller_abscissa < 0
-                and (self.observer_abscissa is None or self.observer_abscissa < 0))
+        return (
+            self.bound.met
+            and self.controller_abscissa < 0
+            and (self.observer_abscissa is None or self.observer_abscissa < 0)
+        )
 
     @property
     def counterexample(self) -> bool:
@@ -139,46 +140,77 @@ class Trial:
         """A shell command that recomputes the abscissa with the package."""
         delayed = ", ".join(f"({dl!r}, np.array({_matrix_text(A)}))" for dl, A in self.field.delayed)
         n = self.field.n
-        stmt = (f"import numpy as np; from seqpred_verify.certificates.spectral import spectral_abscissa; "
-                f"A0 = np.array({_matrix_text(self.field.A0)}); "
-                f"print(spectral_abscissa(A0, [{delayed}{', ' if delayed else ''}"
-                f"({self.spacing!r}, -{self.gain!r} * np.eye({n}))]).abscissa)")
+        stmt = (
+            f"import numpy as np; from seqpred_verify.certificates import spectral_abscissa; "
+            f"A0 = np.array({_matrix_text(self.field.A0)}); "
+            f"print(spectral_abscissa(A0, [{delayed}{', ' if delayed else ''}"
+            f"({self.spacing!r}, -{self.gain!r} * np.eye({n}))]).abscissa)"
+        )
         return f'python -c "{stmt}"'
 
     def describe(self) -> str:
         """A multi-line report of the trial."""
-        lines = [f"Theorem {self.theorem}: {self.bound.label} {self.bound.kind} bound m > {self.bound.formula} = "
-                 f"{self.bound.value:.6g} met by m = {self.m} (margin {self.bound.margin:.4g})",
-                 f"  A0 = {_matrix_text(self.field.A0)}"]
+        lines = [
+            f"Theorem {self.theorem}: {self.bound.label} {self.bound.kind} bound m > {self.bound.formula} = "
+            f"{self.bound.value:.6g} met by m = {self.m} (margin {self.bound.margin:.4g})",
+            f"  A0 = {_matrix_text(self.field.A0)}",
+        ]
         lines += [f"  A_j at delta = {dl:.6g}: {_matrix_text(A)}" for dl, A in self.field.delayed]
         if self.H is not None and self.L_obs is not None:
-            lines.append(f"  H = {_matrix_text(self.H)}, L = {_matrix_text(self.L_obs)}, L_F = {self.lipschitz:.6g}, "
-                         f"L_h = {self.L_h:.6g}, observer abscissa {self.observer_abscissa:.6g}")
+            lines.append(
+                f"  H = {_matrix_text(self.H)}, L = {_matrix_text(self.L_obs)}, L_F = {self.lipschitz:.6g}, "
+                f"L_h = {self.L_h:.6g}, observer abscissa {self.observer_abscissa:.6g}"
+            )
         else:
             lines.append(f"  L_f = {self.lipschitz:.6g} (exact; complex spectrum: {self.field.complex_spectrum})")
-        lines.append(f"  eps = {self.eps:.6g}, d = {self.d:.6g}{f', tau = {self.tau:.6g}' if self.tau else ''}, "
-                     f"gain k = {self.gain:.6g}, spacing h = {self.spacing:.6g}")
-        lines.append(f"  stage-error abscissa = {self.abscissa:.6g} (converged: {self.converged}); rightmost roots "
-                     f"{np.array2string(self.rightmost, precision=4)}; delay-free loop abscissa "
-                     f"{self.controller_abscissa:.4g}")
+        lines.append(
+            f"  eps = {self.eps:.6g}, d = {self.d:.6g}{f', tau = {self.tau:.6g}' if self.tau else ''}, "
+            f"gain k = {self.gain:.6g}, spacing h = {self.spacing:.6g}"
+        )
+        lines.append(
+            f"  stage-error abscissa = {self.abscissa:.6g} (converged: {self.converged}); rightmost roots "
+            f"{np.array2string(self.rightmost, precision=4)}; delay-free loop abscissa "
+            f"{self.controller_abscissa:.4g}"
+        )
         lines.append(f"  reproduce: {self.command}")
         return "\n".join(lines)
 
     def to_check(self) -> Check:
         """``violated`` for a counterexample, ``holds`` when stable, ``inconclusive`` when not converged."""
-        verdict = ("inconclusive" if not (self.converged and self.valid) else
-                   "violated" if self.abscissa > UNSTABLE_TOL else "holds" if self.abscissa < -UNSTABLE_TOL
-                   else "inconclusive")
-        return Check(f"theorem{self.theorem}.{self.bound.kind}.stage_errors", verdict,
-                     f"stage errors {'not ' if verdict == 'violated' else ''}exponentially stable: abscissa "
-                     f"{self.abscissa:.6g} with m = {self.m} > {self.bound.value:.6g} ({self.bound.label})",
-                     certified=self.converged, margin=-self.abscissa,
-                     evidence={"A0": self.field.A0, "delayed": [(dl, A) for dl, A in self.field.delayed],
-                               "H": self.H, "L": self.L_obs, "lipschitz": self.lipschitz, "L_h": self.L_h,
-                               "eps": self.eps, "d": self.d, "tau": self.tau, "m": self.m, "gain": self.gain,
-                               "spacing": self.spacing, "bound": self.bound.to_json(), "rightmost": [
-                                   [float(r.real), float(r.imag)] for r in self.rightmost],
-                               "command": self.command})
+        verdict = (
+            "inconclusive"
+            if not (self.converged and self.valid)
+            else "violated"
+            if self.abscissa > UNSTABLE_TOL
+            else "holds"
+            if self.abscissa < -UNSTABLE_TOL
+            else "inconclusive"
+        )
+        return Check(
+            f"theorem{self.theorem}.{self.bound.kind}.stage_errors",
+            verdict,
+            f"stage errors {'not ' if verdict == 'violated' else ''}exponentially stable: abscissa "
+            f"{self.abscissa:.6g} with m = {self.m} > {self.bound.value:.6g} ({self.bound.label})",
+            certified=self.converged,
+            margin=-self.abscissa,
+            evidence={
+                "A0": self.field.A0,
+                "delayed": [(dl, A) for dl, A in self.field.delayed],
+                "H": self.H,
+                "L": self.L_obs,
+                "lipschitz": self.lipschitz,
+                "L_h": self.L_h,
+                "eps": self.eps,
+                "d": self.d,
+                "tau": self.tau,
+                "m": self.m,
+                "gain": self.gain,
+                "spacing": self.spacing,
+                "bound": self.bound.to_json(),
+                "rightmost": [[float(r.real), float(r.imag)] for r in self.rightmost],
+                "command": self.command,
+            },
+        )
 
 
 def _abscissa(A0: np.ndarray, delayed: Sequence[tuple[float, np.ndarray]]) -> tuple[float, bool, np.ndarray]:
@@ -192,14 +224,45 @@ def _controller_abscissa(fld: LinearField) -> float:
     return _abscissa(-c * np.eye(fld.n), fld.delayed)[0]
 
 
-def _stage_trial(theorem: Theorem, bounds: tuple[MBound, ...], kind: BoundKind, fld: LinearField,
-                 H: np.ndarray | None, L_obs: np.ndarray | None, lipschitz: float, L_h: float, eps: float,
-                 d: float, tau: float, m: int, gain: float, observer: float | None) -> Trial:
+def _stage_trial(
+    theorem: Theorem,
+    bounds: tuple[MBound, ...],
+    kind: BoundKind,
+    fld: LinearField,
+    H: np.ndarray | None,
+    L_obs: np.ndarray | None,
+    lipschitz: float,
+    L_h: float,
+    eps: float,
+    d: float,
+    tau: float,
+    m: int,
+    gain: float,
+    observer: float | None,
+) -> Trial:
     h = (d + tau) / m
     a, conv, roots = _abscissa(fld.A0, [*fld.delayed, (h, -gain * np.eye(fld.n))])
     bound = next(b for b in bounds if b.kind == kind)
-    return Trial(theorem, bound, fld, H, L_obs, lipschitz, L_h, eps, d, tau, m, gain, h, a, conv, observer,
-                 _controller_abscissa(fld), roots)
+    return Trial(
+        theorem,
+        bound,
+        fld,
+        H,
+        L_obs,
+        lipschitz,
+        L_h,
+        eps,
+        d,
+        tau,
+        m,
+        gain,
+        h,
+        a,
+        conv,
+        observer,
+        _controller_abscissa(fld),
+        roots,
+    )
 
 
 def _count(name: str, value: object) -> int:
@@ -224,12 +287,27 @@ def state_trial(fld: LinearField, *, eps: float, d: float, m: int, bound: BoundK
     if not isinstance(fld, LinearField):
         raise InputError("fld", fld, "must be a LinearField", "build it with scaled_linear_field(...)")
     bounds = state_bounds(fld.L, eps, d, positive_int("m", m))
-    return _stage_trial("1" if eps == 1.0 else "2", bounds, _check_kind(bound), fld, None, None, fld.L, 0.0,
-                        eps, d, 0.0, m, fld.L + eps, None)
+    return _stage_trial(
+        "1" if eps == 1.0 else "2",
+        bounds,
+        _check_kind(bound),
+        fld,
+        None,
+        None,
+        fld.L,
+        0.0,
+        eps,
+        d,
+        0.0,
+        m,
+        fld.L + eps,
+        None,
+    )
 
 
-def output_trial(fld: LinearField, H: object, L_obs: object, *, eps: float, d: float, tau: float, m: int,
-                 bound: BoundKind = "stated") -> Trial:
+def output_trial(
+    fld: LinearField, H: object, L_obs: object, *, eps: float, d: float, tau: float, m: int, bound: BoundKind = "stated"
+) -> Trial:
     """Decide one output-feedback parameter set (Theorem 4 / Corollary 2; Theorem 3 for ``eps = 1``).
 
     ``L_F`` is the exact constant of (LF') of ``F = f + L_obs (y - H x)``; ``L_h = ||H||_2``.
@@ -240,15 +318,33 @@ def output_trial(fld: LinearField, H: object, L_obs: object, *, eps: float, d: f
     Lm = as_array("L_obs", L_obs)
     Lm = Lm.reshape(fld.n, -1) if Lm.size and Lm.size % fld.n == 0 else Lm
     if Hm.ndim != 2 or Lm.ndim != 2 or Hm.shape != (Lm.shape[1], fld.n):
-        raise InputError("H", H, f"must have shape (q, n) with n = {fld.n}, and L_obs shape (n, q); got "
-                         f"{Hm.shape} and {Lm.shape}", "pass H (q, n) and L_obs (n, q)")
+        raise InputError(
+            "H",
+            H,
+            f"must have shape (q, n) with n = {fld.n}, and L_obs shape (n, q); got {Hm.shape} and {Lm.shape}",
+            "pass H (q, n) and L_obs (n, q)",
+        )
     obs_blocks = np.stack([fld.A0 - Lm @ Hm] + [A for _, A in fld.delayed])
     L_F = lipschitz_exact_linear(obs_blocks, [Lm]).upper
     L_h = float(np.linalg.norm(Hm, 2))
     bounds = output_bounds(L_F, L_h, eps, d, tau, positive_int("m", m))
     observer = _abscissa(obs_blocks[0], fld.delayed)[0]
-    return _stage_trial("3" if eps == 1.0 else "4", bounds, _check_kind(bound), fld, Hm, Lm, L_F, L_h, eps, d, tau, m,
-                        L_F + L_F * L_h + eps, observer)
+    return _stage_trial(
+        "3" if eps == 1.0 else "4",
+        bounds,
+        _check_kind(bound),
+        fld,
+        Hm,
+        Lm,
+        L_F,
+        L_h,
+        eps,
+        d,
+        tau,
+        m,
+        L_F + L_F * L_h + eps,
+        observer,
+    )
 
 
 def known_candidate() -> Trial:
@@ -287,18 +383,27 @@ class SearchResult:
     @property
     def command(self) -> str:
         """The command that reruns this search."""
-        return (f"python -m seqpred_verify.counterexamples --theorem {self.theorem} --bound {self.bound} "
-                f"--trials {self.trials} --refine {self.refine} --seed {self.seed}")
+        return (
+            f"python -m seqpred_verify.verify.counterexamples --theorem {self.theorem} --bound {self.bound} "
+            f"--trials {self.trials} --refine {self.refine} --seed {self.seed}"
+        )
 
     def to_check(self) -> Check:
         """``violated`` when a counterexample was found; otherwise ``inconclusive`` (a search cannot prove)."""
         found = len(self.counterexamples)
-        return Check(f"theorem{self.theorem}.{self.bound}.search", "violated" if found else "inconclusive",
-                     f"{found} counterexample(s) to the {self.bound} bound of Theorem {self.theorem} in "
-                     f"{self.evaluated} decided trials; largest abscissa {self.best.abscissa:.6g}",
-                     certified=bool(found) and self.counterexamples[0].converged, margin=-self.best.abscissa,
-                     evidence={"command": self.command, "best": self.best.to_check().to_json(),
-                               "counterexamples": [t.to_check().to_json() for t in self.counterexamples[:5]]})
+        return Check(
+            f"theorem{self.theorem}.{self.bound}.search",
+            "violated" if found else "inconclusive",
+            f"{found} counterexample(s) to the {self.bound} bound of Theorem {self.theorem} in "
+            f"{self.evaluated} decided trials; largest abscissa {self.best.abscissa:.6g}",
+            certified=bool(found) and self.counterexamples[0].converged,
+            margin=-self.best.abscissa,
+            evidence={
+                "command": self.command,
+                "best": self.best.to_check().to_json(),
+                "counterexamples": [t.to_check().to_json() for t in self.counterexamples[:5]],
+            },
+        )
 
 
 @dataclass(frozen=True)
@@ -331,19 +436,39 @@ def _draw(rng: np.random.Generator, theorem: Theorem) -> _Params:
     # observer gain along H^T (so that A0 - L H is damped in the measured direction), with noise
     direction = H.T / np.linalg.norm(H) + 0.3 * rng.standard_normal((n, 1))
     L_obs = np.exp(rng.uniform(np.log(0.05), np.log(3.0))) * direction
-    return _Params(A0, mats, deltas, float(np.exp(rng.uniform(np.log(0.05), np.log(5.0)))), eps,
-                   float(1.0 - 10.0 ** rng.uniform(-3, 0)), int(rng.integers(1, 5)), float(rng.uniform(0.1, 0.9)),
-                   H, L_obs)
+    return _Params(
+        A0,
+        mats,
+        deltas,
+        float(np.exp(rng.uniform(np.log(0.05), np.log(5.0)))),
+        eps,
+        float(1.0 - 10.0 ** rng.uniform(-3, 0)),
+        int(rng.integers(1, 5)),
+        float(rng.uniform(0.1, 0.9)),
+        H,
+        L_obs,
+    )
 
 
 def _perturb(rng: np.random.Generator, p: _Params, theorem: Theorem, sigma: float) -> _Params:
     def jitter(a: np.ndarray) -> np.ndarray:
         return a + sigma * rng.standard_normal(a.shape)
+
     deltas = tuple(float(np.clip(dl * np.exp(sigma * rng.standard_normal()), 0.05, 3.0)) for dl in p.deltas)
     eps = 1.0 if theorem in _EPS_ONE else float(np.clip(p.eps * np.exp(sigma * rng.standard_normal()), 1e-3, 0.999))
     rho = float(np.clip(1.0 - (1.0 - p.rho) * np.exp(sigma * rng.standard_normal()), 1e-3, 1.0 - 1e-6))
-    return _Params(jitter(p.A0), tuple(jitter(M) for M in p.mats), deltas, p.L, eps, rho, p.m, p.tau_share,
-                   jitter(p.H), jitter(p.L_obs))
+    return _Params(
+        jitter(p.A0),
+        tuple(jitter(M) for M in p.mats),
+        deltas,
+        p.L,
+        eps,
+        rho,
+        p.m,
+        p.tau_share,
+        jitter(p.H),
+        jitter(p.L_obs),
+    )
 
 
 def _evaluate(p: _Params, theorem: Theorem, kind: BoundKind) -> Trial | None:
@@ -360,15 +485,23 @@ def _evaluate(p: _Params, theorem: Theorem, kind: BoundKind) -> Trial | None:
     h = p.rho / (k * k) if kind == "stated" else p.rho * p.eps / (k * (s + k))
     total = p.m * h
     if theorem in _OUTPUT:
-        trial = output_trial(fld, p.H, p.L_obs, eps=p.eps, d=total * (1 - p.tau_share), tau=total * p.tau_share,
-                             m=p.m, bound=kind)
+        trial = output_trial(
+            fld, p.H, p.L_obs, eps=p.eps, d=total * (1 - p.tau_share), tau=total * p.tau_share, m=p.m, bound=kind
+        )
     else:
         trial = state_trial(fld, eps=p.eps, d=total, m=p.m, bound=kind)
     return trial if trial.valid else None
 
 
-def search(theorem: Theorem, *, trials: int = 200, refine: int = 40, starts: int = 3, seed: int = 0,
-           bound: BoundKind = "stated") -> SearchResult:
+def search(
+    theorem: Theorem,
+    *,
+    trials: int = 200,
+    refine: int = 40,
+    starts: int = 3,
+    seed: int = 0,
+    bound: BoundKind = "stated",
+) -> SearchResult:
     """Search for parameter sets meeting a theorem's bound whose predictor stage errors are unstable.
 
     Parameters
@@ -383,7 +516,7 @@ def search(theorem: Theorem, *, trials: int = 200, refine: int = 40, starts: int
     seed : int
         Seed of the numpy generator; the result is a function of the arguments.
     bound : {"stated", "corrected"}
-        Which bound ``m`` must satisfy (:mod:`seqpred_verify.theorems`).
+        Which bound ``m`` must satisfy (:mod:`seqpred_verify.control.theorems`).
     """
     if not isinstance(theorem, str) or theorem not in THEOREMS:
         raise InputError("theorem", theorem, f"must be one of {THEOREMS}", "pick '1', '2', '3' or '4'")
@@ -401,8 +534,7 @@ def search(theorem: Theorem, *, trials: int = 200, refine: int = 40, starts: int
             continue
         found.append((p, trial))
     if not found:
-        raise InputError("trials", trials, f"gave no trial meeting the hypotheses of Theorem {theorem}",
-                         "raise trials")
+        raise InputError("trials", trials, f"gave no trial meeting the hypotheses of Theorem {theorem}", "raise trials")
     ranked = sorted(found, key=lambda pt: -pt[1].abscissa)
     for p, trial in ranked[:starts]:
         sigma = 0.2
@@ -425,8 +557,9 @@ def search(theorem: Theorem, *, trials: int = 200, refine: int = 40, starts: int
 
 def main(argv: Sequence[str] | None = None) -> list[SearchResult]:
     """Command line: confirm the known candidate, then search; prints every counterexample found."""
-    parser = argparse.ArgumentParser(prog="python -m seqpred_verify.counterexamples", description=__doc__.split(
-        "\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m seqpred_verify.verify.counterexamples", description=__doc__.split("\n")[0]
+    )
     parser.add_argument("--theorem", choices=[*THEOREMS, "all"], default="all")
     parser.add_argument("--bound", choices=["stated", "corrected"], default="stated")
     parser.add_argument("--trials", type=int, default=200)
@@ -439,13 +572,15 @@ def main(argv: Sequence[str] | None = None) -> list[SearchResult]:
     print(cand.describe())
     print(f"  -> {'COUNTEREXAMPLE' if cand.counterexample else 'not a counterexample'}\n")
     results = []
-    for thm in (THEOREMS if args.theorem == "all" else (args.theorem,)):
+    for thm in THEOREMS if args.theorem == "all" else (args.theorem,):
         res = search(thm, trials=args.trials, refine=args.refine, seed=args.seed, bound=args.bound)
         results.append(res)
-        print(f"Theorem {thm}, {args.bound} bound: {len(res.counterexamples)} counterexample(s) in {res.evaluated} "
-              f"decided trials ({res.skipped} skipped); largest abscissa {res.best.abscissa:.6g}")
+        print(
+            f"Theorem {thm}, {args.bound} bound: {len(res.counterexamples)} counterexample(s) in {res.evaluated} "
+            f"decided trials ({res.skipped} skipped); largest abscissa {res.best.abscissa:.6g}"
+        )
         print(f"  rerun: {res.command}")
-        for t in res.counterexamples[:max(args.show, 0)]:
+        for t in res.counterexamples[: max(args.show, 0)]:
             print(t.describe())
         if not res.counterexamples:
             print("  best trial:\n" + "\n".join("  " + line for line in res.best.describe().splitlines()))

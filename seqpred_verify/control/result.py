@@ -1,0 +1,168 @@
+"""The result of a simulated closed loop, built the same way by every engine (numpy and compiled).
+
+:func:`finish` turns the integrated state ``[x, z_1..z_m]`` (or ``[x, zhat_0..zhat_m]``) into a
+:class:`ClosedLoopResult`; :func:`save_stride` and :func:`initial_histories` are the choices both engines share.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..integrate import DDEResult
+from ..model.history import History, as_history, concat_histories
+from ..model.system import RetardedSystem
+from .design import Controller
+
+__all__ = ["ClosedLoopResult", "finish", "initial_histories", "save_stride"]
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """Simulated closed loop (batch axis first).
+
+    Attributes
+    ----------
+    kind : {"state", "output"}
+    t : ndarray (S,)
+    x : ndarray (B, S, n)
+        Plant state.
+    z : ndarray (B, S, m, n) or (B, S, m+1, n)
+        Predictor states ``z_1..z_m`` (state feedback) or ``zhat_0..zhat_m`` (output feedback).
+    u : ndarray (B, S, p)
+        ``u(t) = alpha(z_m(t))``.
+    y : ndarray (B, S, q) or None
+        ``y(t) = h(x(t - tau))`` (output feedback).
+    prediction_t : ndarray (S_d,)
+        Times ``t <= T - d`` at which the prediction can be compared.
+    prediction : ndarray (B, S_d, n)
+        ``z_m(t)``; ``x_ahead`` holds ``x(t + d)`` at the same times.
+    x_ahead : ndarray (B, S_d, n)
+    dy : ndarray (B, S, N) or None
+        Right derivatives of the full state at the saved times (for stage-error derivatives).
+    raw : DDEResult
+        The integrator's result (status, message, blow-up per trajectory, counts).
+    d, tau, spacing : float
+    m : int
+    """
+
+    kind: str
+    t: np.ndarray
+    x: np.ndarray
+    z: np.ndarray
+    u: np.ndarray
+    y: np.ndarray | None
+    prediction_t: np.ndarray
+    prediction: np.ndarray
+    x_ahead: np.ndarray
+    dy: np.ndarray | None
+    raw: DDEResult
+    d: float
+    tau: float
+    spacing: float
+    m: int
+
+    @property
+    def status(self) -> int:
+        """0 when every trajectory reached the end, 1 when one blew up."""
+        return self.raw.status
+
+    @property
+    def message(self) -> str:
+        """The integrator's message."""
+        return self.raw.message
+
+    @property
+    def success(self) -> bool:
+        """True when no trajectory blew up."""
+        return self.raw.success
+
+    @property
+    def blown_up(self) -> np.ndarray:
+        """Per-trajectory blow-up flags, shape (B,)."""
+        return self.raw.blown_up
+
+    @property
+    def state_norm(self) -> np.ndarray:
+        """``||x(t)||`` per trajectory, shape (B, S)."""
+        return np.linalg.norm(self.x, axis=-1)
+
+    @property
+    def prediction_error(self) -> np.ndarray:
+        """``z_m(t) - x(t + d)``, shape (B, S_d, n)."""
+        return self.prediction - self.x_ahead
+
+
+def save_stride(h: float, save_dt: float, spans: list[float]) -> int:
+    """The largest stride <= save_dt/h that divides every span (in steps), so shifts stay on the grid."""
+    want = max(1, int(round(save_dt / h)))
+    g = 0
+    for s in spans:
+        g = math.gcd(g, int(round(s / h)))
+    return max(d for d in range(1, min(want, g) + 1) if g % d == 0) if g else want
+
+
+def initial_histories(system: RetardedSystem, x_history: object, z_history: object, blocks: int) -> History:
+    xh = as_history("x_history", x_history, system.n)
+    if not blocks:
+        return xh
+    if isinstance(z_history, History) and z_history.n == blocks * system.n and blocks > 1:
+        return concat_histories([xh, z_history])
+    return concat_histories([xh] + [as_history("z_history", z_history, system.n)] * blocks)
+
+
+def finish(
+    kind: str,
+    res: DDEResult,
+    system: RetardedSystem,
+    controller: Controller,
+    x_history: object,
+    d: float,
+    tau: float,
+    spacing: float,
+    m: int,
+    keep_dy: bool,
+    y_delay: float | None = None,
+) -> ClosedLoopResult:
+    """Build the :class:`ClosedLoopResult` from the integrated state ``[x, z...]`` (used by every backend).
+
+    Splits the state into blocks, derives ``u = alpha(z_m)`` and, for output feedback, ``y = h(x(t - tau))``
+    (from the plant history for ``t < tau``; ``y_delay`` is the plant's output delay, default ``tau``), and
+    pairs ``z_m(t)`` with ``x(t + d)``.
+    """
+    B, S = res.y.shape[:2]
+    n = system.n
+    Y = res.y.reshape(B, S, -1, n)
+    x, z, zm = Y[:, :, 0], Y[:, :, 1:], Y[:, :, -1]
+    u = np.where(np.isfinite(zm).all(-1, keepdims=True), controller(np.nan_to_num(zm)), np.nan)
+    dt = res.t[1] - res.t[0] if S > 1 else res.h
+    y = None
+    if kind == "output":
+        assert system.h is not None
+        yd = tau if y_delay is None else y_delay
+        st = min(int(round(yd / dt)), S)
+        past = np.broadcast_to(as_history("x_history", x_history, n)(res.t[:st] - yd), (B, st, n))
+        y = system.h(np.concatenate([past, x[:, : S - st]], axis=1))
+    shift = int(round(d / dt))
+    S_d = max(S - shift, 0)
+    for arr in (x, z, u) + ((y,) if y is not None else ()):
+        arr.setflags(write=False)
+    return ClosedLoopResult(
+        kind=kind,
+        t=res.t,
+        x=x,
+        z=z,
+        u=u,
+        y=y,
+        prediction_t=res.t[:S_d],
+        prediction=zm[:, :S_d],
+        x_ahead=x[:, shift : shift + S_d],
+        dy=res.dy if keep_dy else None,
+        raw=res,
+        d=d,
+        tau=tau,
+        spacing=spacing,
+        m=m,
+    )

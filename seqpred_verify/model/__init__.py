@@ -1,0 +1,1 @@
+"""The plant: retarded systems (:mod:`.system`) and their initial histories (:mod:`.history`)."""
