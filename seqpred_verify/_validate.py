@@ -23,9 +23,10 @@ def as_array(
     not numeric, not finite, or of the wrong rank or shape.
     """
     try:
-        if np.iscomplexobj(value):
+        raw = np.asarray(value)
+        if np.iscomplexobj(raw):
             raise InputError(name, value, "must be real, not complex", fix or "pass real numbers")
-        arr = np.asarray(value, dtype=float)
+        arr = np.asarray(raw, dtype=float)
     except (TypeError, ValueError, OverflowError) as exc:
         if isinstance(exc, InputError):
             raise

@@ -48,6 +48,7 @@ terms|) + propagated numerical error``: a simulation finding, never a certificat
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +66,8 @@ __all__ = [
     "InequalityCheck",
     "EstimateCheck",
     "ExactRates",
+    "exact_plant_rate",
+    "jacobians_at_origin",
     "stage_errors",
     "check_increment_estimate",
     "check_stage_inequality",
@@ -512,15 +515,10 @@ def _stage_setup(
     if kind not in ("stated", "corrected"):
         raise InputError("kind", kind, "must be 'stated' or 'corrected'", "pick one")
     delta = design.system.max_delay
-    if state:
-        c = state_stage_constants(design.L_f, design.eps, design.d, design.m, delta, stage, kind)
-        lh_gain = 0.0
-    else:
-        c = output_stage_constants(
-            design.L_F, design.L_h, design.eps, design.d, design.tau, design.m, delta, stage, kind
-        )
-        lh_gain = design.L_F * design.L_h
-    return state, c, lh_gain
+    if isinstance(design, StateFeedbackDesign):
+        return True, state_stage_constants(design.L_f, design.eps, design.d, design.m, delta, stage, kind), 0.0
+    c = output_stage_constants(design.L_F, design.L_h, design.eps, design.d, design.tau, design.m, delta, stage, kind)
+    return False, c, design.L_F * design.L_h
 
 
 def check_stage_inequality(
@@ -580,7 +578,7 @@ def check_stage_inequality(
         over = checkable & np.isfinite(bound) & (V - dV_err > bound * (1.0 + rtol))
         hviol = _records(over, errors.t, V - bound, np.where(bound > 0, bound, 1.0))
     verdict_id = f"stages.{c.label}.stage{stage}.{kind}"
-    evidence = {
+    evidence: dict[str, object] = {
         "a": c.a,
         "b": c.b,
         "window": c.window,
@@ -701,8 +699,7 @@ def check_increment_estimate(
     :func:`check_stage_inequality`; a violation is ``lhs > (1 + rtol) rhs + H max |de_i error|``.
     """
     state, c, lh_gain = _stage_setup(errors, design, stage, kind)
-    base = design.L_f if state else design.L_F + design.L_F * design.L_h
-    factor = design.gain if kind == "stated" else base + design.gain
+    factor = design.gain if kind == "stated" else design.gain_base + design.gain
     input_factor = 0.0 if (state and stage == 1) else (lh_gain if stage == 1 else design.gain)
     label = ("(e1cs)" if stage == 1 else "(eics)") if state else ("(ine1)" if stage == 1 else "(ine2)")
     dt, H = errors.dt, errors.spacing
@@ -773,16 +770,27 @@ def check_increment_estimate(
     )
 
 
-def _jacobians(func: object, n: int, k: int) -> np.ndarray:
-    """``d func / d(x, xd_1..xd_k)`` at the origin by central differences: (k + 1, n, n)."""
+def jacobians_at_origin(func: Callable[[np.ndarray, np.ndarray], np.ndarray], n: int, k: int) -> np.ndarray:
+    """``d func / d(x, xd_1..xd_k)`` at the origin by central differences, shape ``(k + 1, n, n)``.
+
+    ``func(x, xd)`` is vectorised like a vector field without input (``x``: (..., n), ``xd``: (..., k, n)).
+    """
     step = _JACOBIAN_STEP
-    probes = np.zeros((2, k + 1, n, k + 1, n))
-    for slot in range(k + 1):
-        for j in range(n):
-            probes[0, slot, j, slot, j], probes[1, slot, j, slot, j] = step, -step
-    flat = probes.reshape(-1, k + 1, n)
-    out = np.asarray(func(flat[:, 0], flat[:, 1:]), dtype=float).reshape(2, k + 1, n, n)  # [sign, slot, col, row]
+    probes = np.einsum("ab,cd->acbd", np.eye(k + 1), np.eye(n)).reshape((k + 1) * n, k + 1, n) * step
+    both = np.concatenate([probes, -probes])
+    out = np.asarray(func(both[:, 0], both[:, 1:]), dtype=float).reshape(2, k + 1, n, n)  # [sign, slot, col, row]
     return np.swapaxes((out[0] - out[1]) / (2.0 * step), 1, 2)
+
+
+def exact_plant_rate(design: StateFeedbackDesign | OutputFeedbackDesign) -> SpectralResult:
+    """Exact rate of the delay-free closed loop ``x' = f(x, xd, alpha(x))`` (Assumption 1, (s2)) linearised at 0."""
+    system, alpha = design.system, design.controller
+
+    def loop(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        return system.f(x, xd, alpha(x))
+
+    J = jacobians_at_origin(loop, system.n, system.k)
+    return spectral_abscissa(J[0], [(dl, J[j + 1]) for j, dl in enumerate(system.delays)])
 
 
 def exact_stage_rates(design: StateFeedbackDesign | OutputFeedbackDesign) -> ExactRates:
@@ -811,12 +819,12 @@ def exact_stage_rates(design: StateFeedbackDesign | OutputFeedbackDesign) -> Exa
         def obs_map(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
             return F(x, xd, np.zeros(x.shape[:-1] + (p,)), np.zeros(x.shape[:-1] + (system.q,)))
 
-    J = _jacobians(pred, n, k)
+    J = jacobians_at_origin(pred, n, k)
     predictor = spectral_abscissa(
         J[0], [(dl, J[j + 1]) for j, dl in enumerate(delays)] + [(design.spacing, -design.gain * np.eye(n))]
     )
     observer = None
     if obs_map is not None:
-        JF = _jacobians(obs_map, n, k)
+        JF = jacobians_at_origin(obs_map, n, k)
         observer = spectral_abscissa(JF[0], [(dl, JF[j + 1]) for j, dl in enumerate(delays)])
     return ExactRates(predictor, observer, J)

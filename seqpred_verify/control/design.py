@@ -198,6 +198,11 @@ class StateFeedbackDesign:
         """The longest look-back of the closed loop, ``max(delta_j, d)``: every initial history covers it."""
         return max(self.system.max_delay, self.d)
 
+    @property
+    def gain_base(self) -> float:
+        """The Lipschitz part of the predictor gain, ``L_f`` in ``k = L_f + eps`` (sq')."""
+        return self.L_f
+
 
 @dataclass(frozen=True, eq=False)
 class OutputFeedbackDesign:
@@ -237,10 +242,15 @@ class OutputFeedbackDesign:
         """The longest look-back of the closed loop, ``max(delta_j, d + tau)``: every initial history covers it."""
         return max(self.system.max_delay, self.d + self.tau)
 
+    @property
+    def gain_base(self) -> float:
+        """The Lipschitz part of the predictor gain, ``L_F + L_F L_h`` in ``K = L_F + L_F L_h + eps`` (sqo')."""
+        return self.L_F + self.L_F * self.L_h
+
 
 Design = StateFeedbackDesign | OutputFeedbackDesign
 """Either design; both expose ``kind``, ``m``, ``d``, ``tau``, ``spacing``, ``gain``, ``blocks``, ``window``,
-``observer`` (None for state feedback), ``system``, ``controller`` and ``bounds``."""
+``observer`` (None for state feedback), ``gain_base``, ``eps``, ``system``, ``controller`` and ``bounds``."""
 
 
 def state_feedback(

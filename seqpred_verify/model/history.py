@@ -12,7 +12,7 @@ it continuous.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -296,11 +296,9 @@ def constant(value: object) -> ConstantHistory:
 
 
 def _histories_arg(histories: object) -> tuple[History, ...]:
-    try:
-        parts = tuple(histories)  # type: ignore[call-overload]
-    except TypeError:
-        parts = ()
-    if not parts or not all(isinstance(h, History) for h in parts):
+    items: tuple[object, ...] = tuple(histories) if isinstance(histories, Iterable) else ()
+    parts = tuple(h for h in items if isinstance(h, History))
+    if not parts or len(parts) != len(items):
         raise InputError(
             "histories",
             histories,

@@ -38,9 +38,8 @@ from .._progress import Progress
 from .._validate import positive, positive_int
 from .._version import __version__
 from ..analysis import fit_envelope
-from ..analysis.stages import exact_stage_rates
+from ..analysis.stages import exact_plant_rate, exact_stage_rates
 from ..analysis.table import StageTable, stage_table
-from ..certificates import SpectralResult, spectral_abscissa
 from ..control.design import OutputFeedbackDesign, StateFeedbackDesign, output_feedback, state_feedback
 from ..control.examples import Example, get_example
 from ..control.result import ClosedLoopResult
@@ -84,7 +83,6 @@ VOLATILE_KEYS = frozenset({"seconds"})
 FIGURE_KEYS = ("lower", "upper", "claimed", "rate", "exact_rate_linearised", "value_certified", "m_min_certified")
 """Evidence entries copied to the top level of a check record (:func:`check_record`)."""
 _HORIZON_FACTOR = 2.0  # reports simulate twice the example's horizon, so that slow modes are resolved
-_JACOBIAN_STEP = 1e-6
 _CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
 _FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
 
@@ -221,32 +219,12 @@ def exit_code(checks: Sequence[Check]) -> int:
     return 1 if "violated" in verdicts else (3 if "inconclusive" in verdicts else 0)
 
 
-def _jacobians(func: Callable[[np.ndarray, np.ndarray], np.ndarray], n: int, k: int) -> np.ndarray:
-    """``d func / d(x, xd_1..xd_k)`` at the origin by central differences, shape ``(k + 1, n, n)``."""
-    step = _JACOBIAN_STEP
-    probes = np.einsum("ab,cd->acbd", np.eye(k + 1), np.eye(n)).reshape((k + 1) * n, k + 1, n) * step
-    both = np.concatenate([probes, -probes])
-    out = np.asarray(func(both[:, 0], both[:, 1:]), dtype=float).reshape(2, k + 1, n, n)
-    return np.swapaxes((out[0] - out[1]) / (2.0 * step), 1, 2)
-
-
-def _plant_rate(design: StateFeedbackDesign | OutputFeedbackDesign) -> SpectralResult:
-    """Exact rate of the delay-free closed loop ``x' = f(x, xd, alpha(x))`` (Assumption 1) linearised at 0."""
-    system, alpha = design.system, design.controller
-
-    def loop(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-        return system.f(x, xd, alpha(x))
-
-    J = _jacobians(loop, system.n, system.k)
-    return spectral_abscissa(J[0], [(dl, J[j + 1]) for j, dl in enumerate(system.delays)])
-
-
 def _linearisation_checks(design: StateFeedbackDesign | OutputFeedbackDesign) -> tuple[Check, ...]:
     """Exact decay of the linearised dynamics: the delay-free loop, the observer error and the predictor stages
     (:func:`~seqpred_verify.analysis.stages.exact_stage_rates`)."""
     rates = exact_stage_rates(design)
     parts = [
-        ("linearisation.plant", "delay-free closed loop (s2)", _plant_rate(design)),
+        ("linearisation.plant", "delay-free closed loop (s2)", exact_plant_rate(design)),
         ("linearisation.predictor", "predictor stages (e1)/(ei)", rates.predictor),
     ]
     if rates.observer is not None:

@@ -429,21 +429,16 @@ def structured_systems(
     def draw(data: st.DrawFn) -> RetardedSystem:
         dim, inputs, nl, k, outputs = (data(st.sampled_from(v)) for v in (ns, ps, rs, ks, qs))
         deltas = data(_delays(k, lo, hi))
-        kwargs: dict[str, object] = {}
-        if nl:
-            kwargs = {
-                "E": data(mat(dim, nl)),
-                "C0": data(mat(nl, dim)),
-                "C_delayed": [data(mat(nl, dim)) for _ in deltas],
-                "phi": [data(st.sampled_from(phis)) for _ in range(nl)],
-            }
+        A0, B = data(mat(dim, dim)), data(mat(dim, inputs))
+        delayed = [(dl, data(mat(dim, dim))) for dl in deltas]
+        H = data(mat(outputs, dim)) if outputs else None
+        if not nl:
+            return lure_system(A0, B, delayed=delayed, H=H, name="drawn Lur'e system")
+        E, C0 = data(mat(dim, nl)), data(mat(nl, dim))
+        C_delayed = [data(mat(nl, dim)) for _ in deltas]
+        phi = [data(st.sampled_from(phis)) for _ in range(nl)]
         return lure_system(
-            data(mat(dim, dim)),
-            data(mat(dim, inputs)),
-            delayed=[(dl, data(mat(dim, dim))) for dl in deltas],
-            H=data(mat(outputs, dim)) if outputs else None,
-            name="drawn Lur'e system",
-            **kwargs,
+            A0, B, delayed=delayed, E=E, C0=C0, C_delayed=C_delayed, phi=phi, H=H, name="drawn Lur'e system"
         )
 
     return draw()
