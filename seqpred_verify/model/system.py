@@ -15,12 +15,13 @@ Vector fields are vectorised over leading batch axes::
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .._validate import as_array, delays_tuple, positive_int
 from ..errors import InputError
+from .nonlinearity import SAT, SIN, TANH, Nonlinearity
 
 __all__ = [
     "VectorField",
@@ -36,59 +37,6 @@ __all__ = [
 
 VectorField = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 OutputMap = Callable[[np.ndarray], np.ndarray]
-
-
-@dataclass(frozen=True)
-class Nonlinearity:
-    """An elementwise nonlinearity ``phi`` with declared slope bounds.
-
-    ``slope_min <= (phi(a) - phi(b)) / (a - b) <= slope_max`` for all ``a != b``, and ``phi(0) = 0``.
-    The bounds are what the certificates use; they are checked by sampling when the system is built.
-    """
-
-    name: str
-    func: Callable[[np.ndarray], np.ndarray] = field(compare=False)
-    slope_min: float
-    slope_max: float
-
-    def __post_init__(self) -> None:
-        if not callable(self.func):
-            raise InputError("func", self.func, "must be callable (an elementwise phi)", "pass e.g. np.tanh")
-        for name in ("slope_min", "slope_max"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-                raise InputError(name, v, "must be a real number", "declare the slope bounds as floats")
-        if not (np.isfinite(self.slope_min) and np.isfinite(self.slope_max) and self.slope_min <= self.slope_max):
-            raise InputError(
-                "slope bounds",
-                (self.slope_min, self.slope_max),
-                "must be finite with slope_min <= slope_max",
-                "declare the sector of phi' ",
-            )
-        grid = np.linspace(-20.0, 20.0, 4001)
-        vals = np.asarray(self.func(grid), dtype=float)
-        if vals.shape != grid.shape or not np.all(np.isfinite(vals)):
-            raise InputError("func", self.func, "must be elementwise and finite", "vectorise phi over arrays")
-        if abs(float(np.asarray(self.func(np.zeros(1)))[0])) > 1e-14:
-            raise InputError("func", self.func, "must satisfy phi(0) = 0", "shift phi so that phi(0) = 0")
-        slopes = np.diff(vals) / np.diff(grid)
-        tol = 1e-9 * max(1.0, abs(self.slope_min), abs(self.slope_max))
-        if slopes.min() < self.slope_min - tol or slopes.max() > self.slope_max + tol:
-            raise InputError(
-                "slope bounds",
-                (self.slope_min, self.slope_max),
-                f"are violated by {self.name}: sampled difference quotients span "
-                f"[{slopes.min():.6g}, {slopes.max():.6g}]",
-                "declare bounds that contain them",
-            )
-
-    def __call__(self, v: np.ndarray) -> np.ndarray:
-        return self.func(v)
-
-
-SIN = Nonlinearity("sin", np.sin, -1.0, 1.0)
-TANH = Nonlinearity("tanh", np.tanh, 0.0, 1.0)
-SAT = Nonlinearity("sat", lambda v: np.clip(v, -1.0, 1.0), 0.0, 1.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,8 +82,7 @@ class LureStructure:
             v = x @ C[0].T
             for j in range(1, C.shape[0]):
                 v = v + xd[..., j - 1, :] @ C[j].T
-            names = {p.name for p in self.phi}
-            if len(names) == 1:
+            if all(p is self.phi[0] for p in self.phi):  # one nonlinearity for every channel: one call
                 w = self.phi[0](v)
             else:
                 w = np.stack([p(v[..., i]) for i, p in enumerate(self.phi)], axis=-1)
