@@ -1,11 +1,29 @@
-"""check_assumptions on the paper's examples and on user-defined systems."""
+"""check_assumptions on the paper's examples and on user-defined systems.
+
+References (issue 16: independent of the package's own output):
+
+* pendulum (pen) with J = M l^2 = 10: ``f = (x2, 0.1 u + 0.98 sin x1 - 0.05 x2(t - delta))``. (Lf): the slope
+  vertex s = 1 maximises ``|(a2, 0.98 s a1 - 0.05 b2)|`` over unit a, b: ``1.0025 - 0.0396 c^2 + 0.098 c`` with
+  ``c = a1 = 1``, i.e. ``1.0609 = 1.03^2`` (the y/u blocks are smaller: ``||B|| = 0.1``).
+* linearised closed loops: rightmost roots of the characteristic quasi-polynomials by mpmath.findroot (a method
+  independent of the package's spectral abscissa): ``s^2 + 2.5 s + 0.05 s e^{-s} + 1.52`` (pendulum-s1, A0 + B K =
+  [[0, 1], [-2.5, -2.5]] plus 0.98 x1) and ``(s + 1)(s + 0.05 e^{-2 s}) + 0.52`` (pendulum-o1 observer error,
+  A0 - L H + E C = [[-1, 1], [-0.52, 0]]).
+* (LF') of pendulum-o1: ``max(L_x, ||L||)`` with L_x maximised over the unit circle (a 200001-point grid refined by
+  Brent's method) at the slope vertex s = -1: 2.74889166251767.
+* scalar linear DDEs ``x' = -a x + b x(t - r)``: decay rate ``a - W(r b e^{a r}) / r`` (Lambert W).
+* Certified LMI rates are regression values (the package's output when written; the certificate is re-checked in
+  numpy), bounded above independently by the exact rate of the linearisation.
+"""
 
 from __future__ import annotations
 
 import json
 
+import mpmath
 import numpy as np
 import pytest
+from scipy.special import lambertw
 
 from seqpred_verify.control.design import Controller, Observer, linear_controller, state_feedback
 from seqpred_verify.control.examples import get_example
@@ -20,23 +38,40 @@ def by_id(checks):
     return {c.id: c for c in checks}
 
 
+def quasi_root(p, guess: complex) -> float:
+    """The real part of the root of the quasi-polynomial ``p`` near ``guess`` (mpmath, 30 digits)."""
+    with mpmath.workdps(30):
+        return float(mpmath.re(mpmath.findroot(p, guess)))
+
+
 def test_pendulum_s1():
     checks = by_id(check_assumptions(get_example("pendulum-s1").design))
     lf = checks["lipschitz.f"]
     assert lf.verdict == "violated" and lf.certified
     assert lf.evidence["claimed"] == 1.0
-    assert lf.evidence["upper"] == pytest.approx(1.03, rel=1e-8)  # 0.98 + 0.05, test_lipschitz derivation
+    assert lf.evidence["upper"] == pytest.approx(1.03, rel=1e-8)  # module docstring: sqrt(1.0609)
     assert 1.0 < lf.evidence["lower"] <= lf.evidence["upper"]
     pair = lf.evidence["counterexample"]
     assert pair["kind"] == "pair" and pair["ratio"] > 1.0
     a1 = checks["assumption1"]
     assert a1.verdict == "holds" and a1.certified
-    assert a1.evidence["rate"] == pytest.approx(0.7773, abs=2e-3)  # test_lyapunov: sector of sin v / v
-    assert a1.evidence["exact_rate_linearised"] == pytest.approx(0.8680395817, rel=1e-8)
+    exact = -quasi_root(lambda s: s**2 + 2.5 * s + 0.05 * s * mpmath.exp(-s) + 1.52, -0.87)
+    assert exact == pytest.approx(0.8680395817408389, rel=1e-12)
+    assert a1.evidence["exact_rate_linearised"] == pytest.approx(exact, rel=1e-8)
+    assert 0 < a1.evidence["rate"] <= exact  # no certificate beats the linearisation
+    assert a1.evidence["rate"] == pytest.approx(0.7773, abs=2e-3)  # regression value (Krasovskii, sin v / v sector)
+    # the hypotheses: f and alpha are the structure's by construction, sin's slopes and sector analytic
+    hyps = {h["id"]: (h["status"], h["method"]) for h in a1.evidence["hypotheses"]}
+    assert hyps == {
+        "structure.f": ("certified", "identity"),
+        "structure.alpha": ("certified", "identity"),
+        "phi[0].slopes": ("certified", "analytic"),
+        "phi[0].sector": ("certified", "analytic"),
+    }
     assert checks["assumption3"].verdict == "holds" and checks["assumption4"].verdict == "holds"
     for cid in ("zero.f", "zero.h", "zero.alpha", "lipschitz.alpha", "lipschitz.h"):
         assert checks[cid].verdict == "holds"
-    assert checks["lipschitz.alpha"].evidence["upper"] == pytest.approx(25 * np.sqrt(2), rel=1e-10)
+    assert checks["lipschitz.alpha"].evidence["upper"] == pytest.approx(25 * np.sqrt(2), rel=1e-10)  # ||(25, 25)||
     # gain 1.3 > 1.03; stated (m') 1.3^2 * 2 = 3.38 < 4; corrected k (L + k) d / eps >= 1.3 * 2.33 * 2 / 0.27
     assert checks["gain"].verdict == "holds" and checks["gain"].margin == pytest.approx(0.27, rel=1e-6)
     assert checks["bound.stated"].verdict == "holds" and checks["bound.stated"].evidence[
@@ -54,16 +89,33 @@ def test_pendulum_o1():
     checks = by_id(check_assumptions(get_example("pendulum-o1").design))
     lF = checks["lipschitz.F"]
     assert lF.verdict == "violated" and lF.evidence["claimed"] == 1.5
-    assert lF.evidence["upper"] == pytest.approx(2.748891662, rel=1e-8)
-    assert checks["assumption2"].verdict == "holds"
-    assert checks["assumption2"].evidence["rate"] == pytest.approx(0.0282, abs=1e-3)
+    assert lF.evidence["upper"] == pytest.approx(2.74889166251767, rel=1e-8)  # module docstring: grid + Brent
+    a2 = checks["assumption2"]
+    assert a2.verdict == "holds"
+    exact = -quasi_root(lambda s: (s + 1) * (s + 0.05 * mpmath.exp(-2 * s)) + 0.52, -0.47 + 0.6j)
+    assert a2.evidence["exact_rate_linearised"] == pytest.approx(exact, rel=1e-8)
+    assert 0 < a2.evidence["rate"] <= exact
+    assert a2.evidence["rate"] == pytest.approx(0.0282, abs=1e-3)  # regression value (slope sector [-1, 1])
+    assert {h["id"] for h in a2.evidence["hypotheses"]} == {
+        "structure.F",
+        "structure.f",
+        "structure.h",
+        "phi[0].slopes",
+    }
+    assert all(h["status"] == "certified" for h in a2.evidence["hypotheses"])
     assert checks["assumption5"].verdict == "holds"
     # K = 3.1 is below L_F (1 + L_h) = 2 * 2.7489 even with the witnessed constants
     assert checks["gain"].verdict == "violated"
+    assert checks["gain"].evidence["L_lower"] == pytest.approx(2 * 2.74889166251767, rel=1e-6)
     # the bound is then not applicable: violated, with the design's own (stated) figure 3.1^2 * 2 = 19.22 < 20
     stated = checks["bound.stated"]
     assert stated.verdict == "violated" and stated.evidence["value_design"] == pytest.approx(19.22)
     assert stated.evidence["design_claims_met"]
+
+
+def lambert_rate(a: float, b: float, r: float) -> float:
+    """Decay rate of ``x' = -a x + b x(t - r)`` (b > 0): the real root ``lam = a - b e^{lam r}``."""
+    return a - float(lambertw(r * b * np.exp(a * r)).real) / r
 
 
 def user_system(offset: float = 0.0) -> RetardedSystem:
@@ -74,7 +126,8 @@ def user_system(offset: float = 0.0) -> RetardedSystem:
 
 
 def test_user_system_sampling_only():
-    """No structure: Lipschitz by sampling (lower only) and Assumption 1 by simulation, never certified."""
+    """No structure: Lipschitz by sampling (lower only) and Assumptions 1 and 2 supported by simulation, never
+    certified and never "holds"."""
     controller = Controller(lambda x: -np.tanh(x), name="alpha = -tanh x")
     system = user_system()
 
@@ -87,15 +140,17 @@ def test_user_system_sampling_only():
     assert lf.verdict == "inconclusive" and not lf.certified and np.isinf(lf.evidence["upper"])
     assert 2.4 <= lf.evidence["lower"] <= 2.5 + 1e-9
     a1 = checks["assumption1"]
-    assert a1.verdict == "holds" and not a1.certified
+    assert a1.verdict == "inconclusive" and not a1.certified and a1.evidence["simulation"] == "supported"
+    assert "supported by simulation, not certified" in a1.message
     assert np.all(np.asarray(a1.evidence["final_over_initial"]) < 1e-3)
-    # x' = -3 x + ... near 0: the measured rate is close to the linearisation's 3 - 0.5 e^{0.5 * 3}-ish range
-    assert 1.0 < a1.margin < 3.0
+    # near 0 the loop is x' = -3 x + 0.5 x(t - 0.5): the measured rate is its exact rate (Lambert W)
+    assert a1.margin == pytest.approx(lambert_rate(3.0, 0.5, 0.5), rel=1e-6)
     assert checks["assumption3"].verdict == "inconclusive"
     assert checks["assumption4"].verdict == "inconclusive"
-    # e' = -3 e1 + ..., e2' = -2 e2 + 0.5 (tanh - tanh)(t - 0.5): the error decays (simulation evidence only)
+    # e1' = -3 e1 + ..., e2' = -2 e2 + 0.5 (tanh - tanh)(t - 0.5): the slower one, x' = -2 x + 0.5 x(t - 0.5)
     a2 = checks["assumption2"]
-    assert a2.verdict == "holds" and not a2.certified and 1.0 < a2.margin < 3.0
+    assert a2.verdict == "inconclusive" and not a2.certified and a2.evidence["simulation"] == "supported"
+    assert a2.margin == pytest.approx(lambert_rate(2.0, 0.5, 0.5), rel=1e-6)
     assert checks["assumption5"].verdict == "inconclusive" and checks["lipschitz.F"].verdict == "inconclusive"
     json.dumps([c.to_json() for c in checks.values()])
 
@@ -112,7 +167,7 @@ def test_linear_design_bounds_with_certified_constant():
     design = state_feedback(ex.design.system, linear_controller([[-4.0]]), d=1.0, L_f=1.0, eps=1.0, m=5)
     checks = by_id(check_assumptions(design, n_samples=128))
     assert checks["lipschitz.f"].verdict == "holds"
-    assert checks["assumption1"].evidence["rate"] == pytest.approx(1.0, rel=2e-3)  # x' = -x exactly
+    assert checks["assumption1"].evidence["rate"] == pytest.approx(1.0, rel=2e-3)  # x' = x - 2 x = -x exactly
     assert checks["bound.stated"].verdict == "holds"  # (L + 1)^2 d = 4 < 5
     assert checks["bound.corrected"].verdict == "violated"  # 2 * 3 * 1 / 1 = 6 > 5
 

@@ -14,9 +14,9 @@ id                  claim
 ``lipschitz.h``     (Lh), claimed ``design.L_h``
 ``lipschitz.F``     (LF'), claimed ``design.L_F`` (observer map; Assumptions 2 and 5)
 ``assumption1``     (s2) GES: Lyapunov-Krasovskii / Halanay certificate (structured, linear K),
-                    else simulation evidence (``certified=False``)
+                    else simulation evidence (at best "inconclusive", supported; ``certified=False``)
 ``assumption2``     (obs) a global exponential observer: certificate (Luenberger, linear H), else
-                    simulation evidence
+                    simulation evidence (likewise)
 ``assumption3``     (Lff) holds with a finite certified constant
 ``assumption4``     (s3) ISS w.r.t. a measurement error: an explicit gain (Krasovskii LMI at half the
                     Assumption 1 rate), else from the strict Assumption 1 certificate
@@ -31,6 +31,23 @@ Lipschitz constant too, the design's fixed gain ``k`` can be read with any valid
 ``[L_true, k)``; the bound ``m > value(L, eps = k - L)`` is "holds" when met with the certified upper
 bound, "violated" when not met even with the witnessed lower bound (no valid constant meets it), and
 "inconclusive" in between.
+
+Soundness: every "holds" rests only on what was certified
+---------------------------------------------------------
+* **Hypotheses.** A structured certificate is a theorem about the declared model; the hypotheses that tie it to
+  the user's maps (slope bounds of each nonlinearity on the whole real line, ``f`` equal to its structure,
+  ``h = H x``, ``alpha = K x``, ``F`` the Luenberger map) are listed in ``evidence["hypotheses"]`` of every check
+  that rests on them, each ``certified``, ``declared``, ``sampled`` or ``violated``
+  (:mod:`seqpred_verify.verify.hypotheses`, which documents the structure and the rule): a verdict resting on a
+  sampled hypothesis is not "holds", one resting on a violated hypothesis is "inconclusive" (for Assumptions 1
+  and 2 the simulation of the user's own maps is then reported), one resting on a declared hypothesis says so.
+* **Contradictions.** A sampled ratio of the map itself above the certified upper bound of its declared
+  structure is a contradiction: the Lipschitz check is "violated" with both numbers and the witness
+  (``evidence["contradiction"]``), and the bound is not used (never clipped to an "exact" value).
+* **Simulation supports, never certifies.** Decay of simulated trajectories is labelled ``"supported"``
+  (``evidence["simulation"]``: ``"supported"``, ``"not supported"`` or ``"contradicted"``); its verdict is
+  "inconclusive", or "violated" when a trajectory grew. Decay that stalls (the rate over the second half of the
+  horizon below a tenth of that over the first, as for trajectories that settle away from 0) is not supported.
 """
 
 from __future__ import annotations
@@ -38,8 +55,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from collections.abc import Callable, Sequence
-from typing import Literal
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
 
@@ -63,10 +81,14 @@ from ..integrate import Lag, solve_dde
 from ..model.history import ConstantHistory
 from ..model.system import RetardedSystem
 from ..verdict import Check, jsonable
+from .hypotheses import Hypothesis, conditional, sector_hypotheses, slope_hypotheses, structure_hypotheses
 
 __all__ = ["check_assumptions", "checks_to_json", "summarize"]
 
 Method = Literal["krasovskii", "halanay"]
+
+_CONTRADICTION_RTOL = 1e-9  # a sampled ratio above a certified bound by more than this is a contradiction
+_STALL = 0.1  # decay whose second-half rate is below this fraction of the first-half rate has stalled
 
 
 def _zero(id: str, name: str, value: np.ndarray) -> Check:
@@ -86,15 +108,113 @@ def _zero(id: str, name: str, value: np.ndarray) -> Check:
     )
 
 
-def _merge(sampled: LipschitzBound, certified: Sequence[LipschitzBound]) -> LipschitzBound:
-    """The sampled lower bound of the map itself with the best certified upper bound."""
+@dataclass(frozen=True)
+class _Constant:
+    """A Lipschitz bracket of a map, the hypotheses its certified upper bound rests on, and a contradiction.
+
+    ``bound`` has the sampled lower bound of the map itself and the best certified upper bound of its declared
+    structure; after a contradiction (``contradiction`` set) ``bound`` is the sampled one alone (no upper bound).
+    """
+
+    bound: LipschitzBound
+    hypotheses: tuple[Hypothesis, ...] = ()
+    contradiction: Mapping[str, Any] | None = None
+
+    @property
+    def applies(self) -> bool:
+        """Whether the certified upper bound is a bound of the map itself (no contradiction, and every hypothesis
+        certified or declared)."""
+        return (
+            self.bound.certified
+            and self.contradiction is None
+            and all(h.status in ("certified", "declared") for h in self.hypotheses)
+        )
+
+    @property
+    def usable(self) -> LipschitzBound:
+        """The bracket as far as it is known for the map itself: uncertified unless :attr:`applies`."""
+        if self.applies or not self.bound.certified:
+            return self.bound
+        return dataclasses.replace(
+            self.bound, upper=math.inf, gap=math.inf, certified=False, verdict="inconclusive", exact=False
+        )
+
+    @property
+    def reason(self) -> str:
+        """Why the certified upper bound does not apply to the map ("" when it does)."""
+        if self.contradiction is not None:
+            c = self.contradiction
+            return (
+                f"the sampled ratio {c['witnessed']:.6g} contradicts the certified bound {c['certified_upper']:.6g} "
+                "of the declared structure"
+            )
+        if not self.bound.certified:
+            return "no certified upper bound is available"
+        weak = [h for h in self.hypotheses if h.status not in ("certified", "declared")]
+        if weak:
+            return f"the certified bound {self.bound.upper:.6g} rests on " + ", ".join(
+                f"{h.id} ({h.status})" for h in weak
+            )
+        return ""
+
+    @property
+    def fix(self) -> str:
+        """What would make the certified upper bound apply."""
+        if not self.bound.certified and self.contradiction is None:
+            return "give the structured form (lure_system) for a certificate"
+        weak = [h for h in self.hypotheses if h.status not in ("certified", "declared")]
+        return weak[0].fix if weak else "correct the declared structure"
+
+    def to_check(self, id: str, claimed: float | None = None) -> Check:
+        """The Lipschitz verdict (:meth:`LipschitzBound.to_check`), "violated" on a contradiction, with the
+        hypotheses applied (:func:`~seqpred_verify.verify.hypotheses.conditional`)."""
+        base = self.bound.to_check(id, claimed)
+        if self.contradiction is None:
+            if self.bound.certified and not self.applies:  # the bound is the declared structure's, not the map's
+                evidence = {**base.evidence, "certified": False, "exact": False, "upper_of_structure": self.bound.upper}
+                base = dataclasses.replace(base, evidence=evidence)
+            return conditional(base, self.hypotheses, own_violation=True)
+        c = self.contradiction
+        weak = [h for h in self.hypotheses if h.status != "certified"]
+        cause = (
+            "not certified: " + ", ".join(f"{h.id} ({h.status}: {h.detail})" for h in weak)
+            if weak
+            else "every hypothesis was certified, so this is a defect of the package: please report it"
+        )
+        evidence = {**base.evidence, "contradiction": dict(c), "counterexample": c["witness"]}
+        check = Check(
+            id,
+            "violated",
+            f"contradiction: the map's own sampled ratio {c['witnessed']:.6g} exceeds the certified upper bound "
+            f"{c['certified_upper']:.6g} of its declared structure ({c['upper_message']}), so a hypothesis of that "
+            f"bound is false ({cause}); the witness pair is in the evidence.",
+            certified=True,
+            margin=c["certified_upper"] - c["witnessed"],
+            evidence=evidence,
+        )
+        return conditional(check, self.hypotheses, own_violation=True)
+
+
+def _merge(
+    sampled: LipschitzBound, certified: Sequence[LipschitzBound]
+) -> tuple[LipschitzBound, dict[str, Any] | None]:
+    """The sampled lower bound of the map itself with the best certified upper bound of its structure, or the
+    sampled bound and a contradiction when the sample exceeds that upper bound (beyond a relative 1e-9)."""
     good = [c for c in certified if c.certified]
     if not good:
-        return sampled
+        return sampled, None
     best = min(good, key=lambda c: c.upper)
-    lower = min(sampled.lower, best.upper)
+    if sampled.lower > best.upper * (1.0 + _CONTRADICTION_RTOL):
+        contradiction = {
+            "witnessed": sampled.lower,
+            "certified_upper": best.upper,
+            "upper_message": best.message,
+            "witness": sampled.witness,
+        }
+        return sampled, contradiction
+    lower = min(sampled.lower, best.upper)  # equal to the rounding of the two: the bound is attained
     gap = best.upper / lower - 1.0 if lower > 0 else (0.0 if best.upper == 0 else math.inf)
-    return dataclasses.replace(
+    merged = dataclasses.replace(
         best,
         lower=lower,
         gap=gap,
@@ -102,48 +222,70 @@ def _merge(sampled: LipschitzBound, certified: Sequence[LipschitzBound]) -> Lips
         exact=bool(best.upper <= lower * (1 + 1e-9)),
         message=f"sampled lower bound on the map itself; upper bound: {best.message}",
     )
+    return merged, None
 
 
 def _structured_upper(system: RetardedSystem, A: np.ndarray, extra: np.ndarray, variant: str) -> list[LipschitzBound]:
     s = system.structure
+    assert s is not None
     out = [lipschitz_sdp(A, s.C, s.E, extra, s.slope_min, s.slope_max, variant=variant)]
     if s.E.shape[1] <= 10:
         out.append(lipschitz_exact_structured(A, s.C, s.E, extra, s.slope_min, s.slope_max, variant=variant))
     return out
 
 
-def _lipschitz_f(system: RetardedSystem, variant: str, n_samples: int, seed: int) -> LipschitzBound:
+def _lipschitz_f(
+    system: RetardedSystem, variant: str, n_samples: int, seed: int, hyps: Mapping[str, Hypothesis]
+) -> _Constant:
     sampled = lipschitz_lower(
         system.f, n=system.n, k=system.k, p=system.p, variant=variant, n_samples=n_samples, seed=seed
     )
-    if system.structure is None:
-        return sampled
-    return _merge(sampled, _structured_upper(system, system.structure.A, system.structure.B, variant))
+    s = system.structure
+    if s is None:
+        return _Constant(sampled)
+    bound, contradiction = _merge(sampled, _structured_upper(system, s.A, s.B, variant))
+    return _Constant(bound, (hyps["structure.f"], *slope_hypotheses(s)), contradiction)
 
 
 def _lipschitz_map(
-    func: Callable[[np.ndarray], np.ndarray], n: int, q: int, matrix: np.ndarray | None, n_samples: int, seed: int
-) -> LipschitzBound:
+    func: Callable[[np.ndarray], np.ndarray],
+    n: int,
+    q: int,
+    matrix: np.ndarray | None,
+    n_samples: int,
+    seed: int,
+    hypothesis: Hypothesis | None,
+) -> _Constant:
     sampled = lipschitz_lower(func, n=n, k=0, q=q, variant="output", n_samples=n_samples, seed=seed)
-    return sampled if matrix is None else _merge(sampled, [lipschitz_exact_linear(matrix[None])])
+    if matrix is None or hypothesis is None:
+        return _Constant(sampled)
+    bound, contradiction = _merge(sampled, [lipschitz_exact_linear(np.asarray(matrix, dtype=float)[None])])
+    return _Constant(bound, (hypothesis,), contradiction)
 
 
-def _lipschitz_F(system: RetardedSystem, observer: Observer, n_samples: int, seed: int) -> LipschitzBound:
+def _lipschitz_F(
+    system: RetardedSystem, observer: Observer, n_samples: int, seed: int, hyps: Mapping[str, Hypothesis]
+) -> _Constant:
     sampled = lipschitz_lower(
         observer.F, n=system.n, k=system.k, p=system.p, q=system.q, variant="observer", n_samples=n_samples, seed=seed
     )
     s = system.structure
-    if s is None or s.H is None or observer.L is None:
-        return sampled
+    if s is None or s.H is None or observer.L is None or "structure.F" not in hyps:
+        return _Constant(sampled)
     A = np.asarray(s.A, dtype=float).copy()
     A[0] = A[0] - observer.L @ s.H
-    return _merge(sampled, _structured_upper(system, A, np.asarray(observer.L, dtype=float), "observer"))
+    bound, contradiction = _merge(
+        sampled, _structured_upper(system, A, np.asarray(observer.L, dtype=float), "observer")
+    )
+    rests = (hyps["structure.F"], hyps["structure.f"], hyps["structure.h"], *slope_hypotheses(s))
+    return _Constant(bound, rests, contradiction)
 
 
 def _simulate_decay(
     rhs: Callable[..., np.ndarray], system: RetardedSystem, blocks: int, T: float, seed: int, id: str, what: str
 ) -> Check:
-    """Simulation evidence of exponential decay (never certified) from random constant histories."""
+    """Simulation evidence of exponential decay from random constant histories: "supported" at best, never
+    "holds" (module docstring)."""
     n, k = system.n, system.k
     rng = np.random.default_rng(seed)
     values = rng.standard_normal((8, blocks * n)) * np.geomspace(0.1, 10.0, 8)[:, None]
@@ -155,16 +297,20 @@ def _simulate_decay(
     half = len(res.t) // 2
     with np.errstate(divide="ignore", invalid="ignore"):
         rates = -(np.log(norm[:, -1]) - np.log(norm[:, half])) / (res.t[-1] - res.t[half])
+        first = -(np.log(norm[:, half]) - np.log(start)) / (res.t[half] - res.t[0])
         ratio = norm[:, -1] / start
-    evidence = {
+        stalled = rates < _STALL * first  # nan (already 0) is not a stall
+    evidence: dict[str, Any] = {
         "T": T,
         "histories": values,
         "final_over_initial": ratio,
         "measured_rates": rates,
+        "first_half_rates": first,
         "blown_up": res.blown_up,
         "status": res.message,
     }
     if np.any(res.blown_up) or np.any(~np.isfinite(ratio)) or np.any(ratio > 1.0):
+        evidence["simulation"] = "contradicted"
         return Check(
             id,
             "violated",
@@ -174,49 +320,79 @@ def _simulate_decay(
             margin=float(-np.nanmax(np.where(np.isfinite(ratio), ratio, np.inf))),
             evidence=evidence,
         )
-    if np.all(ratio < 1e-3):
+    if np.all(ratio < 1e-3) and not np.any(stalled):
+        evidence["simulation"] = "supported"
         return Check(
             id,
-            "holds",
-            f"{what}: 8 simulated histories decayed by {float(ratio.max()):.3g} or more over "
-            f"T = {T:g}, measured rate >= {float(np.min(rates)):.3g} (simulation supports, does not "
-            "certify; give the structured form and a linear gain for a certificate).",
-            certified=False,
+            "inconclusive",
+            f"{what}: supported by simulation, not certified: 8 simulated histories decayed by "
+            f"{float(ratio.max()):.3g} or more over T = {T:g}, measured rate >= {float(np.min(rates)):.3g}; give the "
+            "structured form and a linear gain for a certificate.",
             margin=float(np.min(rates)),
             evidence=evidence,
         )
+    evidence["simulation"] = "not supported"
+    if np.any(stalled):
+        i = int(np.argmax(first - rates))
+        why = (
+            f"the decay stalls: over the second half of T = {T:g} the measured rate is {float(rates[i]):.3g}, "
+            f"against {float(first[i]):.3g} over the first (history {i}; trajectories that settle away from 0 "
+            "are not exponentially stable)"
+        )
+    else:
+        why = f"simulated trajectories did not decay by 1e-3 over T = {T:g}"
     return Check(
         id,
         "inconclusive",
-        f"{what}: simulated trajectories did not decay by 1e-3 over T = {T:g}; "
-        "simulate longer or give the structured form for a certificate.",
+        f"{what}: not supported by simulation: {why}; simulate longer or give the structured form for a certificate.",
         evidence=evidence,
     )
 
 
+def _void(sim: Check, rests: Sequence[Hypothesis]) -> Check:
+    """The simulation evidence of the user's own maps, when the declared model's certificate does not apply."""
+    refuted = [h for h in rests if h.status == "violated"]
+    return Check(
+        sim.id,
+        sim.verdict,
+        f"the declared model's certificate does not apply ({', '.join(h.id for h in refuted)} violated: "
+        f"{refuted[0].detail}); {sim.message}",
+        certified=sim.certified,
+        margin=sim.margin,
+        evidence={**sim.evidence, "hypotheses": [h.to_json() for h in rests]},
+    )
+
+
 def _assumption1(
-    system: RetardedSystem, controller: Controller, method: Method, T: float, seed: int
-) -> tuple[Check, StabilityCertificate | None]:
-    if system.structure is not None and controller.K is not None:
-        cert = stability_certificate(closed_loop_dde(system, controller), method)
-        return cert.to_check("assumption1"), cert
+    system: RetardedSystem, controller: Controller, method: Method, T: float, seed: int, hyps: Mapping[str, Hypothesis]
+) -> tuple[Check, StabilityCertificate | None, tuple[Hypothesis, ...]]:
     delays, f = system.delays, system.f
 
     def rhs(t: float, y: np.ndarray, lagged: tuple, started: tuple) -> np.ndarray:
         xd = lagged[0] if delays else np.zeros((y.shape[0], 0, system.n))
         return f(y, xd, controller(y))
 
-    return _simulate_decay(rhs, system, 1, T, seed, "assumption1", "closed loop (s2)"), None
+    s = system.structure
+    if s is None or controller.K is None:
+        return _simulate_decay(rhs, system, 1, T, seed, "assumption1", "closed loop (s2)"), None, ()
+    rests = (hyps["structure.f"], hyps["structure.alpha"], *slope_hypotheses(s), *sector_hypotheses(s))
+    if any(h.status == "violated" for h in rests):
+        return _void(_simulate_decay(rhs, system, 1, T, seed, "assumption1", "closed loop (s2)"), rests), None, rests
+    cert = stability_certificate(closed_loop_dde(system, controller), method)
+    return conditional(cert.to_check("assumption1"), rests), cert, rests
 
 
 def _assumption2(
-    system: RetardedSystem, observer: Observer, controller: Controller | None, method: Method, T: float, seed: int
-) -> tuple[Check, StabilityCertificate | None]:
-    s = system.structure
-    if s is not None and s.H is not None and observer.L is not None:
-        cert = stability_certificate(observer_error_dde(system, observer), method)
-        return cert.to_check("assumption2"), cert
+    system: RetardedSystem,
+    observer: Observer,
+    controller: Controller | None,
+    method: Method,
+    T: float,
+    seed: int,
+    hyps: Mapping[str, Hypothesis],
+) -> Check:
     n, k, f, h, F = system.n, system.k, system.f, system.h, observer.F
+    assert h is not None
 
     def rhs(t: float, y: np.ndarray, lagged: tuple, started: tuple) -> np.ndarray:
         x, xh = y[:, :n], y[:, n:]
@@ -224,16 +400,31 @@ def _assumption2(
         u = controller(x) if controller is not None else np.zeros((y.shape[0], system.p))
         return np.concatenate([f(x, xd[:, :, :n], u), F(xh, xd[:, :, n:], u, h(x))], axis=1)
 
-    return _simulate_decay(rhs, system, 2, T, seed, "assumption2", "observer error (obs)"), None
+    s = system.structure
+    if s is None or s.H is None or observer.L is None or "structure.F" not in hyps:
+        return _simulate_decay(rhs, system, 2, T, seed, "assumption2", "observer error (obs)")
+    rests = (hyps["structure.F"], hyps["structure.f"], hyps["structure.h"], *slope_hypotheses(s))
+    if any(hy.status == "violated" for hy in rests):
+        return _void(_simulate_decay(rhs, system, 2, T, seed, "assumption2", "observer error (obs)"), rests)
+    cert = stability_certificate(observer_error_dde(system, observer), method)
+    return conditional(cert.to_check("assumption2"), rests)
 
 
-def _assumption4(cert: StabilityCertificate | None, controller: Controller | None, system: RetardedSystem) -> Check:
+def _assumption4(
+    check1: Check | None,
+    cert: StabilityCertificate | None,
+    rests: Sequence[Hypothesis],
+    controller: Controller | None,
+    system: RetardedSystem,
+) -> Check:
     """(s3): ISS with respect to a measurement error: an explicit gain from a Krasovskii certificate at half the
-    Assumption 1 rate (:func:`iss_certificate`), else qualitatively from the strict Assumption 1 certificate."""
-    if cert is not None and cert.verdict == "holds":
+    Assumption 1 rate (:func:`iss_certificate`), else qualitatively from the strict Assumption 1 certificate; on the
+    hypotheses of Assumption 1."""
+    if check1 is not None and check1.verdict == "holds" and cert is not None and cert.verdict == "holds":
+        assert system.structure is not None and controller is not None and controller.K is not None
         iss = iss_certificate(cert.dde, system.structure.B @ controller.K, rate=cert.rate / 2)
         if iss.verdict == "holds":
-            return Check(
+            check = Check(
                 "assumption4",
                 "holds",
                 f"ISS w.r.t. mu in alpha(x + mu) = K x + K mu: {iss.message}; "
@@ -252,36 +443,48 @@ def _assumption4(cert: StabilityCertificate | None, controller: Controller | Non
                     "assumption1_rate": cert.rate,
                 },
             )
-        return Check(
-            "assumption4",
-            "holds",
-            "ISS w.r.t. mu in alpha(x + mu) = K x + K mu: the Assumption 1 LMI is "
-            f"strict (lambda_max = {cert.lambda_max_theta:.3g} = -m < 0); the perturbation adds "
-            "2 x^T P B K mu <= (m/2) |x|^2 + (2/m) |P B K mu|^2 to the derivative of V (Young): an ISS gain.",
-            certified=True,
-            margin=-cert.lambda_max_theta,
-            evidence={"lambda_max_theta": cert.lambda_max_theta, "rate": cert.rate},
-        )
-    reason = (
-        "no controller given"
-        if controller is None
-        else "ISS of this loop needs a certificate (structured form with a linear gain); none was obtained"
+        else:
+            check = Check(
+                "assumption4",
+                "holds",
+                "ISS w.r.t. mu in alpha(x + mu) = K x + K mu: the Assumption 1 LMI is "
+                f"strict (lambda_max = {cert.lambda_max_theta:.3g} = -m < 0); the perturbation adds "
+                "2 x^T P B K mu <= (m/2) |x|^2 + (2/m) |P B K mu|^2 to the derivative of V (Young): an ISS gain.",
+                certified=True,
+                margin=-cert.lambda_max_theta,
+                evidence={"lambda_max_theta": cert.lambda_max_theta, "rate": cert.rate},
+            )
+        return conditional(check, rests)
+    if controller is None:
+        reason = "no controller given"
+    elif check1 is not None and rests and check1.verdict != "holds":
+        reason = f"it rests on the Assumption 1 certificate, which is {check1.verdict} (see assumption1)"
+    else:
+        reason = "ISS of this loop needs a certificate (structured form with a linear gain); none was obtained"
+    return Check(
+        "assumption4",
+        "inconclusive",
+        f"(s3) not checked: {reason}.",
+        evidence={"reason": reason, "hypotheses": [h.to_json() for h in rests]},
     )
-    return Check("assumption4", "inconclusive", f"(s3) not checked: {reason}.", evidence={"reason": reason})
 
 
 def _bound_checks(
     bounds_at: Callable[[float], tuple[MBound, ...]],
-    lipschitz: Sequence[LipschitzBound],
+    constants: Sequence[_Constant],
     combine: Callable[[Sequence[float]], float],
     gain: float,
     design_bounds: tuple[MBound, ...],
     m: int,
 ) -> list[Check]:
-    """``gain``, ``bound.stated`` and ``bound.corrected`` with the certified and the witnessed constants."""
+    """``gain``, ``bound.stated`` and ``bound.corrected`` with the certified and the witnessed constants (a
+    certified constant counts only where it applies to the map itself: :attr:`_Constant.applies`)."""
+    lipschitz = [c.usable for c in constants]
     upper = combine([b.upper for b in lipschitz])
     lower = combine([b.lower for b in lipschitz])
     certified = all(b.certified for b in lipschitz)
+    reasons = [c.reason for c in constants if c.reason]
+    rests = list({h.id: h for c in constants for h in c.hypotheses}.values())
     ev = {"gain": gain, "L_upper": upper, "L_lower": lower, "constants_certified": certified}
     if not gain > lower:
         fix = f"raise the gain above {upper:.6g}" if math.isfinite(upper) else "the map may not be globally Lipschitz"
@@ -294,7 +497,7 @@ def _bound_checks(
             evidence=ev,
         )
     elif not (certified and gain > upper):
-        why = f"not the certified upper bound {upper:.6g}" if certified else "no certified upper bound is available"
+        why = f"not the certified upper bound {upper:.6g}" if certified else "; ".join(reasons)
         gain_check = Check(
             "gain",
             "inconclusive",
@@ -313,6 +516,7 @@ def _bound_checks(
             margin=gain - upper,
             evidence=ev,
         )
+    gain_check = conditional(gain_check, rests, own_violation=True)
     if gain_check.verdict != "holds":  # the theorem's bound needs eps > 0 before it can be evaluated
         return [gain_check] + [
             Check(
@@ -322,12 +526,19 @@ def _bound_checks(
                 f"with the checked constants ({gain_check.message}); the design's own constants give m > "
                 f"{b.value:.6g}, which m = {m} {'meets' if b.met else 'fails'}.",
                 certified=gain_check.certified,
-                evidence={"m": m, "formula": b.formula, "value_design": b.value, "design_claims_met": b.met},
+                evidence={
+                    "m": m,
+                    "formula": b.formula,
+                    "value_design": b.value,
+                    "design_claims_met": b.met,
+                    "hypotheses": [h.to_json() for h in rests],
+                },
             )
             for b in design_bounds
         ]
     checks = [gain_check]
     at_upper, at_lower = bounds_at(max(upper, gain - 1)), bounds_at(max(lower, gain - 1))
+    bound_checks = []
     for b_up, b_lo, b_design in zip(at_upper, at_lower, design_bounds, strict=True):
         evidence = {
             "m": m,
@@ -342,7 +553,7 @@ def _bound_checks(
         }
         what = f"{b_up.kind} bound {b_up.label} of {b_up.theorem}: m > {b_up.formula}"
         if b_up.met:
-            checks.append(
+            bound_checks.append(
                 Check(
                     f"bound.{b_up.kind}",
                     "holds",
@@ -353,7 +564,7 @@ def _bound_checks(
                 )
             )
         elif not b_lo.met:
-            checks.append(
+            bound_checks.append(
                 Check(
                     f"bound.{b_up.kind}",
                     "violated",
@@ -365,7 +576,7 @@ def _bound_checks(
                 )
             )
         else:
-            checks.append(
+            bound_checks.append(
                 Check(
                     f"bound.{b_up.kind}",
                     "inconclusive",
@@ -376,7 +587,7 @@ def _bound_checks(
                     evidence=evidence,
                 )
             )
-    return checks
+    return checks + [conditional(c, rests, own_violation=True) for c in bound_checks]
 
 
 def check_assumptions(
@@ -442,52 +653,55 @@ def check_assumptions(
         checks.append(
             _zero("zero.F", "F(0, 0, 0)", np.asarray(observer.F(zx, zd, zu, np.zeros((1, system.q))), dtype=float)[0])
         )
-    lf = _lipschitz_f(system, "full", n_samples, seed)
-    lff = _lipschitz_f(system, "state", n_samples, seed)
+    hyps = structure_hypotheses(system, controller, observer, seed=seed)
+    lf = _lipschitz_f(system, "full", n_samples, seed, hyps)
+    lff = _lipschitz_f(system, "state", n_samples, seed, hyps)
     checks.append(lf.to_check("lipschitz.f", design.L_f if isinstance(design, StateFeedbackDesign) else None))
     checks.append(lff.to_check("lipschitz.f_state"))
-    checks.append(
-        Check(
-            "assumption3",
-            "holds" if lff.certified else "inconclusive",
-            f"(Lff) holds with L_f <= {lff.upper:.6g} (certified)."
-            if lff.certified
-            else f"(Lff): no certified upper bound (sampled lower bound {lff.lower:.6g}); give the structured "
-            "form for a certificate.",
-            certified=lff.certified,
-            evidence={"lower": lff.lower, "upper": lff.upper},
-        )
+    usable = lff.usable
+    a3 = Check(
+        "assumption3",
+        "holds" if usable.certified else "inconclusive",
+        f"(Lff) holds with L_f <= {usable.upper:.6g} (certified)."
+        if usable.certified
+        else f"(Lff): {lff.reason} (sampled lower bound {usable.lower:.6g}); {lff.fix}.",
+        certified=usable.certified,
+        evidence={"lower": usable.lower, "upper": usable.upper},
     )
+    checks.append(conditional(a3, lff.hypotheses))
     lh = None
     if system.h is not None:
         H = system.structure.H if system.structure is not None else None
-        lh = _lipschitz_map(system.h, n, system.q, H, n_samples, seed)
+        lh = _lipschitz_map(system.h, n, system.q, H, n_samples, seed, hyps.get("structure.h"))
         checks.append(lh.to_check("lipschitz.h", design.L_h if isinstance(design, OutputFeedbackDesign) else None))
-    cert1 = None
+    check1: Check | None = None
+    cert1: StabilityCertificate | None = None
+    rests1: tuple[Hypothesis, ...] = ()
     if controller is not None:
-        la = _lipschitz_map(controller.alpha, n, p, controller.K, n_samples, seed)
+        la = _lipschitz_map(controller.alpha, n, p, controller.K, n_samples, seed, hyps.get("structure.alpha"))
         checks.append(la.to_check("lipschitz.alpha"))
-        check1, cert1 = _assumption1(system, controller, method, T, seed)
+        check1, cert1, rests1 = _assumption1(system, controller, method, T, seed, hyps)
         checks.append(check1)
-    checks.append(_assumption4(cert1, controller, system))
+    checks.append(_assumption4(check1, cert1, rests1, controller, system))
     if observer is not None:
-        lF = _lipschitz_F(system, observer, n_samples, seed)
+        lF = _lipschitz_F(system, observer, n_samples, seed, hyps)
         checks.append(lF.to_check("lipschitz.F", design.L_F if isinstance(design, OutputFeedbackDesign) else None))
-        check2, _ = _assumption2(system, observer, controller, method, T, seed)
+        check2 = _assumption2(system, observer, controller, method, T, seed, hyps)
         checks.append(check2)
-        ok = check2.verdict == "holds" and check2.certified and lF.certified
-        checks.append(
-            Check(
-                "assumption5",
-                "holds" if ok else "inconclusive",
-                f"a global exponential (hence asymptotic) observer with (LF') L_F <= {lF.upper:.6g} (certified)."
-                if ok
-                else "needs a certified observer (assumption2) and a certified (LF') bound; "
-                f"assumption2 is {check2.verdict} (certified={check2.certified}), L_F <= {lF.upper:.6g}.",
-                certified=ok,
-                evidence={"assumption2": check2.verdict, "L_F_upper": lF.upper},
-            )
+        uF = lF.usable
+        ok = check2.verdict == "holds" and check2.certified and uF.certified
+        a5 = Check(
+            "assumption5",
+            "holds" if ok else "inconclusive",
+            f"a global exponential (hence asymptotic) observer with (LF') L_F <= {uF.upper:.6g} (certified)."
+            if ok
+            else "needs a certified observer (assumption2) and a certified (LF') bound; "
+            f"assumption2 is {check2.verdict} (certified={check2.certified}), L_F <= {uF.upper:.6g}"
+            + (f" ({lF.reason})." if lF.reason else "."),
+            certified=ok,
+            evidence={"assumption2": check2.verdict, "L_F_upper": uF.upper},
         )
+        checks.append(conditional(a5, lF.hypotheses))
         if isinstance(design, OutputFeedbackDesign) and lh is not None:
             checks += _bound_checks(
                 lambda S: output_bounds(S, 0.0, design.gain - S, design.d, design.tau, design.m),
