@@ -47,7 +47,8 @@ Soundness: every "holds" rests only on what was certified
 * **Simulation supports, never certifies.** Decay of simulated trajectories is labelled ``"supported"``
   (``evidence["simulation"]``: ``"supported"``, ``"not supported"`` or ``"contradicted"``); its verdict is
   "inconclusive", or "violated" when a trajectory grew. Decay that stalls (the rate over the second half of the
-  horizon below a tenth of that over the first, as for trajectories that settle away from 0) is not supported.
+  horizon below a tenth of that over the first, as for a polynomial decay or trajectories that settle away from 0)
+  is not supported.
 """
 
 from __future__ import annotations
@@ -336,8 +337,8 @@ def _simulate_decay(
         i = int(np.argmax(first - rates))
         why = (
             f"the decay stalls: over the second half of T = {T:g} the measured rate is {float(rates[i]):.3g}, "
-            f"against {float(first[i]):.3g} over the first (history {i}; trajectories that settle away from 0 "
-            "are not exponentially stable)"
+            f"against {float(first[i]):.3g} over the first (history {i}): a decay that slows down (polynomial, or "
+            "settling away from 0) is not exponential"
         )
     else:
         why = f"simulated trajectories did not decay by 1e-3 over T = {T:g}"
