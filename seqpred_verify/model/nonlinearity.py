@@ -45,6 +45,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..errors import InputError
+from ..verdict import jsonable
 from .intervals import evaluate
 
 __all__ = ["Nonlinearity", "SlopeCertificate", "SlopeStatus", "certify_slopes", "SIN", "TANH", "SAT", "ANALYTIC"]
@@ -74,7 +75,8 @@ class SlopeCertificate:
         user (``proven=True``); ``sampled``: neither certified nor refuted (sampling found no counterexample);
         ``violated``: ``witness`` refutes it.
     method : str
-        ``"analytic"`` (built-ins), ``"interval"`` (interval arithmetic on the whole line) or ``"sampling"``.
+        ``"analytic"`` (built-ins), ``"interval"`` (interval arithmetic on the whole line), ``"declaration"``
+        (``proven=True``) or ``"sampling"``.
     slope_min, slope_max : float
         The declared bounds.
     enclosure : tuple of float or None
@@ -104,8 +106,6 @@ class SlopeCertificate:
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (infinite cell ends as the strings ``"inf"``, ``"-inf"``)."""
-        from ..verdict import jsonable
-
         return {
             "status": self.status,
             "method": self.method,
