@@ -17,16 +17,19 @@ Soundness
 * Derivatives. The supported operations are continuous on every closed cell on which their enclosure is finite,
   and locally Lipschitz there (``abs``, ``maximum``, ``minimum`` and ``clip`` through their Clarke generalised
   derivatives, e.g. ``[-1, 1]`` for ``abs`` on a cell that straddles 0). The derivative enclosure of a composition
-  contains the Clarke generalised gradient of the composition at every point of the cell (chain rule inclusion,
-  Clarke, *Optimization and Nonsmooth Analysis*, 1983, Thm. 2.3.9 and 2.3.10). By Lebourg's mean value theorem
-  (ibid., Thm. 2.3.7) every difference quotient ``(phi(b) - phi(a)) / (b - a)`` of two points of a cell then lies
-  in the cell's derivative enclosure.
+  contains the Clarke generalised gradient of the composition at every point of the cell (the chain rule
+  inclusion of Clarke, *Optimization and Nonsmooth Analysis*, 1983, Thm. 2.3.9: intervals are convex, so they
+  contain its convex hulls). By Lebourg's mean value theorem (ibid., Thm. 2.3.7) every difference quotient
+  ``(phi(b) - phi(a)) / (b - a)`` of two points of a cell then lies in the cell's derivative enclosure.
 * Discontinuities. Comparisons return three-valued masks (:class:`Tribool`); ``np.where`` and ``np.sign`` take a
   branch on a cell only where the choice is certain on the whole closed cell, and return the whole line for value
   and derivative elsewhere (a jump may lie there), so such a cell is never certified. Python's ``if`` on a cell
   (``bool``) raises ``TypeError``.
 * Anything else (other ufuncs, ``np.asarray``, indexing, keyword arguments such as ``out=``) raises ``TypeError``:
   the evaluation then certifies nothing.
+* Code that inspects the type of its argument can compute one function on arrays and another on cells; the
+  certification (:func:`~seqpred_verify.model.nonlinearity.certify_slopes`) compares the two at 2245 points and
+  certifies nothing when they differ, which catches such a function unless it differs only between those points.
 
 What is certified is the real function defined by the same expression with exact operations and the same
 floating-point constants.
