@@ -10,12 +10,16 @@ Vector fields are vectorised over leading batch axes::
 
 ``xd[..., j, :]`` is ``x(t - delays[j])``. :func:`lure_system` builds ``f`` from the structured
 (Lur'e) form and keeps its matrices for the certificates.
+
+Systems carry the names and units of their states, inputs and outputs (``state_names=``, ``state_units=``,
+``input_names=``, ...); figures, tables and messages use them (:meth:`RetardedSystem.state_label`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -169,6 +173,12 @@ class RetardedSystem:
         Label used in reports.
     structure : LureStructure, optional
         The structured form, when ``f`` was built from one.
+    state_names, input_names, output_names : sequence of str, optional
+        One name per state component, input and output (default ``x_1..x_n``, ``u_1..u_p``, ``y_1..y_q``;
+        ``x``, ``u``, ``y`` when there is only one). A single string is accepted for a dimension of 1.
+    state_units, input_units, output_units : sequence of str, optional
+        One unit per component, e.g. ``("rad", "rad/s")``; ``""`` (the default) means none stated (labels
+        then show the bare name, not a made-up "dimensionless").
     """
 
     f: VectorField
@@ -179,6 +189,12 @@ class RetardedSystem:
     q: int = 0
     name: str = "system"
     structure: LureStructure | None = None
+    state_names: Sequence[str] = ()
+    state_units: Sequence[str] = ()
+    input_names: Sequence[str] = ()
+    input_units: Sequence[str] = ()
+    output_names: Sequence[str] = ()
+    output_units: Sequence[str] = ()
 
     def __post_init__(self) -> None:
         if not callable(self.f):
@@ -192,7 +208,44 @@ class RetardedSystem:
             object.__setattr__(self, "q", positive_int("q", self.q))
         elif self.q:
             raise InputError("q", self.q, "must be 0 when no output map h is given", "pass h, or q=0")
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise InputError("name", self.name, "must be a non-empty string", "name the system, e.g. name='pendulum'")
+        for what, symbol, size in (("state", "x", self.n), ("input", "u", self.p), ("output", "y", self.q)):
+            names = _strings(f"{what}_names", getattr(self, f"{what}_names"), size, what)
+            if not names:
+                names = (symbol,) if size == 1 else tuple(f"{symbol}_{j + 1}" for j in range(size))
+            elif len(set(names)) != len(names):
+                raise InputError(f"{what}_names", names, "must not repeat a name", f"give each {what} its own name")
+            units = _strings(f"{what}_units", getattr(self, f"{what}_units"), size, what) or ("",) * size
+            object.__setattr__(self, f"{what}_names", names)
+            object.__setattr__(self, f"{what}_units", units)
         self._probe()
+
+    def state_label(self, j: int) -> str:
+        """``"theta (rad)"``: the name of state component ``j`` (0-based) with its unit, if one was given."""
+        return _label(self.state_names[j], self.state_units[j])
+
+    def input_label(self, j: int) -> str:
+        """The name of input ``j`` with its unit."""
+        return _label(self.input_names[j], self.input_units[j])
+
+    def output_label(self, j: int) -> str:
+        """The name of output ``j`` with its unit."""
+        return _label(self.output_names[j], self.output_units[j])
+
+    @property
+    def units_summary(self) -> str:
+        """One line naming every signal with its unit (``"theta in rad, ..., u in N m"``)."""
+        parts = [
+            f"{name} in {unit}" if unit else f"{name} (no unit given)"
+            for names, units in (
+                (self.state_names, self.state_units),
+                (self.input_names, self.input_units),
+                (self.output_names, self.output_units),
+            )
+            for name, unit in zip(names, units, strict=True)
+        ]
+        return ", ".join(parts)
 
     @property
     def k(self) -> int:
@@ -252,36 +305,110 @@ class RetardedSystem:
                 )
 
 
+def _label(name: str, unit: str) -> str:
+    return f"{name} ({unit})" if unit else name
+
+
+def _strings(argument: str, value: object, size: int, what: str) -> tuple[str, ...]:
+    """Names or units: empty, or ``size`` strings (a bare string counts as one when ``size == 1``)."""
+    if isinstance(value, str):
+        if size != 1:
+            raise InputError(
+                argument,
+                value,
+                f"must be a sequence of {size} strings (one per {what}), not a single string",
+                f"pass e.g. {argument}=({', '.join(repr(f'{what[0]}{j + 1}') for j in range(min(size, 3)))}"
+                f"{', ...' if size > 3 else ''})",
+            )
+        value = (value,)
+    try:
+        items: tuple[Any, ...] = tuple(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise InputError(argument, value, "must be a sequence of strings", f"pass one string per {what}") from None
+    if items and (len(items) != size or not all(isinstance(v, str) for v in items)):
+        raise InputError(
+            argument,
+            value,
+            f"must hold exactly {size} string(s), one per {what} (got {len(items)})",
+            f"pass {size} string(s), or leave {argument} out for the defaults",
+        )
+    return items
+
+
+def _given(value: object) -> bool:
+    """A matrix argument that holds something (an empty array, as a structure with r = 0 stores, holds nothing)."""
+    try:
+        return bool(np.size(value))  # type: ignore[arg-type]
+    except (TypeError, ValueError):  # not array-like: given (and then refused by the caller)
+        return True
+
+
+def _delay_map(argument: str, value: object, fix: str) -> list[tuple[float, object]]:
+    """``{delta: M}`` or ``[(delta, M), ...]`` as a list of pairs (delays checked, repeats refused)."""
+    try:
+        items = list(value.items()) if isinstance(value, Mapping) else list(value)  # type: ignore[call-overload]
+    except TypeError:
+        raise InputError(argument, value, "must be a mapping {delta_j: matrix} or a sequence of pairs", fix) from None
+    if not all(isinstance(pair, (tuple, list)) and len(pair) == 2 for pair in items):
+        raise InputError(argument, value, "must be a mapping {delta_j: matrix} or a sequence of (delta_j, matrix)", fix)
+    delays = delays_tuple(f"{argument} delays", [d for d, _ in items]) if items else ()
+    if len(set(delays)) != len(delays):
+        raise InputError(
+            argument, value, f"must not repeat a delay (got {list(delays)})", "merge the matrices of a delay"
+        )
+    return [(d, M) for d, (_, M) in zip(delays, items, strict=True)]
+
+
 def lure_system(
     A0: object,
     B: object,
     *,
-    delayed: Sequence[tuple[float, object]] = (),
+    delayed: Sequence[tuple[float, object]] | Mapping[float, object] = (),
     E: object | None = None,
     C0: object | None = None,
-    C_delayed: Sequence[object] | None = None,
+    C_delayed: Sequence[object] | Mapping[float, object] | None = None,
     phi: Nonlinearity | Sequence[Nonlinearity] = (),
     H: object | None = None,
     name: str = "lure system",
+    state_names: Sequence[str] = (),
+    state_units: Sequence[str] = (),
+    input_names: Sequence[str] = (),
+    input_units: Sequence[str] = (),
+    output_names: Sequence[str] = (),
+    output_units: Sequence[str] = (),
 ) -> RetardedSystem:
     """Build a structured (Lur'e) retarded system and keep its matrices.
 
-    ``x' = A0 x + sum_j A_j x(t - delta_j) + B u + E phi(C0 x + sum_j C_j x(t - delta_j))``, ``y = H x``.
+    ``x' = A0 x + sum_j A_j x(t - delta_j) + B u + E phi(C0 x + sum_j C_j x(t - delta_j))``, ``y = H x``
+    (the plant (s1)-(y) with pointwise delays, Remark 1). The certificates of
+    :func:`~seqpred_verify.verify.checks.check_assumptions` (LipSDP bounds on (Lf), the Lyapunov-Krasovskii
+    certificates of Assumptions 1, 2 and 4) need this form.
 
     Parameters
     ----------
     A0 : array_like, shape (n, n)
     B : array_like, shape (n, p)
-    delayed : sequence of (delta_j, A_j)
-        State delays and their matrices, A_j of shape (n, n).
+    delayed : mapping {delta_j: A_j} or sequence of (delta_j, A_j)
+        State delays that enter linearly, with their matrices A_j of shape (n, n).
     E : array_like, shape (n, r), optional
     C0 : array_like, shape (r, n), optional
-    C_delayed : sequence of array_like, each (r, n), optional
-        One per delay (zero when omitted).
+        Undelayed argument of phi (zero when omitted).
+    C_delayed : mapping {delta_j: C_j} or sequence of array_like, optional
+        Delayed arguments of phi, each (r, n). As a mapping, keyed by the delay: a delay that is not in
+        ``delayed`` is added (its A_j is zero), so ``phi(x(t - 1))`` needs no dummy matrix:
+        ``C_delayed={1.0: C1}``. As a sequence, one matrix per entry of ``delayed``, in its order.
     phi : Nonlinearity or sequence of r Nonlinearity
     H : array_like, shape (q, n), optional
         Linear output matrix.
     name : str
+    state_names, state_units, input_names, input_units, output_names, output_units : sequence of str
+        Names and units (:class:`RetardedSystem`).
+
+    Examples
+    --------
+    ``x' = -x + u + 0.5 tanh(x(t - 1))``::
+
+        lure_system([[-1.0]], [[1.0]], E=[[0.5]], C_delayed={1.0: [[1.0]]}, phi=TANH)
     """
     A0 = as_array("A0", A0, ndim=2)
     n = A0.shape[0]
@@ -292,32 +419,45 @@ def lure_system(
         B = B[:, None]
     if B.ndim != 2 or B.shape[0] != n:
         raise InputError("B", B, f"must have shape ({n}, p)", "pass an (n, p) input matrix")
-    delayed = list(delayed)
-    if not all(isinstance(pair, (tuple, list)) and len(pair) == 2 for pair in delayed):
-        raise InputError(
-            "delayed", delayed, "must be a sequence of (delta_j, A_j) pairs", "pass e.g. delayed=[(1.0, A1)]"
-        )
-    delays = delays_tuple("delayed delays", [d for d, _ in delayed]) if delayed else ()
-    A = np.stack([A0] + [as_array(f"A_{j + 1}", M, shape=(n, n)) for j, (_, M) in enumerate(delayed)])
+    linear = _delay_map("delayed", delayed, "pass e.g. delayed={1.0: A1} or delayed=[(1.0, A1)]")
+    delays = [d for d, _ in linear]
     phis = (phi,) if isinstance(phi, Nonlinearity) else tuple(phi)
     r = len(phis)
-    if r:
-        E = as_array("E", E, shape=(n, r))
-        C0 = as_array("C0", C0, shape=(r, n))
-        Cd = (
-            [np.zeros((r, n))] * len(delays)
-            if C_delayed is None
-            else [as_array(f"C_delayed[{j}]", M, shape=(r, n)) for j, M in enumerate(C_delayed)]
-        )
-        if len(Cd) != len(delays):
+    by_delay: dict[float, np.ndarray] = {}
+    try:
+        mats: list[Any] = list(C_delayed.values()) if isinstance(C_delayed, Mapping) else list(C_delayed or ())
+    except TypeError:
+        raise InputError(
+            "C_delayed", C_delayed, "must be a mapping {delta_j: C_j} or a sequence of matrices", "pass e.g. {1.0: C1}"
+        ) from None
+    if not r and any(_given(M) for M in mats):
+        raise InputError("C_delayed", C_delayed, "needs a nonlinearity phi", "pass phi=..., or leave C_delayed out")
+    if r and isinstance(C_delayed, Mapping):
+        for d, M in _delay_map("C_delayed", C_delayed, "pass e.g. C_delayed={1.0: C1}"):
+            by_delay[d] = as_array(f"C_delayed[{d:g}]", M, shape=(r, n))
+            if d not in delays:
+                delays.append(d)
+    elif r and C_delayed is not None:
+        if len(mats) != len(linear):
             raise InputError(
                 "C_delayed",
                 C_delayed,
-                f"must have one matrix per delay ({len(delays)})",
-                "pass zeros for delays that do not enter phi",
+                f"must have one matrix per delay of `delayed` ({len(linear)}) when given as a sequence",
+                "key them by the delay instead: C_delayed={delta: C}",
             )
-        C = np.stack([C0] + Cd)
+        by_delay = {
+            d: as_array(f"C_delayed[{j}]", M, shape=(r, n)) for j, (d, M) in enumerate(zip(delays, mats, strict=True))
+        }
+    A_of = {d: as_array(f"A_{j + 1}", M, shape=(n, n)) for j, (d, M) in enumerate(linear)}
+    A = np.stack([A0] + [A_of.get(d, np.zeros((n, n))) for d in delays])
+    if r:
+        E = as_array("E", E, shape=(n, r))
+        C0 = np.zeros((r, n)) if C0 is None else as_array("C0", C0, shape=(r, n))
+        C = np.stack([C0] + [by_delay.get(d, np.zeros((r, n))) for d in delays])
     else:
+        for argument, value in (("E", E), ("C0", C0)):
+            if value is not None and _given(value):
+                raise InputError(argument, value, "needs a nonlinearity phi", f"pass phi=..., or leave {argument} out")
         E, C = np.zeros((n, 0)), np.zeros((len(delays) + 1, 0, n))
     Hm = None if H is None else as_array("H", H, ndim=2)
     if Hm is not None and Hm.shape[1] != n:
@@ -329,9 +469,15 @@ def lure_system(
         f=s.f,
         n=n,
         p=B.shape[1],
-        delays=delays,
+        delays=tuple(delays),
         h=None if Hm is None else s.h,
         q=0 if Hm is None else Hm.shape[0],
         name=name,
         structure=s,
+        state_names=state_names,
+        state_units=state_units,
+        input_names=input_names,
+        input_units=input_units,
+        output_names=output_names,
+        output_units=output_units,
     )

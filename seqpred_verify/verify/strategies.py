@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from hypothesis import strategies as st
@@ -429,7 +429,7 @@ def structured_systems(
     def draw(data: st.DrawFn) -> RetardedSystem:
         dim, inputs, nl, k, outputs = (data(st.sampled_from(v)) for v in (ns, ps, rs, ks, qs))
         deltas = data(_delays(k, lo, hi))
-        kwargs: dict[str, object] = {}
+        kwargs: dict[str, Any] = {}
         if nl:
             kwargs = {
                 "E": data(mat(dim, nl)),
