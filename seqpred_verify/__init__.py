@@ -24,7 +24,7 @@ from .control.design import (
     output_feedback,
     state_feedback,
 )
-from .control.examples import EXAMPLES, get_example
+from .control.examples import EXAMPLES, Example, as_example, get_example, load_example
 from .control.result import ClosedLoopResult
 from .control.simulate import simulate
 from .control.theorems import MBound, output_bounds, state_bounds
@@ -40,6 +40,7 @@ from .model.history import (
     concat_histories,
     stack_histories,
 )
+from .model.infer import LureInference, infer_lure
 from .model.system import SAT, SIN, TANH, LureStructure, Nonlinearity, RetardedSystem, lure_system
 from .verdict import Check
 from .verify.checks import check_assumptions, checks_to_json, summarize
@@ -59,6 +60,11 @@ __all__ = [
     "Controller",
     "DDEResult",
     "EXAMPLES",
+    "Example",
+    "as_example",
+    "load_example",
+    "infer_lure",
+    "LureInference",
     "FourierHistory",
     "get_example",
     "GuaranteeError",

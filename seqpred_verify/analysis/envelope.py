@@ -171,7 +171,7 @@ def _describe(kind: str, fit: dict[str, float], floor_hit: bool) -> str:
     if kind == "flat":
         return f"flat: no decay resolved, {head}{tail}"
     verb = "grows" if fit["rate"] < 0 else "decays"
-    return f"exponential: {verb} at rate {fit['rate']:.6g}, {head}{tail}"
+    return f"exponential: {verb} at rate {abs(fit['rate']):.6g}, {head}{tail}"
 
 
 def fit_envelope(t: object, norm: object, *, floor: object = None, t_min: float = 0.0) -> EnvelopeFit:

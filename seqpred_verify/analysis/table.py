@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.examples import get_example
+from ..control.examples import Example, get_example
 from ..control.simulate import simulate
 from ..verdict import Check
 from .envelope import EnvelopeFit, fit_envelope
@@ -117,14 +117,14 @@ class StageTable:
 
 
 def stage_table(
-    example_name: str, *, T: float | None = None, h_max: float = 0.01, significance: float = 10.0
+    example: str | Example, *, T: float | None = None, h_max: float = 0.01, significance: float = 10.0
 ) -> StageTable:
     """Simulate an example (and a half-step reference) and tabulate its stage errors.
 
     Parameters
     ----------
-    example_name : str
-        A name known to :func:`seqpred_verify.control.examples.get_example`.
+    example : str or Example
+        A case, or a name known to :func:`seqpred_verify.control.examples.get_example`.
     T : float, optional
         Horizon (default: the example's).
     h_max : float
@@ -136,7 +136,7 @@ def stage_table(
     -------
     StageTable
     """
-    ex = get_example(example_name)
+    ex = get_example(example) if isinstance(example, str) else example
     horizon = ex.T if T is None else T
     design = ex.design
     main = simulate(design, ex.x_history, ex.z_history, T=horizon, h_max=h_max, save_dt=h_max, save_derivative=True)
@@ -190,7 +190,7 @@ def stage_table(
     pred = np.linalg.norm(errors.prediction_error[0], axis=-1)
     prediction = fit_envelope(errors.prediction_t, pred, floor=significance * errors.prediction_error_estimate[0])
     return StageTable(
-        example_name, ex.title, tuple(rows), prediction, errors, checks, estimates, errors.identity, horizon, main.raw.h
+        ex.name, ex.title, tuple(rows), prediction, errors, checks, estimates, errors.identity, horizon, main.raw.h
     )
 
 

@@ -150,7 +150,7 @@ def _require(bounds: tuple[MBound, ...], require: Require, m: int) -> None:
             "m",
             m,
             f"must satisfy the {require} bound {b.label} of {b.theorem}: m > {b.formula} = {b.value:.6g}",
-            f"use m >= {b.m_min}, a smaller gain margin, or require=None for no guarantee",
+            f"use m >= {b.m_min} (the bound also depends on eps), or require=None for no guarantee",
         )
 
 

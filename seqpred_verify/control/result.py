@@ -46,6 +46,8 @@ class ClosedLoopResult:
         The integrator's result (status, message, blow-up per trajectory, counts).
     d, tau, spacing : float
     m : int
+    system : RetardedSystem or None
+        The simulated plant (its names and units label figures and tables).
     """
 
     kind: str
@@ -63,6 +65,7 @@ class ClosedLoopResult:
     tau: float
     spacing: float
     m: int
+    system: RetardedSystem | None = None
 
     @property
     def status(self) -> int:
@@ -165,4 +168,5 @@ def finish(
         tau=tau,
         spacing=spacing,
         m=m,
+        system=system,
     )

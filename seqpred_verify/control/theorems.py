@@ -122,7 +122,7 @@ def state_bounds(L_f: float, eps: float, d: float, m: int) -> tuple[MBound, ...]
         thm, label, stated = "Theorem 2 / Corollary 1", "(m')", "(L_f + eps)^2 d"
     return (
         _bound(thm, label, "stated", stated, k * k * d, m),
-        _bound(thm, label, "corrected", "k (L_f + k) d / eps, k = L_f + eps", k * (L_f + k) * d / eps, m),
+        _bound(thm, label, "corrected", "(L_f + eps) (2 L_f + eps) d / eps", k * (L_f + k) * d / eps, m),
     )
 
 
@@ -147,7 +147,7 @@ def output_bounds(L_F: float, L_h: float, eps: float, d: float, tau: float, m: i
             thm,
             label,
             "corrected",
-            "K (L_F + L_F L_h + K) (d + tau) / eps, K = L_F + L_F L_h + eps",
+            "(L_F + L_F L_h + eps) (2 (L_F + L_F L_h) + eps) (d + tau) / eps",
             K * (s + K) * (d + tau) / eps,
             m,
         ),
