@@ -10,9 +10,12 @@ The committed reports in ``reports/`` are checked against the paper's printed nu
 from __future__ import annotations
 
 import copy
+import dataclasses
+import io
 import json
 import os
 import pathlib
+import re
 import shutil
 import struct
 import subprocess
@@ -22,7 +25,8 @@ import numpy as np
 import pytest
 from scipy.special import lambertw
 
-from seqpred_verify.report import build_report, canonical_json, collect, load_schema, validate
+from seqpred_verify._progress import log_lines
+from seqpred_verify.report import Report, build_report, canonical_json, collect, load_schema, render_markdown, validate
 from seqpred_verify.report.build import Progress, schema_errors
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -60,7 +64,13 @@ def png_chunks(data: bytes) -> list[tuple[bytes, bytes]]:
 def test_data_json_validates_against_schema(built):
     report, paths = built
     data = json.loads(pathlib.Path(paths["data"]).read_text())
-    assert data["schema_version"] == "1.0.0"
+    assert data["schema_version"] == "1.1.0"
+    assert data["example"]["signals"] == {
+        "states": [{"name": "x", "unit": ""}],
+        "inputs": [{"name": "u", "unit": ""}],
+        "outputs": [{"name": "y", "unit": ""}],
+    }
+    assert data["example"]["from_paper"] is False and data["example"]["source"] == "linear-scalar"
     assert validate(data) == []
     schema = load_schema()
     assert schema_errors(data, schema) == []  # the built-in validator, whether or not jsonschema is installed
@@ -210,15 +220,30 @@ def test_markdown_links_every_figure(built):
     assert "| empirical |" in md
 
 
-def test_progress_is_quiet_off_a_terminal(capsys):
-    bar = Progress(3, "case")  # stderr is captured here, not a terminal
+def test_progress_off_a_terminal(capsys):
+    bar = Progress(3, "case")  # stderr is captured here, not a terminal: the library is quiet by default
     bar.step("one")
     bar.close()
     assert capsys.readouterr().err == ""
-    loud = Progress(2, "case", enabled=True)
-    loud.step("one")
-    loud.close()
-    assert "[############............] 1/2" in capsys.readouterr().err
+    with log_lines():  # the command line's setting: plain log lines, the last step always written
+        lines = Progress(4, "case", interval=3600.0)
+        lines.step("one")
+        lines.step("two")  # within the interval: not written
+        lines.step("three", advance=2)
+        lines.close()
+    written = capsys.readouterr().err.splitlines()
+    assert len(written) == 2, written
+    assert re.fullmatch(r"case: 1/4 \([0-9.]+ s, ETA [0-9]+ s\) one", written[0])
+    assert re.fullmatch(r"case: 4/4 \([0-9.]+ s, ETA 0 s\) three", written[1])
+    tty = Progress(2, "case", stream=_Tty())
+    tty.step("one")
+    tty.close()
+    assert "case [############............] 1/2" in tty.stream.getvalue()
+
+
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
 
 
 # ------------------------------------------------------------------------------------------ HTML in Chromium
@@ -313,3 +338,24 @@ def test_committed_reports(name):
         assert data["simulation"]["status"] == "converged"
         emp = data["bounds"]["empirical"]
         assert emp["m_min"] is not None and emp["m_min"] <= m
+
+
+# ------------------------------------------------------------------------------------------ wording
+
+
+def test_wording_comes_from_the_case(built):
+    """A case of one's own speaks of its own data; a paper's case of the paper's data and figures."""
+    report, _ = built
+    own = render_markdown(report)
+    assert "Simulation from the case's initial data" in own and "## Transient response and prediction" in own
+    assert "the paper" not in own.split("## Stage errors")[0]
+    assert "A linear reference system whose rates are known exactly (Lambert W)." in own
+    data = copy.deepcopy(report.data)
+    data["example"]["from_paper"] = True
+    figures = tuple(
+        dataclasses.replace(f, paper_figure={"transient": 1, "prediction": 2}.get(f.id)) for f in report.figures
+    )
+    paper = render_markdown(Report(report.name, data, figures))
+    assert "Simulation from the paper's initial data" in paper
+    assert "## The paper's figures reproduced (Figs. 1, 2)" in paper
+    assert "with the paper's initial data and 3 random histories" in paper

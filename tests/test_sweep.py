@@ -108,19 +108,6 @@ def test_not_monotone_is_reported(serial: SweepResult) -> None:
     assert "**no**" in dataclasses.replace(serial, records=flipped).table()
 
 
-def test_figure_draws_maps_and_bounds(serial: SweepResult) -> None:
-    fig, axes = serial.figure()
-    ax = axes[0, 0]
-    stated, corrected, empirical = ax.get_lines()
-    np.testing.assert_allclose(stated.get_xdata(), [0.5, 1.0, 1.5])
-    np.testing.assert_allclose(stated.get_ydata(), [2.0, 4.0, 6.0])
-    np.testing.assert_allclose(corrected.get_ydata(), [3.0, 6.0, 9.0])
-    np.testing.assert_allclose(empirical.get_ydata(), [1, 2, 3])
-    cells = ax.collections[0].get_array().reshape(4, 3)  # (m, d): 2 = holds, 0 = violated
-    np.testing.assert_array_equal(cells, [[2, 0, 0], [2, 2, 0], [2, 2, 2], [2, 2, 2]])
-    assert axes.shape == (1, 1) and ax.get_title() == "delta = own, eps = 1"
-
-
 def test_resume_after_interruption(tmp_path: Path, serial: SweepResult) -> None:
     spec = SweepSpec(counting_factory, n_histories=N, T=T, eps=(1.0,), **GRID)
     path = tmp_path / "resume.jsonl"

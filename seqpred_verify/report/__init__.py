@@ -1,8 +1,10 @@
 """Stability reports: data collection (:mod:`.build`), figures (:mod:`.figures`) and rendering (:mod:`.render`).
 
-``seqpred-verify report NAME`` and ``seqpred-verify reproduce`` (:mod:`seqpred_verify.cli`) call
-:func:`build_report` and :func:`reproduce`. A report folder holds ``data.json`` (schema ``schema.json``,
-versioned by ``schema_version``), the figures as PNG, ``report.md`` and a self-contained ``report.html``.
+``seqpred-verify report NAME|module:factory`` and ``seqpred-verify reproduce`` (:mod:`seqpred_verify.cli`) call
+:func:`build_report` and :func:`reproduce`; :func:`build_report` takes an
+:class:`~seqpred_verify.control.examples.Example` (a design with its initial data), a spec or a design. A report
+folder holds ``data.json`` (schema ``schema.json``, versioned by ``schema_version``), the figures as PNG (drawn by
+the plot functions of :mod:`.figures`), ``report.md`` and a self-contained ``report.html``.
 """
 
 from .build import (
@@ -18,10 +20,12 @@ from .build import (
     design_checks,
     exit_code,
     load_schema,
+    report_steps,
     reproduce,
     validate,
     write_report,
 )
+from .figures import Plot, plot_prediction, plot_property_runs, plot_stage_envelopes, plot_sweep, plot_transient
 from .render import render_html, render_markdown
 
 __all__ = [
@@ -37,6 +41,13 @@ __all__ = [
     "design_checks",
     "exit_code",
     "load_schema",
+    "Plot",
+    "plot_prediction",
+    "plot_property_runs",
+    "plot_stage_envelopes",
+    "plot_sweep",
+    "plot_transient",
+    "report_steps",
     "render_html",
     "render_markdown",
     "reproduce",

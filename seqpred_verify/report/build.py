@@ -1,9 +1,11 @@
 """Stability reports: collect the evidence for one design and write ``data.json``, figures, ``report.md``/``.html``.
 
-A report gathers, for an example of :mod:`seqpred_verify.control.examples` (or any design with initial data):
+A report gathers, for a case (an :class:`~seqpred_verify.control.examples.Example`: a design with its initial
+data, built in or the user's own, :func:`~seqpred_verify.control.examples.load_example`):
 
-* the closed loop from the paper's initial data (Figs. 1-6 reproduced: transients and ``z_m(t)`` beside
-  ``x(t + d)``), simulated with :func:`seqpred_verify.simulate`;
+* the closed loop from the case's initial data (transients and ``z_m(t)`` beside ``x(t + d)``; for the paper's
+  cases these reproduce its Figs. 1-6), simulated with :func:`seqpred_verify.simulate`, drawn over the whole
+  horizon with the system's state and input names and units;
 * the stage errors (e1)/(ei) or (e0)/(ei') (:mod:`seqpred_verify.analysis.stages`), their fitted envelopes
   (:func:`~seqpred_verify.analysis.fit_envelope`), the exact rates of their linearisation (spectral
   abscissa) and the rates Halanay's inequality (Lemma 1) guarantees with the printed and the corrected
@@ -12,7 +14,7 @@ A report gathers, for an example of :mod:`seqpred_verify.control.examples` (or a
 * every assumption's verdict (:func:`seqpred_verify.verify.checks.check_assumptions`), with the Lipschitz
   brackets and the stability certificates;
 * the bounds on m as stated and corrected (``design.bounds``) and the empirical minimum m: the smallest
-  m (scanned upwards from 1) for which the paper's data and a few random histories show GAS evidence;
+  m (scanned upwards from 1) for which the case's data and a few random histories show GAS evidence;
 * property runs: a seeded batch of random histories, with nonzero predictor and observer histories.
 
 Everything written to ``data.json`` is deterministic: fixed seeds, floats rounded to 12 significant
@@ -29,7 +31,6 @@ import math
 import os
 import re
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -42,11 +43,11 @@ from ..analysis.stages import exact_stage_rates
 from ..analysis.table import StageTable, stage_table
 from ..certificates import SpectralResult, spectral_abscissa
 from ..control.design import OutputFeedbackDesign, StateFeedbackDesign, output_feedback, state_feedback
-from ..control.examples import Example, get_example
-from ..control.result import ClosedLoopResult
+from ..control.examples import Example, as_example, load_example
 from ..errors import InputError
 from ..model.history import ConstantHistory, History, concat_histories, random_histories, stack_histories
-from ..verdict import Check, jsonable
+from ..model.system import RetardedSystem
+from ..verdict import Check, VerdictValue, jsonable
 from ..verify.checks import check_assumptions
 from ..verify.gas import GasEvidence, describe_member, gas_evidence
 from . import figures as fg
@@ -71,11 +72,14 @@ __all__ = [
     "validate",
     "with_m",
     "stage_records",
+    "report_steps",
     "schema_errors",
     "canonical",
 ]
 
-SCHEMA_VERSION = "1.0.0"
+SCHEMA_VERSION = "1.1.0"
+"""1.1.0 added ``example.description``, ``source``, ``from_paper`` and ``signals`` (names and units); ``schema.json``
+accepts 1.0.0 documents, which lack them."""
 PAPER_CASES = ("pendulum-s1", "pendulum-s2", "pendulum-o1", "scalar-cubic")
 """The paper's cases, in the order :func:`reproduce` builds them (the pendulum of Section VI first)."""
 SIGNIFICANT = 12
@@ -83,7 +87,6 @@ VOLATILE_KEYS = frozenset({"seconds"})
 """Evidence keys holding wall-clock times, left out of ``data.json`` (it must be byte-identical across runs)."""
 FIGURE_KEYS = ("lower", "upper", "claimed", "rate", "exact_rate_linearised", "value_certified", "m_min_certified")
 """Evidence entries copied to the top level of a check record (:func:`check_record`)."""
-_HORIZON_FACTOR = 2.0  # reports simulate twice the example's horizon, so that slow modes are resolved
 _JACOBIAN_STEP = 1e-6
 _CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
 _FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
@@ -254,6 +257,7 @@ def _linearisation_checks(design: StateFeedbackDesign | OutputFeedbackDesign) ->
     out = []
     for cid, what, res in parts:
         rate = res.decay_rate
+        verdict: VerdictValue
         if not res.converged:
             verdict, msg = "inconclusive", f"{what}: the spectral abscissa did not converge ({res.message})"
         elif rate > _CRITICAL:
@@ -305,7 +309,7 @@ def design_checks(design: StateFeedbackDesign | OutputFeedbackDesign, *, seed: i
 def with_m(design: StateFeedbackDesign | OutputFeedbackDesign, m: int) -> StateFeedbackDesign | OutputFeedbackDesign:
     """The same design with ``m`` predictors (same gain, constants and delays; bounds re-evaluated)."""
     m = positive_int("m", m)
-    if isinstance(design, StateFeedbackDesign):
+    if isinstance(design, StateFeedbackDesign):  # (the type, not design.kind: mypy needs it for L_f)
         return state_feedback(design.system, design.controller, d=design.d, L_f=design.L_f, eps=design.eps, m=m)
     return output_feedback(
         design.system,
@@ -331,33 +335,10 @@ def _z_blocks(z_history: History, design: StateFeedbackDesign | OutputFeedbackDe
 # ------------------------------------------------------------------------------------------------ collection
 
 
-@dataclass(frozen=True)
-class _Labels:
-    """Signal labels with units per example family."""
-
-    labels: fg.SignalLabels
-    units: str
-
-
-def _labels(example: Example) -> _Labels:
-    system = example.design.system
-    if example.name.startswith("pendulum"):
-        return _Labels(
-            fg.SignalLabels(("x_1 = theta (rad)", "x_2 = dtheta/dt (rad/s)"), ("u (N m)",)),
-            "theta in rad, dtheta/dt in rad/s, u (torque) in N m",
-        )
-    return _Labels(
-        fg.SignalLabels(
-            tuple(f"x_{j + 1} (-)" for j in range(system.n)), tuple(f"u_{j + 1} (-)" for j in range(system.p))
-        ),
-        "dimensionless state and input",
-    )
-
-
 def _parameters(design: StateFeedbackDesign | OutputFeedbackDesign) -> dict[str, Any]:
     system = design.system
     common = {
-        "kind": "state" if isinstance(design, StateFeedbackDesign) else "output",
+        "kind": design.kind,
         "d": design.d,
         "delays": list(system.delays),
         "m": design.m,
@@ -374,11 +355,28 @@ def _parameters(design: StateFeedbackDesign | OutputFeedbackDesign) -> dict[str,
     return common | {"tau": design.tau, "L_F": design.L_F, "L_h": design.L_h, "observer": design.observer.name}
 
 
+def _signals(system: RetardedSystem) -> dict[str, list[dict[str, str]]]:
+    """The names and units of the states, inputs and outputs (``data.json``'s ``example.signals``)."""
+    return {
+        kind: [{"name": name, "unit": unit} for name, unit in zip(names, units, strict=True)]
+        for kind, names, units in (
+            ("states", system.state_names, system.state_units),
+            ("inputs", system.input_names, system.input_units),
+            ("outputs", system.output_names, system.output_units),
+        )
+    }
+
+
 def _describe(history: History) -> str:
     """``(1, 0)`` for a constant history (the paper's data), else :func:`~seqpred_verify.verify.gas.describe_member`."""
     if isinstance(history, ConstantHistory) and history.batch == 1:
         return "(" + ", ".join(f"{v:g}" for v in np.asarray(history.value, dtype=float).ravel()) + ")"
     return describe_member(history, 0)
+
+
+def _data_words(example: Example) -> str:
+    """How the report names the initial data: the paper's for the paper's cases, else the case's own."""
+    return "the paper's initial data" if example.from_paper else "the case's initial data"
 
 
 def _caption(example: Example, T: float, h: float) -> str:
@@ -388,15 +386,10 @@ def _caption(example: Example, T: float, h: float) -> str:
         f"L_f = {p['L_f']:g}" if p["kind"] == "state" else f"L_F = {p['L_F']:g}, L_h = {p['L_h']:g}, tau = {p['tau']:g}"
     )
     return (
-        f"{example.reference}: d = {p['d']:g}, delta = {delta}, m = {p['m']}, gain {p['gain']:g}, {consts}; "
+        f"d = {p['d']:g}, delta = {delta}, m = {p['m']}, gain {p['gain']:g}, {consts}; "
         f"x(s) = {_describe(example.x_history)}, predictors {_describe(example.z_history)} on [-r, 0]; "
-        f"RK4, h = {h:g} s, T = {T:g} s."
+        f"RK4, h = {h:g} s, T = {T:g} s ({example.reference})."
     )
-
-
-def _paper_figures(reference: str) -> tuple[int | None, int | None]:
-    found = re.search(r"Figs?\.\s*(\d+)\s*-\s*(\d+)", reference)
-    return (int(found.group(1)), int(found.group(2))) if found else (None, None)
 
 
 def _envelope_record(t: np.ndarray, norm: np.ndarray, t_min: float) -> dict[str, Any]:
@@ -440,23 +433,8 @@ def stage_records(table: StageTable) -> list[dict[str, Any]]:
     ]
 
 
-def _stage_section(table: StageTable) -> tuple[list[dict[str, Any]], fg.StageCurves, list[dict[str, Any]]]:
-    """The stage records, the curves of the stage figure and the proofs' inequalities on the trajectory."""
-    errors = table.errors
-    records = stage_records(table)
-    norms = [errors.norm(r.stage)[0] for r in table.rows]
-    curves = fg.StageCurves(
-        index=tuple(r.stage for r in table.rows),
-        t=tuple(errors.t[np.isfinite(v)] for v in norms),
-        norm=tuple(v[np.isfinite(v)] for v in norms),
-        C=tuple(r.C for r in table.rows),
-        fitted=tuple(r.rate for r in table.rows),
-        rates={
-            "exact": [r.cascade for r in table.rows],
-            "printed": [r.guaranteed_stated for r in table.rows],
-            "corrected": [r.guaranteed_corrected for r in table.rows],
-        },
-    )
+def _inequalities(table: StageTable) -> list[dict[str, Any]]:
+    """The proofs' differential inequalities held against the trajectory, and the identity (zm) / (zm2)."""
     inequalities = [
         {
             "stage": q.stage,
@@ -473,7 +451,7 @@ def _stage_section(table: StageTable) -> tuple[list[dict[str, Any]], fg.StageCur
         for q in table.checks
     ]
     inequalities.append({"stage": None, "kind": "identity", **check_record(table.identity)})
-    return records, curves, inequalities
+    return inequalities
 
 
 def _gas(
@@ -511,7 +489,7 @@ def _empirical_m(
     m_max: int,
     progress: Progress,
 ) -> dict[str, Any]:
-    """Scan m = 1, 2, ... for the first m whose loop shows GAS evidence from the paper's data and random data."""
+    """Scan m = 1, 2, ... for the first m whose loop shows GAS evidence from the case's data and random data."""
     design, n = example.design, example.design.system.n
     rng = np.random.default_rng(seed + 1)
     window = design.window
@@ -537,6 +515,8 @@ def _empirical_m(
         )
         if ev.passed:
             found = m
+            if m < m_max:  # the rest of the scan is not needed: the display completes here
+                progress.step(f"m-scan done: m_min = {m}", advance=m_max - m)
             break
     return {
         "m_min": found,
@@ -544,60 +524,37 @@ def _empirical_m(
         "tried": tried,
         "random_histories": n_random,
         "seed": seed + 1,
-        "criterion": "smallest m (scanned from 1) for which the paper's data and the random histories show GAS "
-        "evidence for the plant and every stage (seqpred_verify.verify.gas.gas_evidence)",
+        "criterion": f"smallest m (scanned from 1) for which {_data_words(example)} and the random histories show "
+        "GAS evidence for the plant and every stage (seqpred_verify.verify.gas.gas_evidence)",
     }
 
 
-def _figures(
-    example: Example,
-    result: ClosedLoopResult,
-    curves: fg.StageCurves,
-    labels: fg.SignalLabels,
-    passed: np.ndarray,
-    *,
-    T: float,
-    seed: int,
-) -> tuple[ReportFigure, ...]:
-    """The report's figures (member 0 of ``result`` is the paper's data, members 1.. the property runs)."""
-    fig_a, fig_b = _paper_figures(example.reference)
+def _figures(example: Example, ev: GasEvidence, table: StageTable, *, T: float, seed: int) -> tuple[ReportFigure, ...]:
+    """The report's figures (member 0 of ``ev.result`` is the case's data, members 1.. the property runs)."""
+    result = ev.result
+    fig_a, fig_b = example.paper_figures or (None, None)
     caption = _caption(example, T, result.raw.h)
-    prop_caption = f"{passed.size} random histories (seed {seed}), T = {T:g} s; {example.reference}."
+    count = result.x.shape[0] - 1
+    prop_caption = f"{count} random histories (seed {seed}), T = {T:g} s; {example.reference}."
 
     def prefix(number: int | None) -> str:
-        return f"Fig. {number}: " if number else ""
+        return f"Fig. {number} (paper): " if number else ""
 
-    d = example.design.d
-    shown = result.t <= example.T + 1e-9  # the paper's figures span the example's horizon
-    ahead = result.prediction_t <= example.T - d + 1e-9
     drawn = [
         (
             "transient",
             "Transient response x(t), u(t)",
             caption,
             fig_a,
-            fg.plot_transient(
-                result.t[shown],
-                result.x[0, shown],
-                result.u[0, shown],
-                labels,
-                title=f"{prefix(fig_a)}transient response, {example.name}",
-                caption=caption,
-            ),
+            fg.plot_transient(result, title=f"{prefix(fig_a)}transient response, {example.name}"),
         ),
         (
             "prediction",
-            "Predictor z_m(t) beside x(t + d)",
+            f"Prediction z_m(t) beside x(t + {example.design.d:g})",
             caption,
             fig_b,
             fg.plot_prediction(
-                result.prediction_t[ahead],
-                result.prediction[0, ahead],
-                result.x_ahead[0, ahead],
-                labels,
-                d=d,
-                title=f"{prefix(fig_b)}prediction z_m(t) and x(t + {d:g}), {example.name}",
-                caption=caption,
+                result, title=f"{prefix(fig_b)}prediction z_m(t) and x(t + {example.design.d:g}), {example.name}"
             ),
         ),
         (
@@ -605,21 +562,19 @@ def _figures(
             "Stage errors (log scale) and decay rates",
             caption,
             None,
-            fg.plot_stage_envelopes(curves, title=f"Stage errors and rates, {example.name}", caption=caption),
+            fg.plot_stage_envelopes(table, title=f"Stage errors and rates, {example.name}"),
         ),
         (
             "property",
             "Random initial histories",
             prop_caption,
             None,
-            fg.plot_property_runs(
-                result.t, result.state_norm[1:], passed, title=f"Property runs, {example.name}", caption=prop_caption
-            ),
+            fg.plot_property_runs(ev, members=range(1, count + 1), title=f"Property runs, {example.name}"),
         ),
     ]
     return tuple(
-        ReportFigure(fid, f"fig_{fid}.png", title, cap, number, fg.png_bytes(handles[0]))
-        for fid, title, cap, number, handles in drawn
+        ReportFigure(fid, f"fig_{fid}.png", title, cap, number, fg.png_bytes(plot.figure))
+        for fid, title, cap, number, plot in drawn
     )
 
 
@@ -658,8 +613,13 @@ def _property_runs(
     return record, passed
 
 
+def report_steps(example: Example, m_search: bool = True) -> int:
+    """Steps of a report's progress display: checks, simulation, stages, figures, data, and the m-scan."""
+    return 5 + (2 * example.design.m if m_search else 0)
+
+
 def collect(
-    name: str,
+    example: str | Example | StateFeedbackDesign | OutputFeedbackDesign,
     *,
     T: float | None = None,
     n_random: int = 12,
@@ -669,14 +629,16 @@ def collect(
     h_max: float = 0.01,
     progress: Progress | None = None,
 ) -> Report:
-    """Collect a report for an example (module docstring for the contents).
+    """Collect a report for a case (module docstring for the contents).
 
     Parameters
     ----------
-    name : str
-        The example's name (:data:`seqpred_verify.control.examples.EXAMPLES`).
+    example : Example, str or design
+        The case: an :class:`~seqpred_verify.control.examples.Example` (a design with its initial data and
+        the words the report uses), a spec for :func:`~seqpred_verify.control.examples.load_example` (a built-in
+        name or ``module:factory``), or a bare design (default initial data, noted in the report).
     T : float, optional
-        Horizon in seconds; default twice the example's ``T``.
+        Horizon in seconds; default the case's ``report_T`` (twice its ``T`` unless it says otherwise).
     n_random : int
         Random histories of the property runs (x, predictors and observer all nonzero), seed ``seed``.
     seed : int
@@ -684,30 +646,29 @@ def collect(
     m_search : bool
         Scan for the empirical minimum m (up to twice the design's m).
     m_search_random : int
-        Random histories in each step of the scan (besides the paper's data).
+        Random histories in each step of the scan (besides the case's data).
     h_max : float
         Largest integration step.
     progress : Progress, optional
-        Progress bar (default: silent).
+        Progress display with :func:`report_steps` steps (default: silent).
 
     Returns
     -------
     Report
     """
-    example = get_example(name)
+    example = load_example(example) if isinstance(example, str) else as_example(example)
     design = example.design
-    T = _HORIZON_FACTOR * example.T if T is None else positive("T", T)
+    system = design.system
+    T = example.report_T if T is None else positive("T", T)
     n_random = positive_int("n_random", n_random)
-    steps = 5 + (2 * design.m if m_search else 0)
-    progress = progress or Progress(steps, example.name, enabled=False)
-    labels = _labels(example)
-    n, tau = design.system.n, _parameters(design)["tau"]
+    progress = progress or Progress(report_steps(example, m_search), example.name, enabled=False)
+    n, tau = system.n, design.tau
 
     progress.step("checks")
     checks = design_checks(design, seed=seed)
     exponential = all(c.verdict == "holds" for c in checks if c.id.startswith("linearisation."))
 
-    progress.step("simulate the paper's data and the property runs")
+    progress.step("simulate the case's data and the property runs")
     rng = np.random.default_rng(seed)
     window = design.window
     xs = stack_histories([example.x_history, random_histories(rng, n_random, n, window, 1.0)])
@@ -722,15 +683,16 @@ def collect(
     t_min = design.d + tau
 
     progress.step("stage errors and rates")
-    stages, curves, inequalities = _stage_section(stage_table(example.name, T=T, h_max=h_max))
+    table = stage_table(example, T=T, h_max=h_max)
+    stages, inequalities = stage_records(table), _inequalities(table)
     norm = result.state_norm[0]
-    paper_ok = bool(all(sig.passed[0] for sig in ev.signals))
+    case_ok = bool(all(sig.passed[0] for sig in ev.signals))
     simulation = {
         "T": float(result.t[-1]),
         "h": result.raw.h,
         "samples": int(result.t.size),
         "message": result.message,
-        "status": "converged" if paper_ok else ("blew up" if result.blown_up[0] else "not converged"),
+        "status": "converged" if case_ok else ("blew up" if result.blown_up[0] else "not converged"),
         "final_state_norm": float(norm[-1]),
         "max_state_norm": float(np.nanmax(norm)),
         "final_prediction_error": float(np.linalg.norm(result.prediction_error[0, -1])),
@@ -740,7 +702,7 @@ def collect(
         f"({'exponential' if exponential else 'exponential or power-law'}) of the plant and every stage",
         "evidence": "simulation (supports, does not certify)",
     }
-    properties, passed = _property_runs(ev, xs, zs, seed=seed, T=T)
+    properties, _ = _property_runs(ev, xs, zs, seed=seed, T=T)
 
     empirical = (
         _empirical_m(example, T, exponential, h_max, seed, m_search_random, 2 * design.m, progress)
@@ -749,7 +711,7 @@ def collect(
     )
 
     progress.step("figures")
-    figs = _figures(example, result, curves, labels.labels, passed, T=T, seed=seed)
+    figs = _figures(example, ev, table, T=T, seed=seed)
 
     progress.step("data")
     lipschitz = [check_record(c) for c in checks if c.id.startswith("lipschitz.")]
@@ -764,11 +726,15 @@ def collect(
         "example": {
             "name": example.name,
             "title": example.title,
+            "description": example.description,
             "reference": example.reference,
+            "source": example.source,
+            "from_paper": example.from_paper,
             "notes": list(example.notes),
             "parameters": _parameters(design),
             "initial_data": {"x": _describe(example.x_history), "z": _describe(example.z_history)},
-            "units": labels.units,
+            "units": system.units_summary,
+            "signals": _signals(system),
         },
         "simulation": simulation,
         "stages": stages,
@@ -815,9 +781,14 @@ def write_report(report: Report, out_dir: str | os.PathLike[str]) -> dict[str, s
     return paths
 
 
-def build_report(name: str, out_dir: str | os.PathLike[str], **options: Any) -> tuple[Report, dict[str, str]]:
-    """:func:`collect` then :func:`write_report`; ``options`` go to :func:`collect`."""
-    report = collect(name, **options)
+def build_report(
+    example: str | Example | StateFeedbackDesign | OutputFeedbackDesign,
+    out_dir: str | os.PathLike[str],
+    **options: Any,
+) -> tuple[Report, dict[str, str]]:
+    """:func:`collect` then :func:`write_report`: a report of ``example`` (an Example, a spec or a design) in
+    ``out_dir``; ``options`` go to :func:`collect`."""
+    report = collect(example, **options)
     return report, write_report(report, out_dir)
 
 
@@ -831,8 +802,8 @@ def reproduce(
     """Build the paper's reports into ``out_root/<name>/`` (default: :data:`PAPER_CASES`)."""
     reports = {}
     for name in names:
-        steps = 5 + (2 * get_example(name).design.m if options.get("m_search", True) else 0)
-        bar = Progress(steps, name, enabled=show_progress)
-        reports[name], _ = build_report(name, os.path.join(out_root, name), progress=bar, **options)
+        example = load_example(name)
+        bar = Progress(report_steps(example, options.get("m_search", True)), name, enabled=show_progress)
+        reports[name], _ = build_report(example, os.path.join(out_root, name), progress=bar, **options)
         bar.close()
     return reports

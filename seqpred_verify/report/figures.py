@@ -1,39 +1,57 @@
-"""Figures of a stability report (Matplotlib, Agg backend); every helper returns ``(fig, axes)``.
+"""Plot functions of the package: each takes a result, draws into given axes or a new figure, returns its artists.
 
-The helpers follow python-control's convention: they draw and hand back the figure and its axes, and
-saving is separate (:func:`save_png`, with fixed metadata so that the bytes are reproducible).
+In python-control's style (``plot(response, ax=...)`` returning a ``ControlPlot``): a plot function takes the
+object a computation returned, accepts ``ax=`` (the axes to draw in; a new figure is made when it is None) and
+returns a :class:`Plot` holding the figure, the axes and the artists per axes, so that a caller can restyle a
+line, add to a legend or put several plots into one figure. Saving is separate (:func:`png_bytes`,
+:func:`save_png`, with fixed metadata so that the bytes are reproducible). Figures are made without pyplot,
+so importing this module leaves the caller's Matplotlib backend alone.
 
-* :func:`plot_transient` -- the paper's Figs. 1, 3 and 5: ``x_1``, ``x_2`` and ``u`` against ``t``;
+Labels come from the system: state, input and output names and units
+(:class:`~seqpred_verify.model.system.RetardedSystem`).
+
+* :func:`plot_transient` -- the paper's Figs. 1, 3 and 5: the state components and the input against ``t``;
 * :func:`plot_prediction` -- Figs. 2, 4 and 6: the prediction ``z_m(t)`` beside ``x(t + d)``;
 * :func:`plot_stage_envelopes` -- the stage errors ``e_i`` of the proofs ((e1)/(ei), (e0)/(ei')) on a log
   scale with their fitted envelopes, and the fitted, exact (linearised) and guaranteed (Halanay, printed
-  and corrected constants) rates per stage;
-* :func:`plot_property_runs` -- ``||x(t)||`` of a batch of random initial histories.
+  and corrected constants) rates per stage (from a :class:`~seqpred_verify.analysis.table.StageTable`);
+* :func:`plot_property_runs` -- ``||x(t)||`` of a batch of initial histories (from a
+  :class:`~seqpred_verify.verify.gas.GasEvidence`), failures in red;
+* :func:`plot_sweep` -- the stability maps of a sweep (from a :class:`~seqpred_verify.verify.sweep.SweepResult`).
 """
 
 from __future__ import annotations
 
 import io
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
-import matplotlib
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import BoundaryNorm, ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
+from ..analysis.table import StageTable
+from ..control.result import ClosedLoopResult
+from ..errors import InputError
+from ..model.system import RetardedSystem
+from ..verify.gas import GasEvidence
+from ..verify.sweep import SweepResult
 
 __all__ = [
-    "SignalLabels",
-    "StageCurves",
+    "Plot",
     "plot_transient",
     "plot_prediction",
     "plot_stage_envelopes",
     "plot_property_runs",
+    "plot_sweep",
     "save_png",
     "png_bytes",
 ]
@@ -41,290 +59,471 @@ __all__ = [
 _DPI = 110
 _METADATA = {"Software": None}  # no version string, no date: identical bytes on every run
 _RATE_STYLES = {"fitted": ("o-", "C0"), "exact": ("s--", "C2"), "printed": ("v:", "C3"), "corrected": ("^-.", "C1")}
+_STAGE_LEGEND_MAX = 8  # up to this many stages each gets a legend entry; more get a colour bar
+_VERDICT_COLOURS = {"holds": "#2ca02c", "inconclusive": "#ff7f0e", "violated": "#d62728"}
+_VERDICT_WORDS = {"holds": "converged", "inconclusive": "inconclusive", "violated": "diverged (violated)"}
 
 
-@dataclass(frozen=True)
-class SignalLabels:
-    """Axis labels with units for a system's state components and inputs.
-
-    Attributes
-    ----------
-    state : tuple of str
-        One label per state component, e.g. ``("x_1 = theta (rad)", "x_2 = theta' (rad/s)")``.
-    input : tuple of str
-        One label per input, e.g. ``("u (N m)",)``.
-    """
-
-    state: tuple[str, ...]
-    input: tuple[str, ...]
-
-
-@dataclass(frozen=True)
-class StageCurves:
-    """Stage-error norms and their rates, as :func:`plot_stage_envelopes` draws them.
+@dataclass(frozen=True, eq=False)
+class Plot:
+    """What a plot function drew.
 
     Attributes
     ----------
-    index : tuple of int
-        Stage indices (0 is the observer error of output feedback, 1..m the predictors).
-    t : tuple of ndarray
-        Times of each stage's norm.
-    norm : tuple of ndarray
-        ``||e_i(t)||`` on the paper's initial data.
-    C, fitted : tuple of float
-        The fitted envelope ``C exp(-fitted t)`` (NaN where none).
-    rates : Mapping[str, Sequence[float or None]]
-        Per stage, the ``"exact"``, ``"printed"`` and ``"corrected"`` rates (None where not available).
+    figure : Figure
+    axes : ndarray of Axes
+        The axes drawn in, in the order the function documents.
+    lines : ndarray of list
+        Same shape as ``axes``: the artists drawn in each (lines, collections, texts), in drawing order.
+    legends : tuple of Legend
+        The legends made.
     """
 
-    index: tuple[int, ...]
-    t: tuple[np.ndarray, ...]
-    norm: tuple[np.ndarray, ...]
-    C: tuple[float, ...]
-    fitted: tuple[float, ...]
-    rates: Mapping[str, Sequence[float | None]]
+    figure: Figure
+    axes: np.ndarray
+    lines: np.ndarray
+    legends: tuple[Any, ...]
 
 
-def _figure(nrows: int, ncols: int = 1, *, width: float = 7.5, height: float = 2.6) -> tuple[Figure, np.ndarray]:
-    fig, axes = plt.subplots(nrows, ncols, figsize=(width, height * nrows), squeeze=False, layout="constrained")
-    return fig, axes
+def _axes(ax: object, count: int, *, height: float, width: float = 7.5) -> tuple[Figure, np.ndarray, bool]:
+    """``count`` axes: the caller's (``ax`` an Axes or a sequence of them) or a new figure's (``ax`` None)."""
+    if ax is None:
+        fig = Figure(figsize=(width, height * count), layout="constrained")
+        axes = np.array(fig.subplots(count, 1, squeeze=False)[:, 0], dtype=object)
+        return fig, axes, True
+    given = [ax] if isinstance(ax, Axes) else list(np.ravel(np.asarray(ax, dtype=object)))
+    if len(given) != count or not all(isinstance(a, Axes) for a in given):
+        raise InputError("ax", ax, f"must be {count} Axes (got {len(given)})", f"pass {count} axes, or ax=None")
+    figure = given[0].get_figure(root=True)
+    assert isinstance(figure, Figure)
+    return figure, np.array(given, dtype=object), False
 
 
-def _caption(fig: Figure, title: str, caption: str) -> None:
-    fig.suptitle(title, fontsize=11)
-    if caption:
-        fig.get_layout_engine().set(rect=(0, 0.06, 1, 0.94))
-        fig.text(0.5, 0.01, caption, ha="center", va="bottom", fontsize=8, wrap=True)
+def _finish(fig: Figure, axes: np.ndarray, drawn: list[list[Artist]], legends: list[Any], title: str | None) -> Plot:
+    if title:
+        fig.suptitle(title, fontsize=11)
+    lines = np.empty(len(axes), dtype=object)
+    for i, artists in enumerate(drawn):
+        lines[i] = artists
+    return Plot(fig, axes, lines, tuple(legends))
 
 
-def plot_transient(
-    t: np.ndarray, x: np.ndarray, u: np.ndarray, labels: SignalLabels, *, title: str, caption: str = ""
-) -> tuple[Figure, np.ndarray]:
+def _system(result: ClosedLoopResult) -> RetardedSystem | None:
+    return result.system if isinstance(result.system, RetardedSystem) else None
+
+
+def _state_names(result: ClosedLoopResult) -> tuple[list[str], list[str]]:
+    """Names and labels (name with unit) of the state components; ``x_j`` where the result has no system."""
+    system, n = _system(result), result.x.shape[-1]
+    if system is None:
+        names = ["x"] if n == 1 else [f"x_{j + 1}" for j in range(n)]
+        return names, names
+    return list(system.state_names), [system.state_label(j) for j in range(n)]
+
+
+def _member(result: ClosedLoopResult, member: int) -> int:
+    B = result.x.shape[0]
+    if isinstance(member, bool) or not isinstance(member, (int, np.integer)) or not -B <= member < B:
+        raise InputError("member", member, f"must be a batch index in [0, {B})", "pick a trajectory of the batch")
+    return int(member) % B
+
+
+def _check_result(result: object) -> ClosedLoopResult:
+    if not isinstance(result, ClosedLoopResult):
+        raise InputError("result", result, "must be a ClosedLoopResult", "pass the output of simulate(...)")
+    return result
+
+
+def plot_transient(result: ClosedLoopResult, *, member: int = 0, ax: object = None, title: str | None = None) -> Plot:
     """The transient response (the paper's Figs. 1, 3, 5): state components and input against time.
 
     Parameters
     ----------
-    t : ndarray (S,)
-        Times (s).
-    x : ndarray (S, n)
-        Plant state of one trajectory.
-    u : ndarray (S, p)
-        Input ``u(t) = alpha(z_m(t))`` (eq. (u) / (uo)).
-    labels : SignalLabels
-        Labels with units.
-    title, caption : str
-        Figure title and a caption with the parameters.
+    result : ClosedLoopResult
+        A simulation (:func:`seqpred_verify.simulate`); the whole horizon is drawn.
+    member : int
+        The trajectory of the batch to draw.
+    ax : Axes or sequence of 2 Axes, optional
+        Where to draw the states and the input; a new figure when None.
+    title : str, optional
+        Figure title (only for a new figure).
 
     Returns
     -------
-    fig : Figure
-    axes : ndarray of Axes, shape (2,)
-        States, then input.
+    Plot
+        ``axes``: states, then input; ``lines``: one line per state component, one per input.
     """
-    fig, ax = _figure(2)
-    for j in range(x.shape[1]):
-        ax[0, 0].plot(t, x[:, j], lw=1.4, label=labels.state[j])
-    for j in range(u.shape[1]):
-        ax[1, 0].plot(t, u[:, j], lw=1.2, color=f"C{3 + j}", label=labels.input[j])
-    ax[0, 0].set_ylabel("state")
-    ax[1, 0].set_ylabel("input")
-    for a in ax[:, 0]:
+    result = _check_result(result)
+    b = _member(result, member)
+    fig, axes, new = _axes(ax, 2, height=2.6)
+    _, labels = _state_names(result)
+    system = _system(result)
+    p = result.u.shape[-1]
+    inputs = (
+        [system.input_label(j) for j in range(p)] if system else (["u"] if p == 1 else [f"u_{j + 1}" for j in range(p)])
+    )
+    drawn: list[list[Artist]] = [[], []]
+    for j in range(result.x.shape[-1]):
+        drawn[0] += axes[0].plot(result.t, result.x[b, :, j], lw=1.4, label=labels[j])
+    for j in range(p):
+        drawn[1] += axes[1].plot(result.t, result.u[b, :, j], lw=1.2, color=f"C{3 + j}", label=inputs[j])
+    axes[0].set_ylabel("state")
+    axes[1].set_ylabel("input" + (f" ({system.input_units[0]})" if system and p == 1 and system.input_units[0] else ""))
+    legends = []
+    for a in axes:
         a.set_xlabel("t (s)")
         a.grid(alpha=0.3)
-        a.legend(loc="upper right", fontsize=8)
-        a.set_xlim(t[0], t[-1])
-    _caption(fig, title, caption)
-    return fig, ax[:, 0]
+        legends.append(a.legend(loc="upper right", fontsize=8))
+        a.set_xlim(result.t[0], result.t[-1])
+    return _finish(fig, axes, drawn, legends, title if new else None)
 
 
-def plot_prediction(
-    t: np.ndarray,
-    prediction: np.ndarray,
-    actual: np.ndarray,
-    labels: SignalLabels,
-    *,
-    d: float,
-    title: str,
-    caption: str = "",
-) -> tuple[Figure, np.ndarray]:
-    """The prediction ``z_m(t)`` beside the actual ``x(t + d)`` (the paper's Figs. 2, 4, 6).
+def plot_prediction(result: ClosedLoopResult, *, member: int = 0, ax: object = None, title: str | None = None) -> Plot:
+    """The prediction ``z_m(t)`` (``zhat_m`` for output feedback) beside ``x(t + d)`` (the paper's Figs. 2, 4, 6).
 
     Parameters
     ----------
-    t : ndarray (S,)
-        Times ``t <= T - d`` (s).
-    prediction, actual : ndarray (S, n)
-        ``z_m(t)`` (``zhat_m`` for output feedback) and ``x(t + d)``.
-    labels : SignalLabels
-    d : float
-        The input delay.
-    title, caption : str
+    result : ClosedLoopResult
+        A simulation; drawn for ``t <= T - d``.
+    member : int
+    ax : Axes or sequence of n Axes, optional
+        One per state component; a new figure when None.
+    title : str, optional
 
     Returns
     -------
-    fig : Figure
-    axes : ndarray of Axes, shape (n,)
-        One panel per state component.
+    Plot
+        ``lines`` per axes: the actual ``x_j(t + d)``, then the prediction.
     """
-    n = prediction.shape[1]
-    fig, ax = _figure(n)
+    result = _check_result(result)
+    b = _member(result, member)
+    n = result.x.shape[-1]
+    fig, axes, new = _axes(ax, n, height=2.6)
+    names, labels = _state_names(result)
+    predictor = "zhat_m" if result.kind == "output" else "z_m"
+    drawn: list[list[Artist]] = []
+    legends = []
+    t = result.prediction_t
     for j in range(n):
-        a = ax[j, 0]
-        a.plot(t, actual[:, j], lw=2.2, color="0.65", label=f"actual x_{j + 1}(t + {d:g})")
-        a.plot(t, prediction[:, j], lw=1.1, ls="--", color=f"C{j}", label=f"predictor z_m,{j + 1}(t)")
-        a.set_ylabel(labels.state[j])
+        a = axes[j]
+        drawn.append(
+            a.plot(t, result.x_ahead[b, :, j], lw=2.2, color="0.65", label=f"actual {names[j]}(t + {result.d:g})")
+            + a.plot(t, result.prediction[b, :, j], lw=1.1, ls="--", color=f"C{j}", label=f"prediction {predictor}(t)")
+        )
+        a.set_ylabel(labels[j])
         a.set_xlabel("t (s)")
         a.grid(alpha=0.3)
-        a.legend(loc="upper right", fontsize=8)
-        a.set_xlim(t[0], t[-1])
-    _caption(fig, title, caption)
-    return fig, ax[:, 0]
+        legends.append(a.legend(loc="upper right", fontsize=8))
+        if t.size:
+            a.set_xlim(t[0], t[-1])
+    return _finish(fig, axes, drawn, legends, title if new else None)
 
 
-def _anchor_line(a: Axes, t: np.ndarray, C: float, rate: float, **style: object) -> None:
-    a.plot(t, C * np.exp(-rate * t), **style)
+def _anchor_line(a: Axes, t: np.ndarray, C: float, rate: float, **style: Any) -> list[Line2D]:
+    return a.plot(t, C * np.exp(-rate * t), **style)
 
 
-def plot_stage_envelopes(
-    curves: StageCurves, *, title: str, caption: str = "", max_curves: int = 8
-) -> tuple[Figure, np.ndarray]:
-    """Stage errors on a log scale with envelopes, and the rates per stage.
+def plot_stage_envelopes(table: StageTable, *, ax: object = None, title: str | None = None) -> Plot:
+    """Stage errors on a log scale with their fitted envelopes, and the rates per stage.
 
-    The top panel draws ``||e_i(t)||`` for up to ``max_curves`` stages (evenly chosen, always the first
-    and the last), the fitted envelope ``C exp(-r t)`` of each drawn stage (dashed), and for the first
-    drawn stage lines of the exact and corrected guaranteed slopes through the fitted ``C``. The bottom
-    panel plots the fitted, exact (linearised), printed and corrected rates against the stage index.
+    The top panel draws ``||e_i(t)||`` of every stage (first batch member), each with its fitted envelope
+    ``C exp(-r t)`` dashed in the same colour, and through the first stage's ``C`` lines of its exact and
+    corrected guaranteed slopes. Up to eight stages each have a legend entry; more are keyed by a colour
+    bar of the stage index. The bottom panel plots the fitted, exact (linearised, cascade), printed and
+    corrected rates against the stage index.
 
     Parameters
     ----------
-    curves : StageCurves
-    title, caption : str
-    max_curves : int
-        Most stages drawn in the top panel.
+    table : StageTable
+        :func:`seqpred_verify.analysis.table.stage_table`.
+    ax : sequence of 2 Axes, optional
+    title : str, optional
 
     Returns
     -------
-    fig : Figure
-    axes : ndarray of Axes, shape (2,)
+    Plot
     """
-    fig, ax = _figure(2, height=3.0)
-    top, bottom = ax[0, 0], ax[1, 0]
-    count = len(curves.index)
-    shown = sorted(set(np.linspace(0, count - 1, min(count, max_curves)).round().astype(int).tolist()))
-    cmap = plt.get_cmap("viridis")
+    if not isinstance(table, StageTable):
+        raise InputError("table", table, "must be a StageTable", "pass the output of stage_table(...)")
+    fig, axes, new = _axes(ax, 2, height=3.0)
+    top, bottom = axes
+    errors, rows = table.errors, table.rows
+    count = len(rows)
+    observer = errors.kind == "output"
+    name = "e~" if observer else "e"
+    cmap = ListedColormap([colormaps["viridis"](v) for v in np.linspace(0.0, 0.92, max(count, 1))])
+    drawn: list[list[Artist]] = [[], []]
     floor, peak = np.inf, 0.0
-    for pos in shown:
-        colour = cmap(pos / max(count - 1, 1))
-        norm = curves.norm[pos]
-        positive = norm > 0
-        if positive.any():
-            floor = min(floor, float(norm[positive].min()))
-            peak = max(peak, float(norm[positive].max()))
-        top.semilogy(curves.t[pos][positive], norm[positive], color=colour, lw=1.2, label=f"||e_{curves.index[pos]}||")
-        if np.isfinite(curves.fitted[pos]):
-            _anchor_line(top, curves.t[pos], curves.C[pos], curves.fitted[pos], color=colour, lw=0.8, ls="--")
-    first = shown[0] if shown else None
-    if first is not None and np.isfinite(curves.fitted[first]):
-        for key, ls in (("exact", (0, (1, 1))), ("corrected", "-.")):
-            rate = curves.rates[key][first]
+    keyed = count <= _STAGE_LEGEND_MAX
+    for pos, row in enumerate(rows):
+        colour = cmap(pos)
+        norm = errors.norm(row.stage)[0]
+        keep = np.isfinite(norm) & (norm > 0)
+        t = errors.t[keep]
+        if keep.any():
+            floor = min(floor, float(norm[keep].min()))
+            peak = max(peak, float(norm[keep].max()))
+        drawn[0] += top.semilogy(
+            t, norm[keep], color=colour, lw=1.1, label=f"||{name}_{row.stage}||" if keyed else "_nolegend_"
+        )
+        if np.isfinite(row.rate) and t.size:
+            drawn[0] += _anchor_line(top, t, row.C, row.rate, color=colour, lw=0.8, ls="--", label="_nolegend_")
+    handles = [Line2D([], [], color="0.3", lw=0.8, ls="--", label="fitted envelope C exp(-r t), same colour")]
+    first = rows[0] if rows else None
+    if first is not None and np.isfinite(first.rate):
+        t = errors.t[np.isfinite(errors.norm(first.stage)[0])]
+        for key, rate, ls in (("exact", first.cascade, (0, (1, 1))), ("corrected", first.guaranteed_corrected, "-.")):
             if rate is not None and np.isfinite(rate):
-                _anchor_line(
+                drawn[0] += _anchor_line(
                     top,
-                    curves.t[first],
-                    curves.C[first],
+                    t,
+                    first.C,
                     rate,
                     color=_RATE_STYLES[key][1],
                     lw=1.0,
                     ls=ls,
-                    label=f"{key} rate {rate:.3g} (stage {curves.index[first]})",
+                    label=f"{key} rate {rate:.3g} (stage {first.stage})",
                 )
     if np.isfinite(floor):  # the data set the range; envelopes extrapolated outside their window are clipped
         top.set_ylim(max(floor, 1e-16) * 0.5, peak * 10.0)
     top.set_xlabel("t (s)")
-    top.set_ylabel("||e_i(t)|| (log scale)")
+    top.set_ylabel(f"||{name}_i(t)|| (log scale)")
     top.grid(alpha=0.3, which="both")
-    top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
-    idx = np.array(curves.index)
-    bottom.plot(
+    legends = []
+    existing, names_ = top.get_legend_handles_labels()
+    legends.append(
+        top.legend(
+            existing + handles,
+            names_ + [h.get_label() for h in handles],
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1.0),
+            fontsize=7,
+            borderaxespad=0.0,
+        )
+    )
+    if not keyed:
+        stages = [r.stage for r in rows]
+        bounds = np.arange(stages[0] - 0.5, stages[-1] + 1.0)
+        mappable = ScalarMappable(norm=BoundaryNorm(bounds, cmap.N), cmap=cmap)
+        bar = fig.colorbar(mappable, ax=top, location="left", pad=0.02, fraction=0.04)
+        bar.set_label("stage i", fontsize=8)
+        bar.ax.tick_params(labelsize=7)
+        bar.locator = MaxNLocator(integer=True)
+        bar.update_ticks()
+        drawn[0].append(bar.ax)
+    idx = np.array([r.stage for r in rows])
+    drawn[1] += bottom.plot(
         idx,
-        curves.fitted,
+        [r.rate for r in rows],
         _RATE_STYLES["fitted"][0],
         color=_RATE_STYLES["fitted"][1],
         ms=4,
         label="fitted (simulation)",
     )
-    for key in ("exact", "printed", "corrected"):
-        vals = np.array([np.nan if v is None else v for v in curves.rates[key]], dtype=float)
+    series: dict[str, list[float | None]] = {
+        "exact": [r.cascade for r in rows],
+        "printed": [r.guaranteed_stated for r in rows],
+        "corrected": [r.guaranteed_corrected for r in rows],
+    }
+    words = {
+        "exact": "exact (linearised cascade, spectral)",
+        "printed": "guaranteed, printed constants",
+        "corrected": "guaranteed, corrected constants",
+    }
+    for key, values in series.items():
+        vals = np.array([np.nan if v is None else float(v) for v in values])
         if np.isfinite(vals).any():
-            bottom.plot(
-                idx,
-                vals,
-                _RATE_STYLES[key][0],
-                color=_RATE_STYLES[key][1],
-                ms=4,
-                label={
-                    "exact": "exact (linearised, spectral)",
-                    "printed": "guaranteed, printed constants",
-                    "corrected": "guaranteed, corrected constants",
-                }[key],
+            drawn[1] += bottom.plot(idx, vals, _RATE_STYLES[key][0], color=_RATE_STYLES[key][1], ms=4, label=words[key])
+    if all(v is None for v in series["printed"] + series["corrected"]):
+        drawn[1].append(
+            bottom.text(
+                0.02,
+                0.05,
+                "no guaranteed rate: Halanay's condition a > b fails with the design's\n"
+                "constants, printed and corrected (the proof gives no rate)",
+                transform=bottom.transAxes,
+                fontsize=7,
+                color=_RATE_STYLES["corrected"][1],
             )
-    if not any(v is not None for key in ("printed", "corrected") for v in curves.rates[key]):
-        bottom.text(
-            0.02,
-            0.05,
-            "no guaranteed rate: Halanay's condition a > b fails with the design's\n"
-            "constants, printed and corrected (the proof gives no rate)",
-            transform=bottom.transAxes,
-            fontsize=7,
-            color=_RATE_STYLES["corrected"][1],
         )
     bottom.axhline(0.0, color="0.3", lw=0.6)
     bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
-    bottom.set_xlabel("stage i (0 = observer)")
+    bottom.set_xlabel("stage i (0 = observer)" if observer else "stage i")
     bottom.set_ylabel("decay rate (1/s)")
     bottom.grid(alpha=0.3)
-    bottom.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
-    _caption(fig, title, caption)
-    return fig, ax[:, 0]
+    legends.append(bottom.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0))
+    return _finish(fig, axes, drawn, legends, title if new else None)
 
 
 def plot_property_runs(
-    t: np.ndarray, norms: np.ndarray, passed: np.ndarray, *, title: str, caption: str = ""
-) -> tuple[Figure, np.ndarray]:
-    """``||x(t)||`` of a batch of random initial histories on a log scale (failures in red).
+    evidence: GasEvidence, *, members: Sequence[int] | None = None, ax: object = None, title: str | None = None
+) -> Plot:
+    """``||x(t)||`` of a batch of initial histories on a log scale: decaying members blue, failing ones red.
 
     Parameters
     ----------
-    t : ndarray (S,)
-    norms : ndarray (B, S)
-    passed : ndarray of bool (B,)
-    title, caption : str
+    evidence : GasEvidence
+        :func:`seqpred_verify.verify.gas.gas_evidence`; a member fails when any of its signals fails.
+    members : sequence of int, optional
+        The batch members to draw (default all).
+    ax : Axes, optional
+    title : str, optional
 
     Returns
     -------
-    fig : Figure
-    axes : ndarray of Axes, shape (1,)
+    Plot
+        ``lines``: one line per drawn member, then the two legend proxies.
     """
-    fig, ax = _figure(1, height=3.2)
-    a = ax[0, 0]
-    for b in range(norms.shape[0]):
+    if not isinstance(evidence, GasEvidence):
+        raise InputError("evidence", evidence, "must be a GasEvidence", "pass the output of gas_evidence(...)")
+    fig, axes, new = _axes(ax, 1, height=3.2)
+    a = axes[0]
+    result = evidence.result
+    passed = np.all([s.passed for s in evidence.signals], axis=0)
+    norms = evidence.signal("plant").norm
+    chosen = list(range(norms.shape[0])) if members is None else [int(b) for b in members]
+    drawn: list[list[Artist]] = [[]]
+    for b in chosen:
         keep = np.isfinite(norms[b]) & (norms[b] > 0)
-        a.semilogy(t[keep], norms[b, keep], lw=0.9, color="C0" if passed[b] else "C3", alpha=0.8)
-    a.plot([], [], color="C0", label=f"decays ({int(passed.sum())})")
-    a.plot([], [], color="C3", label=f"fails ({int((~passed).sum())})")
+        drawn[0] += a.semilogy(result.t[keep], norms[b, keep], lw=0.9, color="C0" if passed[b] else "C3", alpha=0.8)
+    ok = int(sum(passed[b] for b in chosen))
+    drawn[0] += a.plot([], [], color="C0", label=f"decays ({ok})")
+    drawn[0] += a.plot([], [], color="C3", label=f"fails ({len(chosen) - ok})")
+    system = _system(result)
+    units = set(system.state_units) if system else {""}
+    unit = f" ({units.pop()})" if len(units) == 1 and "" not in units else ""
     a.set_xlabel("t (s)")
-    a.set_ylabel("||x(t)|| (log scale)")
+    a.set_ylabel(f"||x(t)||{unit} (log scale)")
     a.grid(alpha=0.3, which="both")
-    a.legend(loc="upper right", fontsize=8)
-    _caption(fig, title, caption)
-    return fig, ax[:, 0]
+    legend = a.legend(loc="upper right", fontsize=8)
+    return _finish(fig, axes, drawn, [legend], title if new else None)
+
+
+def _own_delays(result: SweepResult) -> str:
+    """The system's own state delays of a sweep (for "delta = own"), or "" when they cannot be read."""
+    points = result.spec.points()
+    try:
+        delays = result.spec.build(points[0]).system.delays if points else ()
+    except Exception:  # a factory that needs its grid values: name the delay without its value
+        return ""
+    return ", ".join(f"{v:g}" for v in delays) or "none"
+
+
+def plot_sweep(result: SweepResult, *, ax: object = None) -> Plot:
+    """Stability maps (d x m) of a sweep, one panel per ``(delta, eps)``, with the bounds on m drawn over them.
+
+    Cells: green converged (``holds``), red diverged (``violated``), orange ``inconclusive``, white not run
+    (the colour key is in the legend). Curves: the stated and corrected ``m > value(d)`` (a bound above the
+    panel is named in the legend), and the empirical minimal m (stars).
+
+    Parameters
+    ----------
+    result : SweepResult
+        :func:`seqpred_verify.verify.sweep.run_sweep`.
+    ax : Axes or sequence of Axes, optional
+        One per panel; a new figure when None.
+
+    Returns
+    -------
+    Plot
+        ``lines`` per panel: the cell mesh, the stated and corrected bound lines and the empirical m_min.
+    """
+    if not isinstance(result, SweepResult):
+        raise InputError("result", result, "must be a SweepResult", "pass the output of run_sweep(...)")
+    panels: dict[tuple[float | None, float | None], list[Any]] = {}
+    for c in result.minimal_m():
+        panels.setdefault((c.delta, c.coef), []).append(c)
+    count = max(len(panels), 1)
+    if ax is None:
+        fig = Figure(figsize=(4.8 * count, 4.8), layout="constrained")
+        axes = np.array(fig.subplots(1, count, squeeze=False)[0], dtype=object)
+        new = True
+    else:
+        fig, axes, new = _axes(ax, count, height=4.2)
+    seen = {v for group in panels.values() for c in group for v in c.verdicts}
+    verdicts = [v for v in _VERDICT_COLOURS if v in seen] + sorted(seen - set(_VERDICT_COLOURS))
+    code = {v: float(i) for i, v in enumerate(verdicts)}
+    cmap = ListedColormap([_VERDICT_COLOURS.get(v, "0.6") for v in verdicts] or ["0.6"])
+    own = _own_delays(result)
+    drawn: list[list[Artist]] = []
+    legends = []
+    for a, ((delta, coef), group) in zip(axes, panels.items(), strict=False):
+        group = sorted(group, key=lambda c: c.d)
+        ds = np.array([c.d for c in group])
+        ms = np.array(sorted({m for c in group for m in c.m}))
+        grid = np.full((ms.size, ds.size), np.nan)
+        for j, c in enumerate(group):
+            for m, v in zip(c.m, c.verdicts, strict=True):
+                grid[np.searchsorted(ms, m), j] = code[v]
+        artists: list[Artist] = [
+            a.pcolormesh(
+                _edges(ds),
+                _edges(ms.astype(float)),
+                np.ma.masked_invalid(grid),
+                cmap=cmap,
+                vmin=-0.5,
+                vmax=len(verdicts) - 0.5,
+                edgecolors="white",
+                linewidth=0.5,
+            )
+        ]
+        top = ms[-1] + 0.5
+        for kind, style in (("stated", "k-"), ("corrected", "b--")):
+            values = np.array([c.stated_bound if kind == "stated" else c.corrected_bound for c in group])
+            label = f"{group[0].label} {kind} bound" + (
+                "" if values.min() < top else f" (above: m > {values.min():.3g})"
+            )
+            artists += a.plot(ds, values, style, marker="o", label=label)
+        artists += a.plot(
+            ds,
+            [c.m_min if c.m_min else np.nan for c in group],
+            "w*",
+            markersize=10,
+            markeredgecolor="k",
+            label="empirical m_min",
+        )
+        a.set_ylim(ms[0] - 0.5, top)
+        a.yaxis.set_major_locator(MaxNLocator(integer=True))
+        a.set_xlabel("input delay d (s)")
+        a.set_ylabel("number of predictors m")
+        where = (
+            "no state delay"
+            if delta is None and own == "none"
+            else f"delta = {delta:g}"
+            if delta is not None
+            else (f"delta = {own} (the system's own)" if own else "delta: the system's own")
+        )
+        a.set_title(f"{where}, {group[0].coef_name} = {'-' if coef is None else f'{coef:g}'}", fontsize=10)
+        key = [Patch(facecolor=_VERDICT_COLOURS.get(v, "0.6"), label=_VERDICT_WORDS.get(v, v)) for v in verdicts]
+        key.append(Patch(facecolor="white", edgecolor="0.5", label="not run"))
+        handles, labels = a.get_legend_handles_labels()
+        legends.append(
+            a.legend(
+                handles + key,
+                labels + [k.get_label() for k in key],
+                fontsize=7,
+                loc="upper center",
+                bbox_to_anchor=(0.5, -0.16),
+                ncol=2,
+            )
+        )
+        drawn.append(artists)
+    return _finish(fig, axes[: len(drawn)] if drawn else axes, drawn or [[]], legends, None)
+
+
+def _edges(values: np.ndarray) -> np.ndarray:
+    """Cell edges around sorted centres (half-way between neighbours)."""
+    if values.size == 1:
+        half = 0.25 * abs(values[0]) or 0.5
+        return np.array([values[0] - half, values[0] + half])
+    mids = 0.5 * (values[1:] + values[:-1])
+    return np.concatenate([[2 * values[0] - mids[0]], mids, [2 * values[-1] - mids[-1]]])
 
 
 def png_bytes(fig: Figure) -> bytes:
     """The figure as PNG bytes without dates or version strings (reproducible)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=_DPI, metadata=_METADATA)
-    plt.close(fig)
     return buf.getvalue()
 
 

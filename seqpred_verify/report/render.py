@@ -67,6 +67,22 @@ def _check_rows(records: Sequence[dict[str, Any]], figures: Sequence[str]) -> tu
     )
 
 
+def _data_words(data: dict[str, Any]) -> str:
+    """The paper's initial data for the paper's cases, else the case's own (worded from the design)."""
+    return "the paper's initial data" if data["example"].get("from_paper") else "the case's initial data"
+
+
+def _signal_rows(data: dict[str, Any]) -> list[tuple[str, str]]:
+    signals = data["example"].get("signals")
+    if signals is None:  # a schema 1.0.0 document
+        return [("units", data["example"]["units"])]
+    return [
+        (kind, ", ".join(f"{s['name']} ({s['unit']})" if s["unit"] else s["name"] for s in signals[kind]))
+        for kind in ("states", "inputs", "outputs")
+        if signals[kind]
+    ]
+
+
 def _summary(data: dict[str, Any]) -> list[Block]:
     ex, sim, p = data["example"], data["simulation"], data["example"]["parameters"]
     v = data["verdicts"]
@@ -93,7 +109,7 @@ def _summary(data: dict[str, Any]) -> list[Block]:
         *consts,
         ("initial x", ex["initial_data"]["x"]),
         ("initial predictors", ex["initial_data"]["z"]),
-        ("units", ex["units"]),
+        *_signal_rows(data),
     ]
     return [
         Heading(f"Stability report: {ex['name']}", 1),
@@ -101,8 +117,9 @@ def _summary(data: dict[str, Any]) -> list[Block]:
             f"{ex['title']} ({ex['reference']}). Schema {data['schema_version']}, seqpred-verify "
             f"{data['package_version']}."
         ),
+        *([Paragraph(ex["description"])] if ex.get("description") else []),
         Paragraph(
-            f"Simulation from the paper's data: {sim['status']} (T = {_num(sim['T'])} s, h = {_num(sim['h'])} s; "
+            f"Simulation from {_data_words(data)}: {sim['status']} (T = {_num(sim['T'])} s, h = {_num(sim['h'])} s; "
             f"||x(T)|| = {_num(sim['final_state_norm'])}, max ||x|| = {_num(sim['max_state_norm'])}, "
             f"||z_m(T - d) - x(T)|| = {_num(sim['final_prediction_error'])}). Criterion: {sim['criterion']}. "
             f"A simulation supports, it does not certify."
@@ -131,9 +148,13 @@ def _stage_section(data: dict[str, Any], figures: dict[str, ReportFigure]) -> li
     return [
         Heading("Stage errors and decay rates"),
         Paragraph(
-            "Stage errors of the proofs: state feedback e_i(t) = z_i(t) - z_{i-1}(t + d/m) (z_0 = x); output "
-            "feedback e_0(t) = zhat_0(t) - x(t - tau), e_i(t) = zhat_i(t) - zhat_{i-1}(t + (d + tau)/m). "
-            "Fitted: tightest envelope C exp(-r t) on t >= d + tau (simulation). Exact: spectral abscissa of "
+            (
+                "Stage errors of the proofs (state feedback): e_i(t) = z_i(t) - z_{i-1}(t + d/m) (z_0 = x). "
+                if data["example"]["parameters"]["kind"] == "state"
+                else "Stage errors of the proofs (output feedback): the observer error e_0(t) = zhat_0(t) - "
+                "x(t - tau) and e_i(t) = zhat_i(t) - zhat_{i-1}(t + (d + tau)/m). "
+            )
+            + "Fitted: tightest envelope C exp(-r t) on t >= d + tau (simulation). Exact: spectral abscissa of "
             "the linearised homogeneous stage dynamics, and of the cascade (the slowest of stages <= i). "
             "Guaranteed: Halanay's rate (Lemma 1, half of lambda for the norm) of the stage's inequality "
             "(dv1')/(dvi') or (DV12)/(DVi2) with the design's constants as printed and as corrected; n/a "
@@ -189,7 +210,7 @@ def _bounds_section(data: dict[str, Any]) -> list[Block]:
         out.append(
             Paragraph(
                 f"Design m = {data['example']['parameters']['m']}. The empirical minimum scans m upwards "
-                f"with the paper's data and {emp['random_histories']} random histories (seed "
+                f"with {_data_words(data)} and {emp['random_histories']} random histories (seed "
                 f"{emp['seed']}); tried: "
                 + ", ".join(f"m = {t['m']}: {'converged' if t['converged'] else 'no'}" for t in emp["tried"])
                 + "."
@@ -218,9 +239,15 @@ def blocks(report: Report) -> list[Block]:
     """The report as a list of blocks, in reading order."""
     data = report.data
     figures = {f.id: f for f in report.figures}
-    paper = [f for f in report.figures if f.id in ("transient", "prediction")]
+    loop = [f for f in report.figures if f.id in ("transient", "prediction")]
     out = _summary(data)
-    out += [Heading("The paper's figures reproduced"), *[FigureBlock(f) for f in paper]]
+    numbers = [f.paper_figure for f in loop if f.paper_figure]
+    heading = (
+        f"The paper's figures reproduced (Figs. {', '.join(map(str, numbers))})"
+        if numbers
+        else "Transient response and prediction"
+    )
+    out += [Heading(heading), *[FigureBlock(f) for f in loop]]
     out += _stage_section(data, figures)
     out += [
         Heading("Lipschitz bounds"),

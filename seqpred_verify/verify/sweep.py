@@ -1,7 +1,8 @@
 """Parameter sweeps: the empirical minimal number of predictors m against the theorems' bounds (issue 9).
 
-A :class:`SweepSpec` names a design family -- an example of :mod:`seqpred_verify.control.examples` or a
-factory ``(d, delta, eps, gain, m) -> design`` -- and grids over the input delay ``d``, the state
+A :class:`SweepSpec` names a design family -- a case (an :class:`~seqpred_verify.control.examples.Example`, a
+built-in name or ``module:factory``, :func:`~seqpred_verify.control.examples.load_example`) or a factory
+``(d, delta, eps, gain, m) -> design`` -- and grids over the input delay ``d``, the state
 delay ``delta``, the gain margin ``eps`` (or the gain itself) and ``m``. :func:`run_sweep` simulates
 every grid point once, for a seeded batch of ``N`` random initial histories (one
 :func:`~seqpred_verify.control.simulate.simulate` call), and judges it with
@@ -34,6 +35,7 @@ import hashlib
 import json
 import math
 import os
+import pickle
 import time
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
@@ -51,7 +53,7 @@ from ..control.design import (
     output_feedback,
     state_feedback,
 )
-from ..control.examples import EXAMPLES, get_example
+from ..control.examples import Example, load_example
 from ..control.simulate import simulate
 from ..errors import InputError
 from ..model.history import concat_histories, random_histories
@@ -146,9 +148,10 @@ class SweepSpec:
 
     Parameters
     ----------
-    design : str or DesignFactory
-        An example name (``"pendulum-s1"``, ``"linear-scalar"``, ...: its system, controller, observer,
-        Lipschitz constants and ``tau`` are kept) or a picklable factory ``(d, delta, eps, gain, m)``.
+    design : Example, str or DesignFactory
+        A case: an :class:`~seqpred_verify.control.examples.Example` or its spec (a built-in name such as
+        ``"pendulum-s1"``, or ``"module:factory"``): its system, controller, observer, Lipschitz constants and
+        ``tau`` are kept; or a picklable factory ``(d, delta, eps, gain, m)``.
     m : sequence of int
         Numbers of predictors.
     d : sequence of float, optional
@@ -176,7 +179,7 @@ class SweepSpec:
         Scale of the plant histories.
     """
 
-    design: str | DesignFactory
+    design: Example | str | DesignFactory
     m: tuple[int, ...]
     d: tuple[float, ...] | None = None
     delta: tuple[float | None, ...] = (None,)
@@ -194,18 +197,14 @@ class SweepSpec:
 
     def __post_init__(self) -> None:
         if isinstance(self.design, str):
-            if self.design not in EXAMPLES:
-                raise InputError(
-                    "design",
-                    self.design,
-                    f"must be one of {sorted(EXAMPLES)} or a factory",
-                    "pick a listed example or pass a callable (d, delta, eps, gain, m) -> design",
-                )
-        elif not callable(self.design):
-            raise InputError("design", self.design, "must be an example name or a callable", "pass e.g. 'pendulum-s1'")
+            object.__setattr__(self, "design", load_example(self.design))
+        elif not isinstance(self.design, Example) and not callable(self.design):
+            raise InputError(
+                "design", self.design, "must be an Example, an example name or a callable", "pass e.g. 'pendulum-s1'"
+            )
         if self.eps is not None and self.gain is not None:
             raise InputError("eps", self.eps, "cannot be swept together with gain", "give eps or gain, not both")
-        if self.d is None and not isinstance(self.design, str):
+        if self.d is None and not isinstance(self.design, Example):
             raise InputError("d", None, "must be given with a design factory", "pass d=(...)")
         set_ = object.__setattr__
         set_(self, "m", _axis("m", self.m, positive_int))
@@ -232,7 +231,7 @@ class SweepSpec:
 
     def points(self) -> tuple[SweepPoint, ...]:
         """Every grid point, ``d`` slowest and ``m`` fastest."""
-        example = get_example(self.design).design if isinstance(self.design, str) else None
+        example = self.design.design if isinstance(self.design, Example) else None
         ds: tuple[float, ...] = self.d if self.d is not None else (_delay("d", example.d),)  # type: ignore[union-attr]
         coefs: tuple[float | None, ...]
         if self.gain is not None:
@@ -248,8 +247,8 @@ class SweepSpec:
     def fingerprint(self) -> str:
         """A hash of every setting but the grids: records with another fingerprint belong to another sweep."""
         design = (
-            self.design
-            if isinstance(self.design, str)
+            (self.design.source or self.design.name)
+            if isinstance(self.design, Example)
             else (
                 f"{getattr(self.design, '__module__', '?')}.{getattr(self.design, '__qualname__', repr(self.design))}"
             )
@@ -265,8 +264,8 @@ class SweepSpec:
     def build(self, point: SweepPoint) -> Design:
         """The design of ``point``."""
         eps, gain = (point.coef, None) if point.coef_name == "eps" else (None, point.coef)
-        if callable(self.design):
-            made = self.design(point.d, point.delta, eps, gain, point.m)
+        if not isinstance(self.design, Example):
+            made = self.design(point.d, point.delta, eps, gain, point.m)  # type: ignore[operator]
             if not isinstance(made, StateFeedbackDesign | OutputFeedbackDesign):
                 raise InputError(
                     "design",
@@ -275,7 +274,7 @@ class SweepSpec:
                     "return state_feedback(...) or output_feedback(...)",
                 )
             return made
-        base = get_example(self.design).design
+        base = self.design.design
         system = base.system if point.delta is None else _with_delta(base.system, point.delta)
         if isinstance(base, StateFeedbackDesign):
             return state_feedback(system, base.controller, d=point.d, L_f=base.L_f, eps=eps, gain=gain, m=point.m)
@@ -316,6 +315,7 @@ def _with_delta(system: RetardedSystem, delta: float) -> RetardedSystem:
         phi=s.phi,
         H=s.H,
         name=f"{system.name} [delta = {delta:g}]",
+        **{f"{w}_{k}": getattr(system, f"{w}_{k}") for w in ("state", "input", "output") for k in ("names", "units")},
     )
 
 
@@ -745,80 +745,6 @@ class SweepResult:
             )
         return "\n".join(rows)
 
-    def figure(self) -> tuple[Any, np.ndarray]:
-        """Stability maps (d x m), one panel per ``(delta, eps)``, with the bound curves drawn over them.
-
-        Cells: green converged (``holds``), red ``violated``, orange ``inconclusive``, white not run.
-        Curves: the stated and corrected ``m > value(d)`` (a bound above the panel is named in the legend).
-
-        Returns
-        -------
-        fig : matplotlib.figure.Figure
-            Not registered with pyplot (save it with ``fig.savefig``).
-        axes : ndarray of Axes, shape (1, panels)
-        """
-        from matplotlib.colors import ListedColormap
-        from matplotlib.figure import Figure
-
-        cols = self.minimal_m()
-        panels: dict[tuple[float | None, float | None], list[MinimalM]] = {}
-        for c in cols:
-            panels.setdefault((c.delta, c.coef), []).append(c)
-        fig = Figure(figsize=(4.5 * max(len(panels), 1), 3.8))  # no pyplot: the caller's backend is untouched
-        axes = fig.subplots(1, max(len(panels), 1), squeeze=False)
-        cmap = ListedColormap(["#d62728", "#ff7f0e", "#2ca02c"])
-        code = {"violated": 0.0, "inconclusive": 1.0, "holds": 2.0}
-        for ax, ((delta, coef), group) in zip(axes[0], panels.items(), strict=False):
-            group = sorted(group, key=lambda c: c.d)
-            ds = np.array([c.d for c in group])
-            ms = np.array(sorted({m for c in group for m in c.m}))
-            grid = np.full((ms.size, ds.size), np.nan)
-            for j, c in enumerate(group):
-                for m, v in zip(c.m, c.verdicts, strict=True):
-                    grid[np.searchsorted(ms, m), j] = code[v]
-            ax.pcolormesh(
-                _edges(ds),
-                _edges(ms.astype(float)),
-                np.ma.masked_invalid(grid),
-                cmap=cmap,
-                vmin=0,
-                vmax=2,
-                edgecolors="white",
-                linewidth=0.5,
-            )
-            top = ms[-1] + 0.5
-            for kind, style in (("stated", "k-"), ("corrected", "b--")):
-                values = np.array([c.stated_bound if kind == "stated" else c.corrected_bound for c in group])
-                name = f"{group[0].label} {kind}" + ("" if values.min() < top else f" (above: m > {values.min():.3g})")
-                ax.plot(ds, values, style, marker="o", label=name)
-            ax.plot(
-                ds,
-                [c.m_min if c.m_min else np.nan for c in group],
-                "w*",
-                markersize=10,
-                markeredgecolor="k",
-                label="empirical m_min",
-            )
-            ax.set_ylim(ms[0] - 0.5, top)
-            ax.set_xlabel("d")
-            ax.set_ylabel("m")
-            ax.set_title(
-                f"delta = {'own' if delta is None else f'{delta:g}'}, {group[0].coef_name} = "
-                f"{'-' if coef is None else f'{coef:g}'}"
-            )
-            ax.legend(fontsize=7, loc="upper left")
-        fig.tight_layout()
-        return fig, axes
-
-
-def _edges(values: np.ndarray) -> np.ndarray:
-    """Cell edges around sorted centres (half-way between neighbours)."""
-    if values.size == 1:
-        half = 0.25 * abs(values[0]) or 0.5
-        return np.array([values[0] - half, values[0] + half])
-    mids = 0.5 * (values[1:] + values[:-1])
-    return np.concatenate([[2 * values[0] - mids[0]], mids, [2 * values[-1] - mids[-1]]])
-
 
 def run_sweep(
     spec: SweepSpec,
@@ -861,12 +787,22 @@ def run_sweep(
     if executor not in ("process", "serial", "dask"):
         raise InputError("executor", executor, "must be 'process', 'serial' or 'dask'", "pick one")
     workers = positive_int("workers", workers)
+    if executor != "serial":
+        try:  # the points go to other processes: a design that cannot be sent fails here, before any computing
+            pickle.dumps(spec)
+        except Exception as exc:
+            raise InputError(
+                "spec",
+                spec.design,
+                f"cannot be sent to worker processes ({type(exc).__name__}: {exc})",
+                "define the design in a module and pass 'module:factory' (load_example), or use executor='serial'",
+            ) from None
     path = os.fspath(results_path)
     points = spec.points()
     done = load_records(path, spec)
     pending = [p for p in points if p.key not in done]
     _drop_partial_line(path)
-    label = f"sweep {spec.design if isinstance(spec.design, str) else 'factory'}"
+    label = f"sweep {spec.design.name if isinstance(spec.design, Example) else 'factory'}"
     bar = Progress(len(pending), label, enabled=None if progress else False)
     stream: _Records
     if executor == "serial":
