@@ -42,6 +42,7 @@ from seqpred_verify import (
     Lag,
     StateFeedbackDesign,
     concat_histories,
+    load_example,
     simulate,
     simulate_no_predictor,
     solve_dde,
@@ -256,3 +257,75 @@ def test_larger_plant_delay_than_designed_fails_and_shrinks(seqpred_example) -> 
     assert isinstance(x_hist, ConstantHistory)
     evidence = judge_gas(simulate(design, x_hist, z_hist, T=20.0, h=0.02, plant_d=window), x_hist, z_hist)
     assert any(c.verdict == "violated" for c in evidence.checks)
+
+
+# ------------------------------------------------------------------------------------------ no predictor
+
+
+def _linear_scalar(d: float) -> StateFeedbackDesign:
+    ex = load_example("linear-scalar")
+    return state_feedback(ex.design.system, ex.design.controller, d=d, L_f=1.0, eps=1.0, m=5)
+
+
+@pytest.mark.parametrize(("d", "gas"), [(0.5, True), (1.0, False)])
+def test_assert_gas_without_predictor(d: float, gas: bool) -> None:
+    """``predictor=False``: x' = x - 2 x(t - d), GAS iff d < arccos(1/2) / sqrt(3) = 0.6046 (Hayes' theorem)."""
+    design = _linear_scalar(d)
+    x_hist = ConstantHistory([[1.0], [-0.3]])
+    if gas:
+        evidence = assert_gas(design, x_hist, T=40.0, predictor=False, h_max=0.01)
+        assert [s.name for s in evidence.signals] == ["plant"] and evidence.result.m == 0
+        # the decay rate: minus the real part of the rightmost root of s = 1 - 2 exp(-s d)
+        rate = -(scipy.special.lambertw(-2.0 * d * np.exp(-d), 0) / d + 1.0).real
+        assert evidence.signal("plant").fit.rate[0] == pytest.approx(rate, rel=0.05)
+    else:
+        with pytest.raises(AssertionError) as info:
+            assert_gas(design, x_hist, T=40.0, predictor=False, h_max=0.01)
+        text = str(info.value)
+        assert "(no predictor: u(t) = alpha(x(t)) through d = 1, T = 40)" in text and "plant, batch member 0" in text
+
+
+def test_no_predictor_needs_state_feedback(seqpred_example) -> None:
+    with pytest.raises(InputError) as info:
+        gas_evidence(seqpred_example("pendulum-o1").design, [1.0, 0.0], T=10.0, predictor=False)
+    assert info.value.argument == "predictor"
+
+
+# ------------------------------------------------------------------------------------------ failing fast
+
+
+def test_fast_profile_bounds_shrinking() -> None:
+    """Under the plugin's fast profile (this suite's default) a failure is shrunk for at most 15 s / 100 shrinks."""
+    from hypothesis.internal.conjecture import engine
+
+    from seqpred_verify.verify import pytest_plugin
+
+    if pytest_plugin.active_profile() != pytest_plugin.FAST:
+        pytest.skip("the shrink bounds belong to the fast profile")
+    assert engine.MAX_SHRINKING_SECONDS == pytest_plugin.FAST_SHRINK_SECONDS == 15
+    assert engine.MAX_SHRINKS == pytest_plugin.FAST_SHRINKS == 100
+    pytest_plugin._bound_shrinking(False)  # and they are put back at the end of the session
+    try:
+        assert (engine.MAX_SHRINKING_SECONDS, engine.MAX_SHRINKS) == (300, 500)
+    finally:
+        pytest_plugin._bound_shrinking(True)
+
+
+@pytest.mark.slow
+def test_a_failing_user_property_reports_its_shrunk_counterexample(tmp_path) -> None:
+    """A user's GAS property of a design with m = 1 (pendulum-s2, d = 4; benchmarks/bench_property_failure.py):
+    it fails, is shrunk within the fast profile's bounds and reported with the counterexample. The time it takes
+    is what the benchmark measures (no wall-clock assertion here)."""
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "bench_property_failure.py"
+    spec = importlib.util.spec_from_file_location("bench_property_failure", path)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    _, code, out = bench.run_property(str(tmp_path))
+    assert code == 1, out[-3000:]
+    assert "Failing test case: test_user_design_is_gas(" in out or "Falsifying example: test_user_design_is_gas(" in out
+    assert "no GAS evidence for pendulum (delta = 2) (m = 1, d = 4, T = 20)" in out
+    assert "x=ConstantHistory(" in out  # shrunk to the simplest kind of history

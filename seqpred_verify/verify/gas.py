@@ -8,6 +8,10 @@ but not exponentially stable, e.g. ``scalar-cubic``). :func:`assert_gas` raises 
 :class:`AssertionError` that names what failed: the signal, the batch member, its histories, the
 final norm and the fitted rate.
 
+``predictor=False`` judges the loop without predictors, ``u(t) = alpha(x(t))`` applied through the input
+delay (:func:`~seqpred_verify.control.closedloop.simulate_no_predictor`): the baseline that the predictors
+are there to fix, so that a property test can state "without a predictor this design is not GAS".
+
 This is **simulation evidence, not a certificate**: a finite horizon, a finite batch and a fixed-step
 integrator can support GAS (Theorems 1-4 conclude it), never prove it. Every :class:`Check` made
 here has ``certified=False``.
@@ -29,12 +33,13 @@ import numpy as np
 
 from .._validate import nonnegative, positive
 from ..analysis import EnvelopeFit, fit_envelope
+from ..control.closedloop import simulate_no_predictor
 from ..control.design import OutputFeedbackDesign, StateFeedbackDesign
 from ..control.result import ClosedLoopResult
 from ..control.simulate import simulate
 from ..errors import InputError
 from ..model.history import CallableHistory, ConcatHistory, History, StackedHistory
-from ..verdict import Check
+from ..verdict import Check, VerdictValue
 
 __all__ = [
     "SignalEvidence",
@@ -156,7 +161,7 @@ def describe_member(history: object, b: int) -> str:
     if isinstance(history, ConcatHistory):
         return "[" + " | ".join(describe_member(p, b if p.batch > 1 else 0) for p in history.parts) + "]"
     if isinstance(history, CallableHistory):
-        return f"CallableHistory({history.func!r}; phi(0) = {np.array2string(history(0.0)[b, 0], precision=4)})"
+        return f"CallableHistory({history.func!r}; phi(0) = {np.array2string(history(np.zeros(1))[b, 0], precision=4)})"
     items = []
     for f in dataclasses.fields(history):  # type: ignore[arg-type]
         v = getattr(history, f.name)
@@ -214,7 +219,7 @@ def _judge(
 def _check(sig: SignalEvidence, min_rate: float) -> Check:
     rates = np.where(np.isin(sig.fit.kind, ("exponential", "power")), sig.fit.rate, np.nan)
     growing = (~np.isfinite(sig.peak)) | (np.nan_to_num(rates, nan=0.0) < 0)
-    verdict = "holds" if sig.passed.all() else ("violated" if growing.any() else "inconclusive")
+    verdict: VerdictValue = "holds" if sig.passed.all() else ("violated" if growing.any() else "inconclusive")
     margin = float(np.nanmin(rates) - min_rate) if np.isfinite(rates).any() else None
     bad = np.flatnonzero(~sig.passed)
     message = (
@@ -253,6 +258,7 @@ def gas_evidence(
     t_min: float | None = None,
     stages: bool = True,
     atol: float = 1e-12,
+    predictor: bool = True,
     **simulate_kwargs: object,
 ) -> GasEvidence:
     """Simulate ``design`` from a batch of histories and gather GAS evidence (not a certificate).
@@ -282,12 +288,31 @@ def gas_evidence(
         Also judge the observer and stage errors (:func:`stage_errors`).
     atol : float
         Absolute tolerance on the norms.
+    predictor : bool
+        False: simulate the loop without predictors, ``u(t) = alpha(x(t))`` through the input delay ``d``
+        (state feedback only; ``z_history`` is not used and only the plant is judged).
     **simulate_kwargs
-        ``h_max``, ``h``, ``save_dt``, ``blowup_threshold`` for :func:`seqpred_verify.simulate`.
+        ``h_max``, ``h``, ``save_dt``, ``blowup_threshold`` for :func:`seqpred_verify.simulate` (for
+        ``predictor=False``: ``h_max``, ``save_dt``, ``blowup_threshold``).
     """
     options = _options(final_ratio, min_rate, allow_power, t_min, atol)  # validated before the simulation
-    result = simulate(design, x_history, z_history, T=T, **simulate_kwargs)
-    return _evidence(result, x_history, z_history, stages, options)
+    if predictor:
+        result = simulate(design, x_history, z_history, T=T, **simulate_kwargs)  # type: ignore[arg-type]
+        return _evidence(result, x_history, z_history, stages, options)
+    if not isinstance(design, StateFeedbackDesign):
+        raise InputError(
+            "predictor",
+            predictor,
+            "can be False only for a state-feedback design (u(t) = alpha(x(t)) through the delay)",
+            "use predictor=True for output feedback",
+        )
+    unknown = sorted(set(simulate_kwargs) - {"h_max", "save_dt", "blowup_threshold"})
+    if unknown:
+        raise InputError(
+            "simulate_kwargs", unknown, "are not options of the loop without predictor", "pass h_max or save_dt only"
+        )
+    result = simulate_no_predictor(design.system, design.controller, x_history, d=design.d, T=T, **simulate_kwargs)  # type: ignore[arg-type]
+    return _evidence(result, x_history, None, False, options)
 
 
 def judge_gas(
@@ -367,7 +392,9 @@ def assert_gas(
 ) -> GasEvidence:
     """Assert simulation evidence of GAS for every member of a batch (see :func:`gas_evidence`).
 
-    Simulation evidence only, not a certificate. Returns the :class:`GasEvidence` on success.
+    Simulation evidence only, not a certificate. Returns the :class:`GasEvidence` on success. With
+    ``predictor=False`` the loop without predictors is judged (:func:`gas_evidence`); to assert that it is
+    *not* GAS, expect the ``AssertionError`` (``pytest.raises(AssertionError)``).
 
     Raises
     ------
@@ -376,10 +403,11 @@ def assert_gas(
     """
     evidence = gas_evidence(design, x_history, z_history, T=T, **options)  # type: ignore[arg-type]
     if not evidence.passed:
-        head = (
-            f"no GAS evidence for {design.system.name} (m = {design.m}, d = {design.d:g}"
-            f"{f', tau = {design.tau:g}' if isinstance(design, OutputFeedbackDesign) else ''}, T = {T:g}): "
-            f"{len(evidence.failures)} failure(s)"
+        loop = (
+            f"no predictor: u(t) = alpha(x(t)) through d = {design.d:g}"
+            if options.get("predictor", True) is False
+            else f"m = {design.m}, d = {design.d:g}{f', tau = {design.tau:g}' if design.kind == 'output' else ''}"
         )
+        head = f"no GAS evidence for {design.system.name} ({loop}, T = {T:g}): {len(evidence.failures)} failure(s)"
         raise AssertionError("\n".join([head, *evidence.failures]))
     return evidence
