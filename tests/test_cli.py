@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import pathlib
@@ -134,7 +135,7 @@ def test_simulate_output_feedback_has_observer_stage(capsys):
 
 
 def test_report_and_reproduce_write_folders(capsys, tmp_path):
-    code, out, _ = run(
+    code, out, err = run(
         capsys,
         "report",
         "linear-scalar",
@@ -149,6 +150,8 @@ def test_report_and_reproduce_write_folders(capsys, tmp_path):
     )
     doc = json.loads(out)
     assert code == 0 and doc["ok"] and doc["reports"]["linear-scalar"]["status"] == "converged"
+    lines = err.strip().splitlines()  # stderr is not a terminal here: progress as plain log lines, to the end
+    assert lines[0].startswith("report linear-scalar: 1/5 (") and lines[-1].startswith("report linear-scalar: 5/5 (")
     files = doc["reports"]["linear-scalar"]["files"]
     for key in ("data", "markdown", "html", "transient", "prediction", "stages", "property"):
         assert os.path.getsize(files[key]) > 0
@@ -192,3 +195,169 @@ def test_entry_point_process_exit_code(factories, tmp_path):
     assert proc.returncode == 1
     assert json.loads(proc.stdout)["exit_code"] == 1
     assert proc.stderr == ""  # no progress bar or warnings when stderr is not a terminal
+
+
+# ------------------------------------------------------------------------------------------ the front door
+
+
+def test_version(capsys):
+    from seqpred_verify import __version__
+
+    code, out, _ = run(capsys, "--version")
+    assert code == 0 and out.strip() == f"seqpred-verify {__version__}"
+
+
+def _subparsers():
+    from seqpred_verify.cli.main import _parser
+
+    parser = _parser()
+    action = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    return parser, action.choices
+
+
+def test_every_option_of_every_subcommand_has_a_help_text(capsys):
+    parser, subs = _subparsers()
+    assert set(subs) == {"examples", "check", "simulate", "report", "reproduce", "sweep", "proofs"}
+    for name, sub in subs.items():
+        for action in sub._actions:
+            assert action.help and action.help.strip(), (name, action.dest)
+    code, out, _ = run(capsys, "--help")
+    assert code == 0 and "``" not in out and ":mod:" not in out
+    assert "exit codes:" in out and "4    internal error" in out and "130  interrupted" in out
+    for name in subs:
+        code, out, _ = run(capsys, name, "--help")
+        assert code == 0 and "exit codes:" in out and f"{name}: exit 0" in out, name
+
+
+def test_proofs_help_shows_its_options(capsys):
+    code, out, _ = run(capsys, "proofs", "--help")
+    assert code == 0
+    assert "--only" in out and "--list" in out and "--report" in out
+    assert "exit 0 when every obligation ran, whatever its verdict" in out
+
+
+def test_counterexample_search_help_has_option_texts(capsys):
+    from seqpred_verify.verify import counterexamples
+
+    with pytest.raises(SystemExit) as info:
+        counterexamples.main(["--help"])
+    out = capsys.readouterr().out
+    assert info.value.code == 0
+    for option, text in (
+        ("--theorem", "the theorem whose bound on m is searched"),
+        ("--bound", "as printed, or as corrected"),
+        ("--trials", "random trials per theorem"),
+        ("--refine", "hill-climbing steps"),
+        ("--seed", "seed of the random trials"),
+        ("--show", "counterexamples printed per theorem"),
+    ):
+        assert option in out and text in " ".join(out.split()), option
+    assert "exit codes: 0 when the search ran, whatever it found" in " ".join(out.split())
+
+
+BAD_FACTORIES = textwrap.dedent("""
+    def raises():
+        raise RuntimeError("the rig is offline")
+
+    NOT_CALLABLE = 3.5
+
+    def not_a_design():
+        return {"m": 4}
+""")
+
+
+@pytest.fixture
+def computing(monkeypatch):
+    """Every computation the commands start, replaced by a marker that fails the test when reached."""
+    reached = []
+
+    def marker(name):
+        def stub(*args, **kwargs):
+            reached.append(name)
+            raise AssertionError(f"{name} was started before the input was checked")
+
+        return stub
+
+    import seqpred_verify.control.simulate as simulate_module
+    import seqpred_verify.report.build as build
+    import seqpred_verify.verify.sweep as sweep
+
+    monkeypatch.setattr(build, "build_report", marker("build_report"))
+    monkeypatch.setattr(build, "reproduce", marker("reproduce"))
+    monkeypatch.setattr(build, "design_checks", marker("design_checks"))
+    monkeypatch.setattr(sweep, "run_sweep", marker("run_sweep"))
+    monkeypatch.setattr(simulate_module, "simulate", marker("simulate"))
+    return reached
+
+
+def _bad_inputs(tmp: pathlib.Path) -> list[tuple[str, list[str], str]]:
+    (tmp / "afile").write_text("not a folder")
+    (tmp / "latin1.jsonl").write_bytes(b"\xff\xfe caf\xe9\n")
+    (tmp / "deep.jsonl").write_text("[" * 200_000 + "]" * 200_000 + "\n")
+    (tmp / "notes.jsonl").write_text("my notes about the sweep\nsecond line\n")
+    cases = [
+        ("report --out a file", ["report", "linear-scalar", "--out", str(tmp / "afile")], "is a file, not a folder"),
+        ("report --out under a file", ["report", "linear-scalar", "--out", str(tmp / "afile" / "sub")], "is a file"),
+        ("reproduce --out a file", ["reproduce", "--out", str(tmp / "afile")], "is a file, not a folder"),
+        ("sweep --figure f.xyz", ["sweep", "linear-scalar", "--m", "1", "--figure", str(tmp / "f.xyz")], ".xyz"),
+        (
+            "sweep --out in a missing folder",
+            ["sweep", "linear-scalar", "--m", "1", "--out", str(tmp / "missing" / "s.jsonl")],
+            "does not exist",
+        ),
+        (
+            "results file with bad encoding",
+            ["sweep", "linear-scalar", "--m", "1", "--out", str(tmp / "latin1.jsonl")],
+            "UnicodeDecodeError",
+        ),
+        (
+            "results file nested too deep",
+            ["sweep", "linear-scalar", "--m", "1", "--out", str(tmp / "deep.jsonl")],
+            "RecursionError",
+        ),
+        (
+            "a text file as results file",
+            ["sweep", "linear-scalar", "--m", "1", "--out", str(tmp / "notes.jsonl")],
+            "not a sweep record",
+        ),
+        ("factory raises", ["check", "h6_bad_factories:raises"], "the factory raised RuntimeError: the rig is offline"),
+        ("factory not callable", ["simulate", "h6_bad_factories:NOT_CALLABLE"], "not callable (it is of type float)"),
+        ("factory returns a dict", ["report", "h6_bad_factories:not_a_design"], "is a dict, not an Example"),
+        ("negative horizon", ["simulate", "linear-scalar", "--T", "-1"], "is not a finite number > 0"),
+        ("zero predictors", ["sweep", "linear-scalar", "--m", "0"], "is not an integer >= 1"),
+    ]
+    if os.path.isdir("/proc/self"):  # a folder that cannot be created whatever the permissions (root included)
+        cases.append(("report --out unwritable", ["report", "linear-scalar", "--out", "/proc/h6-x"], "not writable"))
+    return cases
+
+
+def test_bad_input_exits_2_before_computing(capsys, tmp_path, monkeypatch, computing):
+    (tmp_path / "h6_bad_factories.py").write_text(BAD_FACTORIES)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delitem(sys.modules, "h6_bad_factories", raising=False)
+    for what, argv, fragment in _bad_inputs(tmp_path):
+        code, out, err = run(capsys, *argv)
+        assert (code, out) == (2, ""), (what, code, err)
+        assert fragment in err and ("error:" in err), (what, err)
+        assert "Traceback" not in err, what
+    assert computing == []
+
+
+def test_a_crash_has_its_own_exit_code(capsys, monkeypatch):
+    cli_main = importlib.import_module("seqpred_verify.cli.main")  # the module (the package exports main itself)
+
+    def broken(args):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(cli_main, "_cmd_examples", broken)
+    code, out, err = run(capsys, "examples")
+    assert code == 4 and out == ""
+    assert "internal error" in err and "Traceback" in err and "RuntimeError: a bug" in err
+
+
+@pytest.mark.slow
+def test_simulate_pendulum_o1_converges_at_the_default_horizon(capsys):
+    """The README's own example: pendulum-o1 at its default T = 60 shows GAS evidence (at 30 it did not)."""
+    code, out, _ = run(capsys, "simulate", "pendulum-o1", "--json")
+    doc = json.loads(out)
+    assert code == 0 and doc["status"] == "converged" and doc["T"] == pytest.approx(60.0)

@@ -558,14 +558,29 @@ def search(
 def main(argv: Sequence[str] | None = None) -> list[SearchResult]:
     """Command line: confirm the known candidate, then search; prints every counterexample found."""
     parser = argparse.ArgumentParser(
-        prog="python -m seqpred_verify.verify.counterexamples", description=__doc__.split("\n")[0]
+        prog="python -m seqpred_verify.verify.counterexamples",
+        description=__doc__.split("\n")[0].rstrip(".")
+        + ". Confirms the known candidate (Theorem 2, A0 = J), then searches each theorem's hypotheses for "
+        "linear plants whose stage errors grow (spectral abscissa > 0).",
+        epilog="exit codes: 0 when the search ran, whatever it found (counterexamples are its output, not a "
+        "failure: the stated bounds of Theorems 2 and 4 are refuted); 2 for bad usage.",
     )
-    parser.add_argument("--theorem", choices=[*THEOREMS, "all"], default="all")
-    parser.add_argument("--bound", choices=["stated", "corrected"], default="stated")
-    parser.add_argument("--trials", type=int, default=200)
-    parser.add_argument("--refine", type=int, default=40)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--show", type=int, default=3, help="counterexamples printed per theorem")
+    parser.add_argument(
+        "--theorem",
+        choices=[*THEOREMS, "all"],
+        default="all",
+        help="the theorem whose bound on m is searched (default: all)",
+    )
+    parser.add_argument(
+        "--bound",
+        choices=["stated", "corrected"],
+        default="stated",
+        help="which bound the trials satisfy: as printed, or as corrected (default: stated)",
+    )
+    parser.add_argument("--trials", type=int, default=200, help="random trials per theorem (default: 200)")
+    parser.add_argument("--refine", type=int, default=40, help="hill-climbing steps from the best trials (default: 40)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random trials (default: 0)")
+    parser.add_argument("--show", type=int, default=3, help="counterexamples printed per theorem (default: 3)")
     args = parser.parse_args(argv)
     cand = known_candidate()
     print("Known candidate (Theorem 2, A0 = J):")
