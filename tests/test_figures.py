@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from seqpred_verify import (
@@ -116,7 +117,7 @@ def test_stage_envelopes_label_every_stage_and_the_dashed_envelopes() -> None:
     assert [t for t in labels if t.startswith("||e_")] == [f"||e_{i}||" for i in range(1, 6)]
     assert "fitted envelope C exp(-r t), same colour" in labels
     assert any(t.startswith("exact rate 1.96") for t in labels)  # Lambert W rate of e' = e - 2 e(t - 0.2)
-    assert [ax.get_label() for ax in plot.figure.axes if ax.get_ylabel() == "stage i"] == []  # no colour bar
+    assert [a for a in plot.lines[0] if isinstance(a, Axes)] == []  # no colour bar
     fitted = plot.lines[1][0]
     np.testing.assert_allclose(fitted.get_ydata(), [r.rate for r in table.rows])
 
@@ -127,8 +128,9 @@ def test_many_stages_get_a_colour_bar_not_a_thinned_legend() -> None:
     labels = legend_texts(plot, 0)
     assert not any(t.startswith("||e_") for t in labels)  # every stage is drawn, keyed by the colour bar
     assert "fitted envelope C exp(-r t), same colour" in labels
-    bars = [ax for ax in plot.figure.axes if ax.get_ylabel() == "stage i"]
-    assert len(bars) == 1
+    bars = [a for a in plot.lines[0] if isinstance(a, Axes)]
+    assert len(bars) == 1 and bars[0].get_ylabel() == "stage i"
+    assert bars[0].get_ylim() == pytest.approx((0.5, 12.5))  # one colour band per stage 1..12
     drawn = [line for line in plot.lines[0] if hasattr(line, "get_linestyle") and line.get_linestyle() == "-"]
     assert len(drawn) == 12  # one solid line per stage
 

@@ -291,21 +291,22 @@ def plot_stage_envelopes(table: StageTable, *, ax: object = None, title: str | N
     top.grid(alpha=0.3, which="both")
     legends = []
     existing, names_ = top.get_legend_handles_labels()
+    place = (
+        {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0)}
+        if keyed
+        else {"loc": "lower left", "bbox_to_anchor": (0.0, 1.01), "ncol": 2}  # the colour bar takes the right side
+    )
     legends.append(
         top.legend(
-            existing + handles,
-            names_ + [h.get_label() for h in handles],
-            loc="upper left",
-            bbox_to_anchor=(1.01, 1.0),
-            fontsize=7,
-            borderaxespad=0.0,
+            existing + handles, names_ + [h.get_label() for h in handles], fontsize=7, borderaxespad=0.0, **place
         )
     )
     if not keyed:
         stages = [r.stage for r in rows]
         bounds = np.arange(stages[0] - 0.5, stages[-1] + 1.0)
         mappable = ScalarMappable(norm=BoundaryNorm(bounds, cmap.N), cmap=cmap)
-        bar = fig.colorbar(mappable, ax=top, location="left", pad=0.02, fraction=0.04)
+        cax = top.inset_axes((1.015, 0.0, 0.025, 1.0))  # beside the panel, in the margin the legends use
+        bar = fig.colorbar(mappable, cax=cax)
         bar.set_label("stage i", fontsize=8)
         bar.ax.tick_params(labelsize=7)
         bar.locator = MaxNLocator(integer=True)
