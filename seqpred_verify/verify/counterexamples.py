@@ -40,8 +40,9 @@ ones on the abscissa. Run ``python -m seqpred_verify.verify.counterexamples`` to
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -50,7 +51,7 @@ from .._validate import as_array, positive_int
 from ..certificates import lipschitz_exact_linear, spectral_abscissa
 from ..control.theorems import MBound, output_bounds, state_bounds
 from ..errors import InputError
-from ..verdict import Check
+from ..verdict import Check, VerdictValue
 from .linear_fields import LinearField, scaled_linear_field
 
 __all__ = ["THEOREMS", "Trial", "SearchResult", "state_trial", "output_trial", "known_candidate", "search", "main"]
@@ -119,7 +120,7 @@ class Trial:
     converged: bool
     observer_abscissa: float | None
     controller_abscissa: float
-    rightmost: np.ndarray = field(repr=False)
+    rightmost: np.ndarray = dataclasses.field(repr=False)  # (the attribute `field` shadows the function here)
 
     @property
     def valid(self) -> bool:
@@ -177,7 +178,7 @@ class Trial:
 
     def to_check(self) -> Check:
         """``violated`` for a counterexample, ``holds`` when stable, ``inconclusive`` when not converged."""
-        verdict = (
+        verdict: VerdictValue = (
             "inconclusive"
             if not (self.converged and self.valid)
             else "violated"
