@@ -76,7 +76,7 @@ def test_transient_takes_a_result_and_labels_with_names_and_units(result) -> Non
     assert state_line.get_xdata()[-1] == pytest.approx(10.0)  # the whole horizon is drawn
     assert plot.axes[0].get_xlim() == pytest.approx((0.0, 10.0))
     assert plot.figure.get_suptitle() == "T"
-    assert plot.figure.texts == []  # no caption drawn into the figure: reports put it below the image
+    assert [t.get_text() for t in plot.figure.texts] == ["T"]  # the title only: reports put captions below
 
 
 def test_plots_draw_into_given_axes(result) -> None:

@@ -104,7 +104,9 @@ def test_user_design_through_every_command(user_dir: pathlib.Path) -> None:
     assert [s["unit"] for s in doc["final_state"]] == ["m", "m/s"]
     assert "simulate cart: 2/2" in sim.stderr  # progress as log lines off a terminal, to the last step
 
-    rep = cli(user_dir, "report", "mymod:factory", "--out", "rep", "--random", "2", "--no-m-search", "--json")
+    rep = cli(
+        user_dir, "report", "mymod:factory", "--out", "rep", "--T", "20", "--random", "2", "--no-m-search", "--json"
+    )
     assert rep.returncode == 0, rep.stderr
     assert "report cart: 5/5" in rep.stderr
     md = (user_dir / "rep" / "report.md").read_text()
