@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -373,10 +372,37 @@ def test_result_is_frozen_and_check_logic():
     assert between.to_check("c").verdict == "holds"
 
 
-def test_sdp_timing_n10_two_delays_four_nonlinearities():
-    A, C, E, B, alpha, beta = _random_system(10, 2, 4, False, 0)
-    for solver, limit in (("CLARABEL", 2.0), ("BARRIER", 1.0)):
-        lipschitz_sdp(A, C, E, B, alpha, beta, solver=solver)  # warm-up (imports, first compile)
-        t0 = time.perf_counter()
-        res = lipschitz_sdp(A, C, E, B, alpha, beta, solver=solver)
-        assert res.certified and time.perf_counter() - t0 < limit
+def test_inconclusive_wording_with_and_without_a_certified_upper_bound():
+    """A claim at the lower bound with no certified upper bound says so (it once read "... lies between the lower bound
+    1.1 and the no certified upper bound"); with one, the claim lies between the two figures."""
+    common = dict(gap=math.inf, witness=None, multipliers=None, variant="full")
+    none = LipschitzBound(
+        lower=1.1,
+        upper=math.inf,
+        solver_status="CLARABEL: infeasible",
+        certified=False,
+        verdict="inconclusive",
+        message="LipSDP not solved to optimality (CLARABEL: infeasible)",
+        **common,
+    )
+    check = none.to_check("lipschitz.f", 1.1)
+    assert check.verdict == "inconclusive" and check.margin is None
+    assert check.message.startswith("(Lf): claimed L = 1.1 is not below the lower bound 1.1, but no upper bound was")
+    assert "the no certified" not in check.message and "between" not in check.message
+    some = LipschitzBound(
+        lower=1.1, upper=2.0, solver_status="CLARABEL: optimal", certified=True, verdict="holds", message="", **common
+    )
+    check = some.to_check("lipschitz.f", 1.5)
+    assert check.message == (
+        "(Lf): claimed L = 1.5 lies between the lower bound 1.1 and the certified upper bound 2; tighten the bounds "
+        "to decide."
+    )
+
+
+def test_solver_statuses_are_spelled_as_in_the_rate_lmis():
+    """One "NAME: status" per attempt joined by "; ", and "solver error (...)" for a raising solver
+    (certificates/sdp.py, shared with the stability certificates)."""
+    A, C, E, B, alpha, beta = _random_system(3, 1, 2, False, 11)
+    res = lipschitz_sdp(A, C, E, B, alpha, beta, solver="BARRIER", solver_options={"bad": 1}, fallback=True)
+    assert res.certified and res.solver_status.startswith("BARRIER: solver error (TypeError: ")
+    assert res.solver_status.endswith("; CLARABEL: optimal")

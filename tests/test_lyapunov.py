@@ -1,4 +1,4 @@
-"""Stability certificates with explicit rates (certificates/lyapunov.py) against exact rates."""
+"""Stability certificates with explicit rates (certificates/lyapunov.py, lmi.py, search.py) against exact rates."""
 
 from __future__ import annotations
 
@@ -9,16 +9,18 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from seqpred_verify.certificates.lyapunov import (
+from seqpred_verify.certificates import (
     closed_loop_dde,
     halanay_lmi_certificate,
     iss_certificate,
     krasovskii_certificate,
     linearisation_rates,
     observer_error_dde,
+    scalar_roots_lambertw,
     stability_certificate,
 )
-from seqpred_verify.certificates.spectral import scalar_roots_lambertw
+from seqpred_verify.certificates.lmi import Functional, RateLmi
+from seqpred_verify.certificates.search import HalanayProbe, krasovskii_probe
 from seqpred_verify.control.design import linear_controller, luenberger
 from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum, random_lure_system
 from seqpred_verify.errors import InputError
@@ -90,14 +92,23 @@ def _root(g) -> float:
 
 
 @pytest.mark.parametrize(
-    ("a", "b", "tau", "fraction"), [(3.0, -1.0, 0.5, 0.68), (1.0, -0.5, 1.0, 0.65), (2.0, 1.0, 1.0, 0.998)]
+    ("a", "b", "tau", "order", "fraction"),
+    [
+        (3.0, -1.0, 0.5, 0, 0.93),
+        (1.0, -0.5, 1.0, 0, 0.93),
+        (3.0, -1.0, 0.5, 1, 0.997),
+        (1.0, -0.5, 1.0, 1, 0.997),
+        (2.0, 1.0, 1.0, 1, 0.998),
+    ],
 )
-def test_delay_dependent_functional(a, b, tau, fraction):
-    """The Jensen (double-integral) terms lift the b < 0 rates from 0.477 / 0.285 to 0.68 / 0.65 of the exact
-    rate (measured); still below it, and the bound is not contradicted by the exact solution (method of steps)."""
+def test_delay_dependent_functional(a, b, tau, order, fraction):
+    """The delay-dependent functional of the shifted system lifts the b < 0 rates from 0.477 / 0.286 of the exact
+    (Lambert W) rate to 0.931 / 0.933 with Jensen's inequality (order 0) and 0.998 / 0.998 with Wirtinger's
+    (order 1, the default of delay_dependent=True); measured. Still below the exact rate, and the bound is not
+    contradicted by the exact solution (method of steps)."""
     exact = exact_scalar_rate(a, b, tau)
-    cert = krasovskii_certificate(scalar_dde(a, b, tau), delay_dependent=True)
-    assert cert.verdict == "holds" and len(cert.R) == 1
+    cert = krasovskii_certificate(scalar_dde(a, b, tau), delay_dependent=True, order=order)
+    assert cert.verdict == "holds" and len(cert.R) == 1 and cert.order == order
     assert fraction * exact <= cert.rate <= exact
     plain = krasovskii_certificate(scalar_dde(a, b, tau))
     assert cert.rate >= plain.rate * (1 - 2e-3)
@@ -108,6 +119,18 @@ def test_delay_dependent_functional(a, b, tau, fraction):
         x[i] = x[i - 1] + h * (-a * x[i - 1] + b * x[i - 1 - 2000])
     t = (np.arange(len(x)) - 2000) * h
     assert np.all(np.abs(x[t >= 0]) <= cert.c * np.exp(-cert.rate * t[t >= 0]))
+
+
+def test_delay_dependent_default_order_and_overshoot():
+    """delay_dependent=True means order 1 (Wirtinger); the overshoot constant is bounded (the former Jensen functional's
+    was 4.9e3 at h = 1 and 7.1e8 at h = 4.4 on the classical benchmark) and its minimisation at the certified rate
+    never makes it larger."""
+    dde = scalar_dde(1.0, -0.5, 1.0)
+    cert = krasovskii_certificate(dde, delay_dependent=True)
+    assert cert.order == 1 and cert.functional.name.endswith("Wirtinger (order 1)")
+    kept = krasovskii_certificate(dde, delay_dependent=True, minimise_c=False)
+    assert cert.rate == kept.rate and cert.c <= kept.c < 50.0
+    assert "c minimised" in cert.message or "did not improve" in cert.message
 
 
 def test_linear_pendulum_lk_close_to_exact():
@@ -187,17 +210,15 @@ def test_forced_solver_failure_is_inconclusive():
         assert check.verdict == "inconclusive" and not check.certified
 
 
-def test_recheck_rejects_a_wrong_solution():
+@pytest.mark.parametrize("order", [None, 1])
+def test_recheck_rejects_a_wrong_solution(order):
     """The numpy re-check refuses a solution used at a rate it does not certify."""
-    from seqpred_verify.certificates.lyapunov import _Lmi
-
     dde = closed_loop_dde(pendulum(1.0), linear_controller(PENDULUM_ALPHA))
-    cert = krasovskii_certificate(dde)
-    lmi = _Lmi(dde, "krasovskii", "CLARABEL", True, {})
-    mu = cert.rate
-    assert lmi.recheck(cert.P, list(cert.Q), [], cert.t, 2 * mu, np.exp(-2 * mu * np.array([1.0]))) is not None
-    mu = 1.5 * cert.rate
-    assert lmi.recheck(cert.P, list(cert.Q), [], cert.t, 2 * mu, np.exp(-2 * mu * np.array([1.0]))) is None
+    cert = krasovskii_certificate(dde, order=order)
+    lmi = RateLmi(dde, Functional("krasovskii", order), ("CLARABEL",), {})
+    values = [cert.solution.positivity, *cert.Q, *cert.R]
+    assert lmi.recheck(values, cert.t, lmi.params(cert.rate)) is not None
+    assert lmi.recheck(values, cert.t, lmi.params(1.5 * cert.rate)) is None
 
 
 def test_unstable_linearisation_is_violated():
@@ -215,6 +236,13 @@ def test_bad_input():
         stability_certificate(scalar_dde(1.0, 0.5, 1.0), "lasalle")
     with pytest.raises(InputError):
         krasovskii_certificate(scalar_dde(1.0, 0.5, 1.0), solver="MOSEK")
+    for order in (-1, 9, 1.5, True):
+        with pytest.raises(InputError, match="order"):
+            krasovskii_certificate(scalar_dde(1.0, 0.5, 1.0), order=order)
+    with pytest.raises(InputError, match="order"):
+        stability_certificate(scalar_dde(1.0, 0.5, 1.0), "halanay", order=1)
+    with pytest.raises(InputError, match="delay_dependent"):
+        stability_certificate(scalar_dde(1.0, 0.5, 1.0), "halanay", delay_dependent=True)
 
 
 def test_bounds_hold_on_simulated_trajectories():
@@ -334,18 +362,17 @@ def test_interpolated_search_agrees_with_bisection(name):
 
 def _recording_probes(dde, calls):
     """The two probes of the search on their own LMIs, recording (rate, certified, solution)."""
-    from seqpred_verify.certificates.lyapunov import _Lmi, _probe
 
     def wrap(probe):
         def recorded(rate):
             out = probe(rate)
-            calls.append((rate, out[1] is not None, out[1]))
+            calls.append((rate, out.solution is not None, out.solution))
             return out
 
         return recorded
 
-    lmis = [_Lmi(dde, "krasovskii", "CLARABEL", True, {}) for _ in range(2)]
-    return lmis, [wrap(_probe(lmi, "krasovskii")) for lmi in lmis]
+    lmis = [RateLmi(dde, Functional("krasovskii"), ("CLARABEL", "IPM", "SCS"), {}) for _ in range(2)]
+    return lmis, [wrap(krasovskii_probe(lmi)) for lmi in lmis]
 
 
 @pytest.mark.parametrize("name", ["pendulum-loop", "pendulum-observer"])
@@ -354,7 +381,7 @@ def test_search_bracket_guarantee_and_determinism(name):
     above it, and the probes do not depend on the pool (1 thread or 2) or on the run."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from seqpred_verify.certificates.lyapunov import _search
+    from seqpred_verify.certificates.search import search_rate
 
     dde = SEARCH_CASES[name]()
     ceiling = linearisation_rates(dde).ceiling
@@ -363,15 +390,15 @@ def test_search_bracket_guarantee_and_determinism(name):
         calls: list = []
         lmis, probes = _recording_probes(dde, calls)
         with ThreadPoolExecutor(workers) as pool:
-            rate, sol, status, rounds = _search(probes, ceiling, 1e-3, pool)
-        runs.append((sorted((x, ok) for x, ok, _ in calls), rate, rounds))  # threads append in any order
-        assert status.endswith("optimal") and sol is not None and 2 * rounds == len(calls)
+            found = search_rate(probes, ceiling, 1e-3, pool)
+        rate, sol = found.rate, found.solution
+        runs.append((sorted((x, ok) for x, ok, _ in calls), rate, found.rounds))  # threads append in any order
+        assert found.status.endswith("optimal") and sol is not None and 2 * found.rounds == len(calls)
         assert any(x == rate and ok for x, ok, _ in calls)
         failed = [x for x, ok, _ in calls if not ok and x > rate]
         assert min(failed, default=ceiling) - rate <= 1e-3 * ceiling
         assert all(x < rate for x, ok, _ in calls if ok and x != rate)  # rate is the largest certified probe
-        w = np.exp(-2 * rate * np.asarray(dde.delays))
-        assert lmis[0].recheck(sol["P"], sol["Q"], sol["R"], sol["t"], 2 * rate, w) is not None
+        assert lmis[0].recheck([sol.positivity, *sol.Q, *sol.R], sol.t, lmis[0].params(rate)) is not None
     assert runs[0] == runs[1] == runs[2]
 
 
@@ -383,19 +410,19 @@ def test_search_is_deterministic_on_the_n10_system():
     np.testing.assert_array_equal(a.P, b.P)
 
 
-def test_margin_slope_matches_finite_differences():
-    """The envelope-theorem slope ds/dmu of the probes (_Lmi.sensitivity) against central differences of s, on both
-    sides of the root (certified and not) of the pendulum loop and the n = 10 system."""
-    from seqpred_verify.certificates.lyapunov import _Lmi, _probe
-
-    for dde in (SEARCH_CASES["pendulum-loop"](), random_lure_dde(1)):
-        ceiling = linearisation_rates(dde).ceiling
-        probe = _probe(_Lmi(dde, "krasovskii", "CLARABEL", True, {}), "krasovskii")
-        for frac in (0.3, 0.7, 0.95):
-            mu, h = frac * ceiling, 1e-4 * ceiling
-            slope = probe(mu)[3]
-            fd = (probe(mu + h)[2] - probe(mu - h)[2]) / (2 * h)
-            assert slope < 0 and slope == pytest.approx(fd, rel=1e-3)
+@pytest.mark.parametrize(("name", "order"), [("pendulum-loop", None), ("n10", None), ("pendulum-loop", 1)])
+def test_margin_slope_matches_finite_differences(name, order):
+    """The envelope-theorem slope ds/dmu of the probes (RateLmi.sensitivity, exact central differences of the
+    quadratic Theta(p)) against central differences of s in mu, on both sides of the root (certified and not) of
+    the pendulum loop and the n = 10 system, and for the Wirtinger functional."""
+    dde = SEARCH_CASES[name]()
+    ceiling = linearisation_rates(dde).ceiling
+    probe = krasovskii_probe(RateLmi(dde, Functional("krasovskii", order), ("CLARABEL",), {}))
+    for frac in (0.3, 0.7, 0.95) if order is None else (0.3, 0.6, 1.02):
+        mu, h = frac * ceiling, 1e-4 * ceiling
+        slope = probe(mu).slope
+        fd = (probe(mu + h).s - probe(mu - h).s) / (2 * h)
+        assert slope < 0 and slope == pytest.approx(fd, rel=1e-3)
 
 
 def test_infeasible_everywhere_is_inconclusive():
@@ -428,29 +455,50 @@ def test_halanay_probe_through_the_interpolated_search():
 def test_halanay_probe_maximises_the_margin_over_b(name):
     """Above the certified rate a Halanay probe must maximise s over log b before it says "not certified": its s
     is at least the best of a dense grid of 120 values of log b (an independent, exhaustive reference)."""
-    import math
-
-    from seqpred_verify.certificates.lyapunov import _Lmi, _probe
-
     dde = SEARCH_CASES[name]()
     rho = 1.05 * halanay_lmi_certificate(dde).rate
-    lmi = _Lmi(dde, "halanay", "CLARABEL", True, {})
-    status, sol, s, _ = _probe(lmi, "halanay")(rho)
-    assert sol is None and np.isfinite(s)
+    lmi = RateLmi(dde, Functional("halanay"), ("CLARABEL", "IPM", "SCS"), {})
+    res = HalanayProbe(lmi)(rho)
+    assert res.solution is None and np.isfinite(res.s)
     scale, lam = float(np.linalg.norm(lmi.acat, 2)), 2 * rho
     grid = []
     for log_b in np.linspace(math.log(1e-4 * scale), math.log(10 * scale), 120):
         b = math.exp(log_b)
-        grid.append(lmi.solve(lam + dde.k * b * math.exp(lam * max(dde.delays)), np.full(dde.k, b))[2])
-    assert s >= max(grid) - 1e-7
+        a = lam + dde.k * b * math.exp(lam * max(dde.delays))
+        grid.append(lmi.solve(np.concatenate([[a / 2], np.full(dde.k, math.sqrt(b))])).s)  # p = (a / 2, sqrt(b))
+    assert res.s >= max(grid) - 1e-7
 
 
 def test_tangent_estimate_aims_at_the_level_a_failed_positive_probe_shows():
     """A probe that failed the numpy re-check with s > 0 shows the margin certification needs: the tangent
     root is taken at that level, not at s = 0 (n10-6 of the benchmark: 6 rounds without this, 5 with it)."""
-    from seqpred_verify.certificates.lyapunov import _estimate
+    from seqpred_verify.certificates.search import _estimate
 
     certified = (0.1, 1e-4, -0.1, True)  # tangent root at s = 0: 0.101
     assert _estimate([certified, (0.2, -1e-3, -0.01, False)], 0.1, 0.2)[0] == pytest.approx(0.101, rel=1e-12)
     estimate, step, _ = _estimate([certified, (0.2, 5e-6, -0.1, False)], 0.1, 0.2)
     assert estimate == pytest.approx(0.1 + (1e-4 - 5e-6) / 0.1, rel=1e-12) and step == pytest.approx(9.5e-4)
+
+
+def test_delay_dependent_bound_holds_for_a_switching_gain():
+    """The S-procedure uses the sector inequality pointwise in time, so the certificate (here Wirtinger's, on the
+    pendulum's observer error with increments in the slope box [-1, 1]) holds for a time-varying gain: the bound is
+    not contradicted by the error driven by w = theta(t) v with theta(t) = sign(sin 3t) switching between the vertices
+    (Euler steps on the grid of the delay; a falsification test)."""
+    system = pendulum(2.0)
+    dde = observer_error_dde(system, luenberger(system, [1.0, 1.5]))
+    cert = krasovskii_certificate(dde, order=1)
+    assert cert.verdict == "holds" and cert.rate > 0.03  # the delay-independent functional: 0.0284
+    A, E, C = dde.A, dde.E, dde.C
+    lag, dt = 400, dde.delays[0] / 400
+    starts = np.array([[1.0, 0.0], [-3.0, 2.0], [0.2, 5.0], [2.0, -2.0]])
+    x = np.repeat(starts[:, None], lag + 1 + int(30 / dt), axis=1)
+    for i in range(lag + 1, x.shape[1]):
+        now, past = x[:, i - 1], x[:, i - 1 - lag]
+        v = now @ C[0].T + past @ C[1].T
+        theta = np.sign(np.sin(3 * (i - 1 - lag) * dt))
+        x[:, i] = now + dt * (now @ A[0].T + past @ A[1].T + theta * v @ E.T)
+    t = (np.arange(x.shape[1]) - lag) * dt
+    norm = np.linalg.norm(x[:, t >= 0], axis=-1)
+    bound = cert.c * np.linalg.norm(starts, axis=1)[:, None] * np.exp(-cert.rate * t[t >= 0])
+    assert np.all(norm <= bound)

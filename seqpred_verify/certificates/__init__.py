@@ -1,7 +1,9 @@
 """Certificates with explicit constants: Halanay rates (:mod:`.halanay`), exact decay rates of linear DDEs
 (:mod:`.spectral`), Lipschitz constants by sampling and SDP (:mod:`.lipschitz`), and Lyapunov-Halanay /
-Lyapunov-Krasovskii stability and ISS certificates (:mod:`.lyapunov`, solved by the package's interior-point
-method :mod:`.margin_ipm` or by Clarabel). The names below are the public interface: import them from here."""
+Lyapunov-Krasovskii stability and ISS certificates for the Lur'e DDEs of :mod:`.lure` (:mod:`.lyapunov`: the
+functionals and their LMIs in :mod:`.lmi`, the rate search in :mod:`.search`, the exact rates of the frozen systems
+in :mod:`.rates`), solved by the package's own conic methods (:mod:`.conic`) or by Clarabel and SCS through cvxpy,
+one after the other (:mod:`.sdp`). The names below are the public interface: import them from here."""
 
 from .halanay import HalanayCertificate, halanay_certificate, halanay_rate, halanay_residual
 from .lipschitz import (
@@ -14,20 +16,22 @@ from .lipschitz import (
     lipschitz_sdp,
     structured_map,
 )
+from .lmi import Functional, LmiSolution
+from .lure import KNOWN_SECTORS, LureDDE, closed_loop_dde, linear_dde, observer_error_dde
 from .lyapunov import (
-    KNOWN_SECTORS,
+    DEFAULT_ORDER,
+    DelayMargin,
     IssCertificate,
-    LinearisationRates,
-    LureDDE,
+    SearchRecord,
     StabilityCertificate,
-    closed_loop_dde,
+    certified_delay_margin,
     halanay_lmi_certificate,
     iss_certificate,
     krasovskii_certificate,
-    linearisation_rates,
-    observer_error_dde,
+    overshoot,
     stability_certificate,
 )
+from .rates import LinearisationRates, linearisation_rates
 from .spectral import SpectralResult, scalar_roots_lambertw, spectral_abscissa
 
 __all__ = [
@@ -44,16 +48,24 @@ __all__ = [
     "lipschitz_sdp",
     "structured_map",
     "KNOWN_SECTORS",
-    "IssCertificate",
-    "LinearisationRates",
     "LureDDE",
-    "StabilityCertificate",
     "closed_loop_dde",
+    "linear_dde",
+    "observer_error_dde",
+    "LinearisationRates",
+    "linearisation_rates",
+    "Functional",
+    "LmiSolution",
+    "DEFAULT_ORDER",
+    "DelayMargin",
+    "IssCertificate",
+    "SearchRecord",
+    "StabilityCertificate",
+    "certified_delay_margin",
     "halanay_lmi_certificate",
     "iss_certificate",
     "krasovskii_certificate",
-    "linearisation_rates",
-    "observer_error_dde",
+    "overshoot",
     "stability_certificate",
     "SpectralResult",
     "scalar_roots_lambertw",

@@ -37,7 +37,7 @@ _MAX_STEP_DOWN = 1100  # the doubling step-down reaches 0 from any float64 withi
 
 def _operand(name: str, value: object) -> np.ndarray:
     """Convert ``value`` to a finite float array, naming the first non-finite element of an array."""
-    if np.iscomplexobj(value):
+    if np.iscomplexobj(np.asarray(value)):
         raise InputError(name, value, "must be real, not complex", f"pass real numbers for {name}")
     try:
         arr = np.asarray(value, dtype=float)
@@ -303,7 +303,7 @@ def halanay_certificate(a: float, b: float, delay: float) -> HalanayCertificate:
     av = positive("a", a, "pass a positive scalar decay coefficient a > b")
     bv = nonnegative("b", b)
     dv = nonnegative("delay", delay)
-    rate = halanay_rate(av, bv, dv)
+    rate = float(halanay_rate(av, bv, dv))
     g, bound = halanay_residual(rate, av, bv, dv)
     return HalanayCertificate(
         a=av, b=bv, delay=dv, rate=rate, norm_rate=rate / 2.0, residual=float(g), residual_bound=float(bound)

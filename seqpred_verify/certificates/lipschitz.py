@@ -46,13 +46,14 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 from scipy.optimize import minimize
 
 from .._validate import as_array, positive, positive_int
 from ..errors import InputError
 from ..verdict import Check, VerdictValue
+from .conic import solve_barrier
+from .sdp import first_optimal, solver_order
 
 __all__ = [
     "VARIANTS",
@@ -150,21 +151,7 @@ class LipschitzBound:
             "multipliers": self.multipliers,
         }
         if claimed is None:
-            if self.certified:
-                return Check(
-                    id,
-                    "holds",
-                    f"{label}: the Lipschitz constant is at most {self.upper:.6g} "
-                    f"(certified; lower bound {self.lower:.6g}).",
-                    certified=True,
-                    evidence=evidence,
-                )
-            return Check(
-                id,
-                "inconclusive",
-                f"{label}: no certified upper bound ({self.message}); lower bound {self.lower:.6g}.",
-                evidence=evidence,
-            )
+            return self._unclaimed(id, label, evidence)
         claimed = float(claimed)
         evidence["claimed"] = claimed
         if not math.isfinite(claimed):
@@ -189,13 +176,39 @@ class LipschitzBound:
                 margin=claimed - self.upper,
                 evidence=evidence,
             )
-        upper = f"certified upper bound {self.upper:.6g}" if self.certified else "no certified upper bound"
+        if self.certified:
+            text = (
+                f"claimed L = {claimed:.6g} lies between the lower bound {self.lower:.6g} and the certified upper "
+                f"bound {self.upper:.6g}; tighten the bounds to decide."
+            )
+        else:
+            text = (
+                f"claimed L = {claimed:.6g} is not below the lower bound {self.lower:.6g}, but no upper bound was "
+                f"certified ({self.message}); certify one (lipschitz_sdp, lipschitz_exact_structured) to decide."
+            )
         return Check(
             id,
             "inconclusive",
-            f"{label}: claimed L = {claimed:.6g} lies between the lower bound "
-            f"{self.lower:.6g} and the {upper}; tighten the bounds to decide.",
+            f"{label}: {text}",
             margin=claimed - self.upper if self.certified else None,
+            evidence=evidence,
+        )
+
+    def _unclaimed(self, id: str, label: str, evidence: dict[str, Any]) -> Check:
+        """:meth:`to_check` without a claim: "L <= upper" when certified."""
+        if self.certified:
+            return Check(
+                id,
+                "holds",
+                f"{label}: the Lipschitz constant is at most {self.upper:.6g} "
+                f"(certified; lower bound {self.lower:.6g}).",
+                certified=True,
+                evidence=evidence,
+            )
+        return Check(
+            id,
+            "inconclusive",
+            f"{label}: no certified upper bound ({self.message}); lower bound {self.lower:.6g}.",
             evidence=evidence,
         )
 
@@ -478,22 +491,50 @@ def lipschitz_lower(
     """
     if not callable(f):
         raise InputError("f", f, "must be a callable", "pass the vector field as a vectorised function")
-    variant = _choice("variant", variant, VARIANTS)
-    n = positive_int("n", n)
-    k, p, q = _nonneg_int("k", k), _nonneg_int("p", p), _nonneg_int("q", q)
-    if variant == "output" and (k or p):
-        raise InputError(
-            "k" if k else "p",
-            k or p,
-            "must be 0 for the output map h(x) of (Lh)",
-            "pass k=0 and p=0; q is the output dimension",
-        )
+    layout = _layout(variant, n, k, p, q)
     scale = positive("scale", scale)
     n_samples, n_starts = positive_int("n_samples", n_samples), _nonneg_int("n_starts", n_starts)
     maxiter = positive_int("maxiter", maxiter)
-    layout = _Layout(variant, n, k, p if variant != "output" else 0, q if variant == "observer" else 0)
     rng = np.random.default_rng(_nonneg_int("seed", seed))
 
+    base, d = _sample_pairs(layout, rng, n_samples, scale)
+    ratios = _ratios(f, layout, base, base + d)
+    best_ratio, best_pair = _maximise(f, layout, scale, (base, d, ratios), n_starts, maxiter)
+    if not np.isfinite(best_ratio):
+        raise InputError("f", f, "returned non-finite values at every sampled pair", "check f, or pass a smaller scale")
+    first, second = layout.split(best_pair[0]), layout.split(best_pair[1])
+    witness = {"kind": "pair", "first": first, "second": second, "ratio": best_ratio}
+    return _bound(
+        best_ratio,
+        math.inf,
+        witness=witness,
+        multipliers=None,
+        solver_status="not run",
+        certified=False,
+        variant=layout.variant,
+        message=f"sampled lower bound from {n_samples} pairs and {n_starts} local maximisations",
+    )
+
+
+def _layout(variant: object, n: object, k: object, p: object, q: object) -> _Layout:
+    """The validated :class:`_Layout` of :func:`lipschitz_lower`'s arguments."""
+    name = _choice("variant", variant, VARIANTS)
+    dim = positive_int("n", n)
+    kk, pp, qq = _nonneg_int("k", k), _nonneg_int("p", p), _nonneg_int("q", q)
+    if name == "output" and (kk or pp):
+        raise InputError(
+            "k" if kk else "p",
+            kk or pp,
+            "must be 0 for the output map h(x) of (Lh)",
+            "pass k=0 and p=0; q is the output dimension",
+        )
+    return _Layout(name, dim, kk, pp if name != "output" else 0, qq if name == "observer" else 0)
+
+
+def _sample_pairs(
+    layout: _Layout, rng: np.random.Generator, n_samples: int, scale: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Random base points and differences at several scales (:func:`lipschitz_lower`)."""
     base = rng.standard_normal((n_samples, layout.nz)) * (scale * 10.0 ** rng.uniform(-2, 1, (n_samples, 1)))
     base[rng.random(n_samples) < 0.1] = 0.0
     free = layout.free()
@@ -502,12 +543,23 @@ def lipschitz_lower(
     for b in layout.state_blocks + layout.extra_blocks:  # unequal block sizes, some nearly zero
         d[:, b] *= 10.0 ** rng.uniform(-3, 0, (n_samples, 1))
     d *= scale * 10.0 ** rng.uniform(-4, 1, (n_samples, 1))
-    ratios = _ratios(f, layout, base, base + d)
+    return base, d
+
+
+def _maximise(
+    f: Callable[..., Any],
+    layout: _Layout,
+    scale: float,
+    sampled: tuple[np.ndarray, np.ndarray, np.ndarray],
+    n_starts: int,
+    maxiter: int,
+) -> tuple[float, tuple[np.ndarray, np.ndarray]]:
+    """The best ratio and pair after L-BFGS-B from the ``n_starts`` best sampled pairs ``(base, d, ratios)``."""
+    base, d, ratios = sampled
     order = np.argsort(-ratios, kind="stable")
     best = int(order[0])
     best_pair = (base[best], base[best] + d[best])
     best_ratio = float(ratios[best])
-
     smooth = _Smooth(f, layout, scale, best_ratio if np.isfinite(best_ratio) and best_ratio > 0 else 1.0)
     bounds = smooth.bounds()
     for i in order[:n_starts]:
@@ -525,20 +577,7 @@ def lipschitz_lower(
         ratio = float(_ratios(f, layout, z1, z2)[0])
         if ratio > best_ratio:
             best_ratio, best_pair = ratio, (z1[0], z2[0])
-    if not np.isfinite(best_ratio):
-        raise InputError("f", f, "returned non-finite values at every sampled pair", "check f, or pass a smaller scale")
-    first, second = layout.split(best_pair[0]), layout.split(best_pair[1])
-    witness = {"kind": "pair", "first": first, "second": second, "ratio": best_ratio}
-    return _bound(
-        best_ratio,
-        math.inf,
-        witness=witness,
-        multipliers=None,
-        solver_status="not run",
-        certified=False,
-        variant=variant,
-        message=f"sampled lower bound from {n_samples} pairs and {n_starts} local maximisations",
-    )
+    return best_ratio, best_pair
 
 
 # --------------------------------------------------------------------------------------------------
@@ -737,33 +776,30 @@ def _solve_lmi(
         basis[nb + i, :big_n, :big_n] = -np.outer(c_hat[i], c_hat[i])
         basis[nb + i, big_n + i, big_n + i] = 1.0
     cost = np.concatenate([np.ones(nb), np.zeros(r)])
-    statuses = []
-    attempts = [(solver, dict(options))]
-    if fallback:
-        attempts += [(s, {}) for s in _SOLVERS if s != solver]
-    for name, opts in attempts:
-        try:
-            if name == "BARRIER":
-                t0 = 2.0 * (1.0 + float(np.linalg.norm(kmat, 2)))
-                c_norm2 = float(np.linalg.norm(c_hat, 2)) ** 2 if r else 0.0
-                z0 = np.concatenate([np.full(nb, t0 * (1.0 + c_norm2)), np.full(r, t0)])
-                status, zv, dual = _barrier(basis, kmat, cost, z0, **opts)
-            else:
-                status, zv, dual = _cvxpy_lmi(basis, kmat, cost, name, opts)
-        except Exception as exc:  # a failing solver must give "inconclusive", never an exception
-            statuses.append(f"{name}: error ({type(exc).__name__}: {exc})")
-            continue
-        statuses.append(f"{name}: {status}")
-        if status == "optimal" and zv is not None:
-            zv = np.maximum(zv, 0.0)
-            return "; ".join(statuses), zv[:nb], zv[nb:], dual
-    return "; ".join(statuses), None, None, None
+
+    def attempt(name: str, opts: Mapping[str, Any]) -> tuple[str, tuple[np.ndarray, np.ndarray | None] | None]:
+        if name != "BARRIER":
+            return _cvxpy_lmi(basis, kmat, cost, name, opts)
+        t0 = 2.0 * (1.0 + float(np.linalg.norm(kmat, 2)))
+        c_norm2 = float(np.linalg.norm(c_hat, 2)) ** 2 if r else 0.0
+        z0 = np.concatenate([np.full(nb, t0 * (1.0 + c_norm2)), np.full(r, t0)])
+        sol = solve_barrier(basis, kmat, cost, z0, **opts)
+        return sol.status, None if sol.z is None else (sol.z, sol.dual)
+
+    outcome = first_optimal(solver_order(solver, _SOLVERS, fallback), attempt, options)
+    if outcome.value is None:
+        return outcome.status, None, None, None
+    zv, dual = outcome.value
+    zv = np.maximum(zv, 0.0)
+    return outcome.status, zv[:nb], zv[nb:], dual
 
 
 def _cvxpy_lmi(
     basis: np.ndarray, kmat: np.ndarray, cost: np.ndarray, solver: str, options: Mapping[str, Any]
-) -> tuple[str, np.ndarray | None, np.ndarray | None]:
-    """min cost^T z s.t. sum_i z_i basis_i - K >= 0, z >= 0, through cvxpy; returns (status, z, dual)."""
+) -> tuple[str, tuple[np.ndarray, np.ndarray | None] | None]:
+    """min cost^T z s.t. sum_i z_i basis_i - K >= 0, z >= 0, through cvxpy: (status, (z, dual) or None)."""
+    import cvxpy as cp
+
     z = cp.Variable(len(basis), nonneg=True)
     lmi = sum((z[i] * basis[i] for i in range(len(basis))), start=cp.Constant(-kmat))
     constraint = lmi >> 0
@@ -773,54 +809,9 @@ def _cvxpy_lmi(
         warnings.simplefilter("ignore", UserWarning)
         problem.solve(solver=solver, **opts)
     if problem.status != cp.OPTIMAL or z.value is None:
-        return str(problem.status), None, None
+        return str(problem.status), None
     dual = None if constraint.dual_value is None else np.asarray(constraint.dual_value, dtype=float)
-    return "optimal", np.asarray(z.value, dtype=float), dual
-
-
-def _barrier(
-    basis: np.ndarray, kmat: np.ndarray, cost: np.ndarray, z: np.ndarray, *, max_iter: int = 500, tol: float = 1e-11
-) -> tuple[str, np.ndarray | None, np.ndarray | None]:
-    """Primal log-det barrier method for min cost^T z s.t. G(z) = sum_i z_i basis_i - K > 0.
-
-    For the few multipliers of LipSDP this is far cheaper than a general conic solver: each Newton
-    step needs one Cholesky factorisation of G and an m x m system. ``z`` must be strictly feasible.
-    On the central path X = mu G^{-1} is dual feasible and the gap is size * mu, so stopping at
-    size * mu <= tol * max(1, cost^T z) bounds the relative suboptimality by ``tol``. Returns
-    (status, z, X); status ``"optimal"`` only on that stopping rule.
-    """
-    size = kmat.shape[0]
-    mu = max(float(cost @ z), 1.0) / size
-
-    def merit(point: np.ndarray) -> float:  # inf outside the cone
-        try:
-            chol = np.linalg.cholesky(np.tensordot(point, basis, 1) - kmat)
-        except np.linalg.LinAlgError:
-            return math.inf
-        return float(cost @ point) / mu - 2.0 * float(np.sum(np.log(np.diag(chol))))
-
-    steps = 0
-    while True:
-        final = size * mu <= tol * max(1.0, float(cost @ z))
-        for _ in range(100):  # centring: Newton with backtracking on cost^T z / mu - log det G(z)
-            if steps >= max_iter:
-                return "iteration limit", None, None
-            steps += 1
-            g_inv = np.linalg.inv(np.tensordot(z, basis, 1) - kmat)
-            prod = g_inv @ basis
-            grad = cost / mu - np.trace(prod, axis1=1, axis2=2)
-            hess = np.einsum("aij,bji->ab", prod, prod)
-            dz = -np.linalg.lstsq(hess, grad, rcond=None)[0]
-            dec2 = max(float(-grad @ dz), 0.0)
-            if dec2 < (1e-12 if final else 1e-2):
-                break
-            step, current = 1.0, merit(z)
-            while merit(z + step * dz) > current - 0.25 * step * dec2 and step > 1e-12:
-                step /= 2.0
-            z = z + step * dz
-        if final:
-            return "optimal", z, mu * np.linalg.inv(np.tensordot(z, basis, 1) - kmat)
-        mu /= 50.0
+    return "optimal", (np.asarray(z.value, dtype=float), dual)
 
 
 def _block_power(m: np.ndarray, starts: np.ndarray, iters: int = 3000) -> tuple[np.ndarray, np.ndarray]:
@@ -1146,7 +1137,7 @@ def _sdp(
             solver_status=status,
             certified=False,
             variant=variant,
-            message=f"LipSDP not solved to optimality ({status}); no certified upper bound",
+            message=f"LipSDP not solved to optimality ({status})",
         )
     mm = np.hstack([a_hat, e_hat])
     kmat = mm.T @ mm
@@ -1296,15 +1287,19 @@ def lipschitz_bounds(
                 data.A, data.C, data.E, data.B, data.alpha, data.beta, variant=variant, seed=seed, solver=solver
             )
         )
+    return _combine(results, variant)
+
+
+def _combine(results: Sequence[LipschitzBound], variant: str) -> LipschitzBound:
+    """The bracket of :func:`lipschitz_bounds` from ``(sampled, LipSDP[, vertex enumeration])``."""
+    sampled, sdp = results[0], results[1]
     lower_src = max(results, key=lambda res: res.lower)
     witness = sampled.witness if sampled.lower >= lower_src.lower * (1 - 1e-6) else lower_src.witness
     certified = [res for res in results if res.certified]
     upper_src = min(certified, key=lambda res: res.upper) if certified else None
     upper = upper_src.upper if upper_src is not None else math.inf
-    names = {id(sampled): "sampling", id(sdp): "LipSDP"}
-    parts = ", ".join(
-        f"{names.get(id(res), 'vertex enumeration')}: [{res.lower:.6g}, {res.upper:.6g}]" for res in results
-    )
+    names = ("sampling", "LipSDP", "vertex enumeration")
+    parts = ", ".join(f"{name}: [{res.lower:.6g}, {res.upper:.6g}]" for name, res in zip(names, results, strict=False))
     return _bound(
         lower_src.lower,
         upper,

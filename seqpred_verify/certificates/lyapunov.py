@@ -1,563 +1,103 @@
-"""Exponential-stability certificates with explicit rates for Assumptions 1 and 2 (structured form).
+"""Exponential-stability and ISS certificates with explicit constants for Assumptions 1 and 2 (structured form).
 
-Both assumptions reduce, for a Lur'e system with a linear gain, to one retarded Lur'e DDE
-
-    x' = A[0] x + sum_j A[j] x(t - delta_j) + E w,   v = C[0] x + sum_j C[j] x(t - delta_j),
-
-with each ``w_i`` in a sector ``[sector_min_i, sector_max_i]`` of ``v_i`` (:class:`LureDDE`):
-
-* Assumption 1, (s2): the delay-free closed loop with ``alpha(x) = K x``: ``A[0] = A0 + B K`` and
-  ``w = phi(v)``. ``phi(0) = 0`` and the slope bounds put ``phi`` in the sector ``[slope_min,
-  slope_max]``; the sector of ``phi(v) / v`` itself can be narrower and is used when known:
-  ``sin v / v`` lies in ``[-0.21723363, 1]`` (:data:`KNOWN_SECTORS`), ``tanh`` and ``sat`` in ``[0, 1]``
-  (their slope bounds), or as declared by the user (checked by sampling, like the slope bounds);
-* Assumption 2, (obs) with the Luenberger map ``F = f + L (y - H x)``: the error ``e = x - xhat`` obeys
-  ``A[0] = A0 - L H`` and ``w = phi(v) - phi(v - Delta v)``, which the slope bounds put in the sector of
-  ``Delta v`` for every plant trajectory (``B u`` cancels).
-
-Two certificates, each an LMI feasibility problem searched over its rate (solved by the package's dedicated
-interior-point method :mod:`.margin_ipm` for LMIs of size 18 and more, by Clarabel through cvxpy below, each
-falling back on the others and on SCS); a solution counts only when the solver reports ``optimal`` AND the
-matrix inequality re-checks in numpy (eigenvalues with a margin), otherwise the verdict is ``inconclusive``
-with the status:
+For the Lur'e DDE of :mod:`.lure` (``x' = A[0] x + sum_j A[j] x(t - delta_j) + E w``, ``w`` in a sector box,
+also time-varying), each certificate is an LMI feasibility problem (:mod:`.lmi`) searched over its rate
+(:mod:`.search`) below the exact rates of the frozen linear systems (:mod:`.rates`); a solution counts only when
+the solver reports ``optimal`` AND the matrix inequality re-checks in numpy, otherwise the verdict is
+``inconclusive`` with the status:
 
 * :func:`halanay_lmi_certificate`, the paper's method (Lemma 1): ``V = x^T P x`` with
   ``V' <= -a V + b sum_j V(x(t - delta_j))``, hence ``V' <= -a V + k b max_{[t - r, t]} V``
   (``r = max delta_j``, ``k`` delays), and ``||x(t)|| <= sqrt(cond P) ||x_0||_c e^{-lambda t / 2}``
   with ``lambda + k b e^{lambda r} = a``;
-* :func:`krasovskii_certificate`, a Lyapunov-Krasovskii functional with exponential weight
-  ``V = x^T P x + sum_j int_{t - delta_j}^t e^{2 mu (s - t)} x(s)^T Q_j x(s) ds`` and
-  ``V' + 2 mu V <= 0``, hence ``||x(t)|| <= c ||x_0||_c e^{-mu t}`` with
-  ``c^2 = (lambda_max(P) + sum_j lambda_max(Q_j) (1 - e^{-2 mu delta_j}) / (2 mu)) / lambda_min(P)``;
-  optionally delay-dependent, with Jensen-bounded double integrals of ``x'^T R_j x'`` (``c`` then grows,
-  see :func:`_overshoot`).
-
-Slopes enter by S-procedure multipliers ``t_i >= 0`` on ``(w_i - a_i v_i)(b_i v_i - w_i) >= 0``;
-nonlinearities with ``sector_min = sector_max`` are folded into the matrices. A certificate holds for
-every nonlinearity (and every time-varying gain) in the sector, so its rate can be at most the exact
-decay rate of each frozen linear system ``w = s v`` with ``s`` in the sector box: the rates of the
-linearisation (``s = phi'(0)``) and of the sector vertices are computed exactly
-(:func:`~seqpred_verify.certificates.spectral.spectral_abscissa`) and reported beside the certified
-rate (:class:`LinearisationRates`); their minimum is the ceiling of the search.
+* :func:`krasovskii_certificate`, a Lyapunov-Krasovskii functional of ``z = e^{mu t} x`` (:mod:`.lmi`):
+  delay-independent (``order=None``), or delay-dependent with the Bessel-Legendre inequality of order ``N``
+  (``order=0`` Jensen, 1 Wirtinger (Seuret & Gouaisbaut 2013), ``N >= 2`` Seuret & Gouaisbaut 2015), hence
+  ``||x(t)|| <= c ||x_0||_c e^{-mu t}`` with ``c`` of :func:`overshoot`;
+* :func:`iss_certificate`, the delay-independent functional driven by an input, with an explicit gain;
+* :func:`certified_delay_margin`, the largest delay ``h`` for which ``x' = A_0 x + A_d x(t - h)`` is certified.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Literal
 
-import cvxpy as cp
 import numpy as np
 
 from .._validate import positive
-from ..control.design import Controller, Observer
 from ..errors import InputError
-from ..model.system import SAT, SIN, TANH, Nonlinearity, RetardedSystem
 from ..verdict import Check, VerdictValue
 from .halanay import HalanayCertificate, halanay_certificate
-from .margin_ipm import MarginLmi, solve_margin
-from .spectral import spectral_abscissa
+from .lmi import SOLVERS, Functional, LmiResult, LmiSolution, RateLmi
+from .lure import LureDDE, linear_dde
+from .rates import LinearisationRates, linearisation_rates
+from .sdp import solver_order
+from .search import HalanayProbe, Probe, SearchResult, krasovskii_probe, search_rate
 
 __all__ = [
-    "KNOWN_SECTORS",
-    "LureDDE",
-    "LinearisationRates",
+    "DEFAULT_ORDER",
+    "MARGIN_ORDER",
     "StabilityCertificate",
-    "closed_loop_dde",
-    "observer_error_dde",
-    "linearisation_rates",
+    "SearchRecord",
     "halanay_lmi_certificate",
     "krasovskii_certificate",
     "stability_certificate",
     "IssCertificate",
     "iss_certificate",
+    "DelayMargin",
+    "certified_delay_margin",
+    "overshoot",
 ]
 
 Method = Literal["krasovskii", "halanay"]
 Search = Literal["interpolate", "bisection"]
-_SOLVERS = ("IPM", "CLARABEL", "SCS")  # IPM: the dedicated interior-point method of margin_ipm (numpy)
+#: The order of the Bessel-Legendre inequality when a delay-dependent functional is asked for without one
+#: (``delay_dependent=True``). Measured (benchmarks/bench_certificates.py, tests/test_bessel_legendre.py): Wirtinger's
+#: (1) certifies 0.976-0.9995 of the ceiling where Jensen's (0) certifies 0.51-0.94 (the classical benchmark at
+#: h = 1, 3, the scalar loops with b < 0, the pendulum loops), orders 2 and 3 add at most 0.024 there with a larger c
+#: (250 and 902 against 7.4 and 58 on a scalar loop and the benchmark at h = 1); on n10-1 Jensen's already reached
+#: 0.9995 (the delay-independent functional 0.86) and Wirtinger's LMI (size 54 against 34) solved 1.3 times slower.
+#: The default functional of the certificates stays the delay-independent one: it certifies less (nothing on the
+#: classical benchmark, which is not stable for every delay; 0.29-0.90 of the ceiling on the others) but with
+#: c = 1.2-3.9 against 4.8-1500, in 2-7 times less time, and the committed reports rest on it.
+DEFAULT_ORDER = 1
+#: The default order of :func:`certified_delay_margin`: on the classical benchmark (tests/test_bessel_legendre.py)
+#: orders 1, 2, 3 certify 6.0592, 6.1688, 6.1723 of the exact 6.1726, and higher orders at most 6.17249
+MARGIN_ORDER = 3
 # solver="auto": IPM for LMIs of this size and larger, Clarabel below (per solve; benchmarks/RESULTS.md's table from
 # bench_certificates.py: size 16 about even (0.8-1.1x between runs), 22 IPM 2.3x faster, 34 (n = 10) 4.2x)
 _AUTO_IPM_SIZE = 18
+_REFINE = 1e-8  # the IPM's refinement (solve_margin) in the delay-margin bisection
 _THREADED = ("CLARABEL", "SCS")  # solvers that release the GIL: the search's two probes run in two threads
-_MARGIN = 1e-9  # required -lambda_max of the LMI (and lambda_min of P), relative to the size of its terms
-_SLOPE_STEP = 1e-6  # central-difference step for phi'(0)
-_MAX_VERTICES = 10  # at most 2**10 frozen vertex systems
-_AUTO_VERTICES = 8  # by default the vertices are computed up to this many
-# sin v / v >= cos(v*) at the root v* = 4.4934094579 of tan v = v, min sinc = -0.21723362821122...; rounded
-# down. (|sin v / v| <= 1/|v| < 0.2172 for |v| > 4.61, and v* is the only critical point in (0, 4.61] below 0.)
-KNOWN_SECTORS: tuple[tuple[Nonlinearity, tuple[float, float]], ...] = (
-    (SIN, (-0.2172336283, 1.0)),
-    (TANH, (0.0, 1.0)),
-    (SAT, (0.0, 1.0)),
-)
-_B_STEPS = 16  # at most this many solves per Halanay probe after the first, on log b in [1e-4, 10] ||[A E]||
-_B_TOL = 5e-3  # ... or until the bracket on log b is this short (the golden section's 16 steps reached 5.3e-3)
-# rate search (_search): an interpolation round that shrinks the bracket less than _SHRINK times is followed by a
-# trisection; a far tangent estimate is probed with a second rate _WIDEN * step beyond it (tuned on 11 systems)
-_SHRINK = 2.0
-_WIDEN = 0.25
-
-
-@dataclass(frozen=True, eq=False)
-class LureDDE:
-    """The retarded Lur'e DDE ``x' = A[0] x + sum_j A[j] x(t - delta_j) + E w`` with ``w`` in a sector.
-
-    Attributes
-    ----------
-    A : ndarray, shape (k+1, n, n)
-    E : ndarray, shape (n, r)
-    C : ndarray, shape (k+1, r, n)
-        ``v = C[0] x + sum_j C[j] x(t - delta_j)``; ``w_i`` lies in the sector ``[sector_min_i,
-        sector_max_i]`` of ``v_i``: ``(w_i - sector_min_i v_i)(sector_max_i v_i - w_i) >= 0``.
-    delays : tuple of float
-    sector_min, sector_max : ndarray, shape (r,)
-    slope0 : ndarray, shape (r,)
-        ``phi_i'(0)`` (central difference), the slopes of the linearisation at 0.
-    assumption : {"assumption1", "assumption2"}
-    label : str
-        What the DDE is, for messages.
-    """
-
-    A: np.ndarray
-    E: np.ndarray
-    C: np.ndarray
-    delays: tuple[float, ...]
-    sector_min: np.ndarray
-    sector_max: np.ndarray
-    slope0: np.ndarray
-    assumption: str
-    label: str
-
-    @property
-    def n(self) -> int:
-        """State dimension."""
-        return self.A.shape[1]
-
-    @property
-    def k(self) -> int:
-        """Number of delays."""
-        return len(self.delays)
-
-    @property
-    def r(self) -> int:
-        """Number of nonlinearities."""
-        return self.E.shape[1]
-
-    def frozen(self, s: np.ndarray) -> tuple[np.ndarray, list[tuple[float, np.ndarray]]]:
-        """The linear DDE with ``w = diag(s) v``, as ``(A0, delayed)`` for :func:`spectral_abscissa`."""
-        mats = self.A + np.einsum("ni,i,jim->jnm", self.E, np.asarray(s, dtype=float), self.C)
-        return mats[0], [(dl, mats[j + 1]) for j, dl in enumerate(self.delays)]
-
-
-def _structure(system: RetardedSystem, argument: str) -> Any:
-    if not isinstance(system, RetardedSystem):
-        raise InputError("system", system, "must be a RetardedSystem", "build it with lure_system(...)")
-    if system.structure is None:
-        raise InputError(
-            "system",
-            system.name,
-            f"must have the structured (Lur'e) form for {argument}",
-            "build it with lure_system(...), or use simulation evidence (checks.check_assumptions)",
-        )
-    return system.structure
-
-
-def _slope0(structure: Any) -> np.ndarray:
-    h = _SLOPE_STEP
-    vals = [float((np.asarray(p(np.array([h]))) - np.asarray(p(np.array([-h]))))[0]) / (2 * h) for p in structure.phi]
-    return np.clip(np.array(vals, dtype=float), structure.slope_min, structure.slope_max)
-
-
-def _dde(
-    system: RetardedSystem, A0: np.ndarray, lo: np.ndarray, hi: np.ndarray, assumption: str, label: str
-) -> LureDDE:
-    s = system.structure
-    A = np.concatenate([A0[None], s.A[1:]])
-    return LureDDE(A, s.E, s.C, system.delays, lo, hi, _slope0(s), assumption, label)
-
-
-def _sectors(structure: Any, sector: Sequence[tuple[float, float]] | None) -> tuple[np.ndarray, np.ndarray]:
-    """Sector bounds of ``phi_i(v) / v``: declared (sampled), known, or the slope bounds."""
-    lo, hi = structure.slope_min.copy(), structure.slope_max.copy()
-    if sector is None:
-        for i, p in enumerate(structure.phi):
-            known = next((b for q, b in KNOWN_SECTORS if q is p), None)
-            if known is not None:
-                lo[i], hi[i] = max(lo[i], known[0]), min(hi[i], known[1])
-        return lo, hi
-    bounds = np.asarray(sector, dtype=float)
-    if (
-        bounds.shape != (len(structure.phi), 2)
-        or not np.all(np.isfinite(bounds))
-        or np.any(bounds[:, 0] > bounds[:, 1])
-    ):
-        raise InputError(
-            "sector",
-            sector,
-            f"must be {len(structure.phi)} finite pairs (lo, hi) with lo <= hi",
-            "declare one sector per nonlinearity",
-        )
-    grid = np.concatenate([-np.geomspace(1e-6, 1e3, 4000), np.geomspace(1e-6, 1e3, 4000)])
-    for i, p in enumerate(structure.phi):
-        ratio = np.asarray(p(grid), dtype=float) / grid
-        tol = 1e-9 * max(1.0, float(np.abs(bounds[i]).max()))
-        if ratio.min() < bounds[i, 0] - tol or ratio.max() > bounds[i, 1] + tol:
-            raise InputError(
-                "sector",
-                sector,
-                f"is violated by {p.name}: sampled phi(v)/v spans [{ratio.min():.6g}, {ratio.max():.6g}]",
-                "declare a sector that contains it",
-            )
-    return np.maximum(lo, bounds[:, 0]), np.minimum(hi, bounds[:, 1])
-
-
-def closed_loop_dde(
-    system: RetardedSystem, controller: Controller, *, sector: Sequence[tuple[float, float]] | None = None
-) -> LureDDE:
-    """The delay-free closed loop (s2) of Assumption 1 with ``alpha(x) = K x``: ``A[0] = A0 + B K``.
-
-    Parameters
-    ----------
-    system : RetardedSystem
-        With the structured form (:func:`~seqpred_verify.model.system.lure_system`).
-    controller : Controller
-        Linear (``controller.K``).
-    sector : sequence of (lo, hi), optional
-        Declared sectors ``lo_i <= phi_i(v) / v <= hi_i`` (checked by sampling on ``|v|`` in
-        [1e-6, 1e3]); by default :data:`KNOWN_SECTORS` for the package's nonlinearities and the
-        slope bounds otherwise. Each is intersected with the slope bounds.
-    """
-    s = _structure(system, "the Assumption 1 certificate")
-    lo, hi = _sectors(s, sector)
-    if not isinstance(controller, Controller) or controller.K is None:
-        raise InputError(
-            "controller",
-            controller,
-            "must be a linear Controller with gain K",
-            "use linear_controller(K); a nonlinear alpha gets simulation evidence only",
-        )
-    K = np.asarray(controller.K, dtype=float)
-    if K.shape != (system.p, system.n):
-        raise InputError(
-            "controller.K", K, f"must have shape (p, n) = ({system.p}, {system.n})", "pass one row per input"
-        )
-    return _dde(
-        system, s.A[0] + s.B @ K, lo, hi, "assumption1", f"closed loop (s2) of {system.name} with {controller.name}"
-    )
-
-
-def observer_error_dde(system: RetardedSystem, observer: Observer) -> LureDDE:
-    """The error dynamics (err) of a Luenberger observer (Assumption 2): ``A[0] = A0 - L H``.
-
-    The increments ``phi(v) - phi(v - Delta v)`` lie in the sector of the slope bounds (not a narrower
-    sector of ``phi`` itself).
-    """
-    s = _structure(system, "the Assumption 2 certificate")
-    if s.H is None:
-        raise InputError("system", system.name, "must have a linear output y = H x", "pass H to lure_system")
-    if not isinstance(observer, Observer) or observer.L is None:
-        raise InputError(
-            "observer",
-            observer,
-            "must be a Luenberger Observer with gain L",
-            "use luenberger(system, L); a general F gets simulation evidence only",
-        )
-    return _dde(
-        system,
-        s.A[0] - np.asarray(observer.L, dtype=float) @ s.H,
-        s.slope_min,
-        s.slope_max,
-        "assumption2",
-        f"observer error (err) of {system.name} with {observer.name}",
-    )
-
-
-# --------------------------------------------------------------------------------------------------
-# Exact rates of the frozen linear systems
-# --------------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class LinearisationRates:
-    """Exact decay rates of the frozen linear systems ``w = diag(s) v``.
+class SearchRecord:
+    """How a certificate was found.
 
     Attributes
     ----------
-    linearised : float
-        ``-abscissa`` at ``s = phi'(0)`` (the linearisation at 0).
-    converged : bool
-        Whether every spectral computation converged.
-    vertex_slopes : ndarray, shape (V, r)
-        The slope vertices (empty when not computed: see :func:`linearisation_rates`).
-    vertex_rates : ndarray, shape (V,)
-        Exact rate at each vertex.
-    ceiling : float
-        ``min(linearised, vertex_rates)``: no certificate valid for the whole slope class can exceed it.
+    solver_status : str
+        The solvers' status of the accepted solve (or of the last attempt).
+    solves : int
+        SDP solves (fallbacks included).
+    rounds : int
+        Rounds of the rate search (:func:`~.search.search_rate`): one solve each by bisection, two concurrent ones
+        by interpolation (Halanay: more per probe, :class:`~.search.HalanayProbe`).
+    seconds : float
+        Wall time.
     """
 
-    linearised: float
-    converged: bool
-    vertex_slopes: np.ndarray
-    vertex_rates: np.ndarray
-    ceiling: float
-
-
-def linearisation_rates(dde: LureDDE, *, vertices: bool | None = None) -> LinearisationRates:
-    """Exact rates of the linearisation at 0 and of the slope vertices (:func:`spectral_abscissa`).
-
-    Parameters
-    ----------
-    dde : LureDDE
-    vertices : bool, optional
-        Compute the ``2**r`` vertex rates (``r`` counting non-degenerate slope intervals, at most 10);
-        by default only when there are at most 8 vertices.
-    """
-    lin = spectral_abscissa(*dde.frozen(dde.slope0))
-    keep = dde.sector_max > dde.sector_min
-    active = int(keep.sum())
-    if vertices is None:
-        vertices = 2**active <= _AUTO_VERTICES
-    if dde.r and vertices and active <= _MAX_VERTICES:
-        corners = itertools.product(
-            *[(lo, hi) if kp else (lo,) for lo, hi, kp in zip(dde.sector_min, dde.sector_max, keep, strict=True)]
-        )
-        slopes = np.array(list(corners), dtype=float).reshape(-1, dde.r)
-    else:
-        slopes = np.zeros((0, dde.r))
-    results = [spectral_abscissa(*dde.frozen(s)) for s in slopes]
-    rates = np.array([res.decay_rate for res in results])
-    ceiling = float(min(lin.decay_rate, rates.min(initial=math.inf)))
-    return LinearisationRates(
-        lin.decay_rate, bool(lin.converged and all(res.converged for res in results)), slopes, rates, ceiling
-    )
-
-
-# --------------------------------------------------------------------------------------------------
-# The LMI
-# --------------------------------------------------------------------------------------------------
-
-
-class _Lmi:
-    """``Theta(P, Q, t) <= -s I``, ``P >= s I``, ``tr P = 1``, maximising ``s``: by the dedicated interior-point
-    method (:mod:`.margin_ipm`, ``"IPM"``) or one cvxpy problem re-solved with parameters (``"CLARABEL"``, ``"SCS"``).
-
-    ``Theta = sym(S0^T P Acat) + c S0^T P S0 + sum_j (S0^T X_j S0 - S_j^T Y_j S_j) + sum_i t_i Sigma_i``
-    on ``xi = (x, x(t - delta_1), ..., w)``, with ``X_j = Q_j, Y_j = e^{-2 mu delta_j} Q_j, c = 2 mu``
-    (Krasovskii) or ``X_j = 0, Y_j = b P, c = a`` (Halanay); ``Sigma_i`` is the sector form. The
-    delay-dependent Krasovskii functional adds ``delta_j^2 Acat^T R_j Acat - e^{-2 mu delta_j} D_j^T R_j D_j``
-    with ``D_j = S0 - S_j`` (Jensen's inequality on its double integral).
-    """
-
-    def __init__(
-        self,
-        dde: LureDDE,
-        method: Method,
-        solver: str,
-        fallback: bool,
-        solver_options: Mapping[str, Any],
-        delay_dependent: bool = False,
-    ) -> None:
-        n, k = dde.n, dde.k
-        fold = dde.sector_max <= dde.sector_min
-        A = dde.A + np.einsum("ni,i,jim->jnm", dde.E[:, fold], dde.sector_min[fold], dde.C[:, fold])
-        E, C = dde.E[:, ~fold], dde.C[:, ~fold]
-        lo, hi = dde.sector_min[~fold], dde.sector_max[~fold]
-        r = E.shape[1]
-        self.dde, self.method, self.k, self.n = dde, method, k, n
-        size = self.size = n * (k + 1) + r
-        self.acat = np.hstack(list(A) + [E])
-        eye = np.eye(size)
-        self.sel = [eye[j * n : (j + 1) * n] for j in range(k + 1)]
-        ccat = np.hstack(list(C) + [np.zeros((r, r))])
-        wsel = eye[n * (k + 1) :]
-        self.sigma = [np.outer(wsel[i] - lo[i] * ccat[i], hi[i] * ccat[i] - wsel[i]) for i in range(r)]
-        self.sigma = [m + m.T for m in self.sigma]
-        self.n_q = k if method == "krasovskii" else 0
-        self.n_r = k if delay_dependent else 0
-        self.solvers = (solver,) + tuple(o for o in _SOLVERS if o != solver and fallback)
-        self.options = dict(solver_options)
-        self.solves = 0
-        self._cvxpy: dict[str, Any] | None = None  # built on the first cvxpy solve
-
-    def cvxpy_problem(self) -> dict[str, Any]:
-        """The parametrised cvxpy problem (built once): its variables, parameters and ``problem``."""
-        if self._cvxpy is None:
-            n, k, r = self.n, self.k, len(self.sigma)
-            P = cp.Variable((n, n), symmetric=True)
-            Q = [cp.Variable((n, n), symmetric=True) for _ in range(self.n_q)]
-            R = [cp.Variable((n, n), symmetric=True) for _ in range(self.n_r)]
-            t = cp.Variable(r, nonneg=True) if r else None  # cvxpy has no empty variables
-            s, c = cp.Variable(), cp.Parameter(nonneg=True)
-            w = cp.Parameter(k, nonneg=True)  # e^{-2 mu delta_j} (Krasovskii) or b (Halanay)
-            size = self.acat.shape[1]
-            cons = [self.theta(P, Q, R, t, c, w) << -s * np.eye(size), P >> s * np.eye(n), cp.trace(P) == 1, s <= 1]
-            cons += [q >> 0 for q in Q + R]
-            self._cvxpy = {
-                "P": P,
-                "Q": Q,
-                "R": R,
-                "t": t,
-                "s": s,
-                "c": c,
-                "w": w,
-                "problem": cp.Problem(cp.Maximize(s), cons),
-            }
-        return self._cvxpy
-
-    def margin_lmi(self, c: float, w: np.ndarray) -> MarginLmi:
-        """``Theta`` at ``(c, w)`` as congruence terms per variable (``P``, ``Q_j``, ``R_j``) for :mod:`.margin_ipm`."""
-        s0, zero = self.sel[0], np.zeros_like(self.sel[0])
-        if self.method == "krasovskii":
-            terms = [[(s0, self.acat + c / 2 * s0)]]
-            terms += [[(s0, s0 / 2), (self.sel[j + 1], -w[j] / 2 * self.sel[j + 1])] for j in range(self.n_q)]
-            terms += [
-                [
-                    (self.acat, self.dde.delays[j] ** 2 / 2 * self.acat),
-                    (s0 - self.sel[j + 1], -w[j] / 2 * (s0 - self.sel[j + 1])),
-                ]
-                for j in range(self.n_r)
-            ]
-        else:
-            terms = [
-                [(s0, self.acat + c / 2 * s0)] + [(self.sel[j + 1], -w[j] / 2 * self.sel[j + 1]) for j in range(self.k)]
-            ]
-        most = max(len(v) for v in terms)
-        factors = np.array([[np.array(term) for term in v] + [np.array((zero, zero))] * (most - len(v)) for v in terms])
-        margin = np.arange(len(terms)) == 0
-        return MarginLmi(margin, factors, np.array(self.sigma).reshape(-1, self.size, self.size))
-
-    def theta(self, P: Any, Q: list[Any], R: list[Any], t: Any, c: Any, w: Any) -> Any:
-        """The matrix ``Theta`` for cvxpy expressions or numpy values (same code for both)."""
-        s0 = self.sel[0]
-        out = s0.T @ P @ self.acat
-        out = out + out.T + c * (s0.T @ P @ s0)
-        for j in range(self.k):
-            sj = self.sel[j + 1]
-            if self.method == "krasovskii":
-                out = out + s0.T @ Q[j] @ s0 - w[j] * (sj.T @ Q[j] @ sj)
-                if R:
-                    dj = s0 - sj
-                    out = out + self.dde.delays[j] ** 2 * (self.acat.T @ R[j] @ self.acat) - w[j] * (dj.T @ R[j] @ dj)
-            else:
-                out = out - w[j] * (sj.T @ P @ sj)
-        for i, sig in enumerate(self.sigma):
-            out = out + t[i] * sig
-        return out
-
-    def solve(self, c: float, w: np.ndarray) -> tuple[str, dict[str, Any] | None, float, np.ndarray]:
-        """Solve at the parameters, with each of :attr:`solvers` in turn until one reports ``optimal``.
-
-        Returns
-        -------
-        status : str
-        values : dict or None
-            The re-checked values (None if not certified).
-        s : float
-            The maximised margin (``-inf`` when no solver reached ``optimal``).
-        gradient : ndarray, shape (k + 1,)
-            ``(ds/dc, ds/dw_1, ..., ds/dw_k)`` (:meth:`sensitivity`; nan when not solved).
-        """
-        w = np.asarray(w, dtype=float)
-        status = "not run"
-        for name in self.solvers:
-            self.solves += 1
-            options = self.options if name == self.solvers[0] else {}
-            try:  # solver warnings are silenced by the caller (_certificate): catch_warnings is not thread-safe
-                status, found = self._ipm(c, w, options) if name == "IPM" else self._conic(name, c, w, options)
-            except Exception as exc:  # a failing solver (or a bad option) gives "inconclusive", never an exception
-                status = f"{name}: solver error ({type(exc).__name__}: {exc})"
-                continue
-            if found is not None:
-                margin, values, Z = found
-                gradient = self.sensitivity(*values, Z)
-                if margin <= 0:
-                    return status, None, margin, gradient
-                return status, self.recheck(*values, c, w), margin, gradient
-        return status, None, -math.inf, np.full(self.k + 1, math.nan)
-
-    def _ipm(self, c: float, w: np.ndarray, options: Mapping[str, Any]) -> tuple[str, Any]:
-        """``(status, (s, (P, Q, R, t), Z) or None)`` by :func:`~.margin_ipm.solve_margin`."""
-        sol = solve_margin(self.margin_lmi(c, w), **options)
-        if sol.status != "optimal":
-            return f"IPM: {sol.status}", None
-        X = list(sol.X)
-        values = (X[0], X[1 : 1 + self.n_q], X[1 + self.n_q :], sol.t)
-        return "IPM: optimal", (sol.s, values, sol.Z)
-
-    def _conic(self, name: str, c: float, w: np.ndarray, options: Mapping[str, Any]) -> tuple[str, Any]:
-        """``(status, (s, (P, Q, R, t), Z) or None)`` by cvxpy with solver ``name``."""
-        cvx = self.cvxpy_problem()
-        cvx["c"].value, cvx["w"].value = c, w
-        problem = cvx["problem"]
-        problem.solve(solver=name, **options)
-        status = f"{name}: {problem.status}"
-        if problem.status != "optimal" or cvx["s"].value is None:
-            return status, None
-        t = cvx["t"].value if cvx["t"] is not None else np.zeros(0)
-        values = (cvx["P"].value, [q.value for q in cvx["Q"]], [q.value for q in cvx["R"]], t)
-        return status, (float(cvx["s"].value), values, problem.constraints[0].dual_value)
-
-    def sensitivity(
-        self, P: np.ndarray, Q: list[np.ndarray], R: list[np.ndarray], t: np.ndarray, Z: np.ndarray | None
-    ) -> np.ndarray:
-        """``(ds/dc, ds/dw_1, ..., ds/dw_k)`` of the optimal margin at the solution just found.
-
-        ``Theta`` is affine in ``c`` and in each ``w_j``, so by the envelope theorem ``ds/dp = -<Z, dTheta/dp>``
-        with ``Z`` the multiplier of ``Theta <= -s I`` (exact where the solution is unique; nan without ``Z``).
-        """
-        if Z is None:
-            return np.full(self.k + 1, math.nan)
-        unit = np.eye(self.k + 1)
-        base = self.theta(P, Q, R, t, 0.0, unit[0, 1:])
-        return np.array([-np.sum(Z * (self.theta(P, Q, R, t, e[0], e[1:]) - base)) for e in unit])
-
-    def recheck(
-        self, P: np.ndarray, Q: list[np.ndarray], R: list[np.ndarray], t: np.ndarray, c: float, w: np.ndarray
-    ) -> dict[str, Any] | None:
-        """Re-check the inequality in numpy on the matrices actually used; None when it fails.
-
-        ``P`` is symmetrised, ``t`` clipped to ``>= 0`` and each ``Q_j``, ``R_j`` projected onto the PSD cone;
-        then ``lambda_max(Theta) <= -margin`` and ``lambda_min(P) >= margin`` are required with
-        ``margin = 1e-9`` times the size of the terms of ``Theta``.
-        """
-        P = (P + P.T) / 2
-        t = np.maximum(np.asarray(t, dtype=float).reshape(-1), 0.0)
-        Qp, Rp = [_psd(q) for q in Q], [_psd(q) for q in R]
-        theta = self.theta(P, Qp, Rp, t, c, w)
-        acat = np.linalg.norm(self.acat, 2)
-        scale = (
-            np.linalg.norm(P, 2) * (2 * acat + abs(c) + float(np.sum(w)))
-            + sum(np.linalg.norm(q, 2) * (1 + wj) for q, wj in zip(Qp, w, strict=False))
-            + sum(
-                np.linalg.norm(q, 2) * (dl**2 * acat**2 + 4 * wj)
-                for q, dl, wj in zip(Rp, self.dde.delays, w, strict=False)
-            )
-            + sum(ti * np.linalg.norm(sig, 2) for ti, sig in zip(t, self.sigma, strict=True))
-        )
-        margin = _MARGIN * max(scale, 1e-300)
-        top = float(np.linalg.eigvalsh(theta)[-1])
-        low = float(np.linalg.eigvalsh(P)[0])
-        if not (top <= -margin and low >= _MARGIN * np.linalg.norm(P, 2)):
-            return None
-        return {"P": P, "Q": Qp, "R": Rp, "t": t, "lambda_max_theta": top, "lambda_min_P": low, "margin": margin}
-
-
-def _psd(m: np.ndarray) -> np.ndarray:
-    """The projection of the symmetric part of ``m`` onto the PSD cone."""
-    ev, vec = np.linalg.eigh((m + m.T) / 2)
-    return (vec * np.maximum(ev, 0.0)) @ vec.T
-
-
-# --------------------------------------------------------------------------------------------------
-# Certificates
-# --------------------------------------------------------------------------------------------------
+    solver_status: str
+    solves: int
+    rounds: int
+    seconds: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -567,63 +107,104 @@ class StabilityCertificate:
     Attributes
     ----------
     dde : LureDDE
-    method : {"krasovskii", "halanay"}
+    functional : Functional
+        The method and the order of the functional.
     verdict : {"holds", "inconclusive"}
         ``holds`` only with a solver-optimal, numpy-re-checked solution.
     rate : float
         Certified decay rate of ``||x||`` (0 when none).
     c : float
         The overshoot constant (``inf`` when none).
-    mu : float
-        Krasovskii: the weight's rate (= ``rate``); Halanay: 0.
-    halanay : HalanayCertificate or None
-        Halanay: Lemma 1 with ``(a, k b, max delta)`` for ``V``; ``rate = halanay.norm_rate``.
-    P : ndarray or None
-    Q : tuple of ndarray
-        Krasovskii weights ``Q_j`` (empty for Halanay).
-    R : tuple of ndarray
-        Weights ``R_j`` of the delay-dependent (double-integral) terms (empty unless used).
-    t : ndarray or None
-        Sector multipliers (for the nonlinearities with ``sector_min < sector_max``).
-    lambda_max_theta, lambda_min_P, margin : float
-        The numpy re-check: ``lambda_max(Theta) <= -margin``, ``lambda_min(P) > 0``.
-    solver_status : str
-        Status of the last solve that was accepted (or of the last attempt).
     rates : LinearisationRates
         Exact rates of the linearisation and the slope vertices.
-    ratio : float
-        ``rate / rates.linearised``.
-    solves : int
-        Number of SDP solves.
-    rounds : int
-        Rounds of the rate search (:func:`_search`): one solve each by bisection, two concurrent ones by
-        interpolation (Halanay: more per probe, see :func:`_probe`).
-    seconds : float
-        Wall time.
+    search : SearchRecord
+    solution : LmiSolution or None
+        The re-checked solution (its ``P``, ``Q``, ``R``, ``t`` and re-check figures are also attributes here).
+    halanay : HalanayCertificate or None
+        Halanay: Lemma 1 with ``(a, k b, max delta)`` for ``V``; ``rate = halanay.norm_rate``.
     message : str
     """
 
     dde: LureDDE
-    method: str
+    functional: Functional
     verdict: VerdictValue
     rate: float
     c: float
-    mu: float
-    halanay: HalanayCertificate | None
-    P: np.ndarray | None
-    Q: tuple[np.ndarray, ...]
-    R: tuple[np.ndarray, ...]
-    t: np.ndarray | None
-    lambda_max_theta: float
-    lambda_min_P: float
-    margin: float
-    solver_status: str
     rates: LinearisationRates
-    ratio: float
-    solves: int
-    rounds: int
-    seconds: float
-    message: str
+    search: SearchRecord
+    solution: LmiSolution | None = None
+    halanay: HalanayCertificate | None = None
+    message: str = ""
+
+    @property
+    def method(self) -> str:
+        """``"krasovskii"`` or ``"halanay"``."""
+        return self.functional.method
+
+    @property
+    def order(self) -> int | None:
+        """The Bessel-Legendre order (None: delay-independent or Halanay)."""
+        return self.functional.order
+
+    @property
+    def mu(self) -> float:
+        """Krasovskii: the rate of the shifted system ``z = e^{mu t} x`` (= ``rate``); Halanay: 0."""
+        return self.rate if self.method == "krasovskii" else 0.0
+
+    @property
+    def P(self) -> np.ndarray | None:
+        """The functional's matrix of ``xi^T P xi`` (:class:`~.lmi.LmiSolution`)."""
+        return None if self.solution is None else self.solution.P
+
+    @property
+    def Q(self) -> tuple[np.ndarray, ...]:
+        """Weights ``Q_j`` of ``int z^T Q_j z`` (empty for Halanay)."""
+        return () if self.solution is None else self.solution.Q
+
+    @property
+    def R(self) -> tuple[np.ndarray, ...]:
+        """Weights ``R_j`` of the double integrals (empty unless delay-dependent)."""
+        return () if self.solution is None else self.solution.R
+
+    @property
+    def t(self) -> np.ndarray | None:
+        """Sector multipliers (for the nonlinearities with ``sector_min < sector_max``)."""
+        return None if self.solution is None else self.solution.t
+
+    @property
+    def lambda_max_theta(self) -> float:
+        return math.nan if self.solution is None else self.solution.lambda_max_theta
+
+    @property
+    def lambda_min_P(self) -> float:
+        """``lambda_min`` of the matrix bounding ``V`` below (:class:`~.lmi.LmiSolution`)."""
+        return math.nan if self.solution is None else self.solution.lambda_min_P
+
+    @property
+    def margin(self) -> float:
+        """The re-check's required ``-lambda_max(Theta)``."""
+        return math.nan if self.solution is None else self.solution.margin
+
+    @property
+    def solver_status(self) -> str:
+        return self.search.solver_status
+
+    @property
+    def solves(self) -> int:
+        return self.search.solves
+
+    @property
+    def rounds(self) -> int:
+        return self.search.rounds
+
+    @property
+    def seconds(self) -> float:
+        return self.search.seconds
+
+    @property
+    def ratio(self) -> float:
+        """``rate / rates.linearised``."""
+        return self.rate / self.rates.linearised if self.rates.linearised > 0 else math.nan
 
     @property
     def statement(self) -> str:
@@ -635,12 +216,14 @@ class StabilityCertificate:
             text += f" (Lemma 1 for V = x^T P x: {self.halanay.statement})"
         return text
 
-    def to_check(self, id: str) -> Check:
-        """The verdict on "the DDE is globally exponentially stable" (Assumption 1 or 2) as a Check."""
+    def evidence(self) -> dict[str, Any]:
+        """The figures behind the verdict, for :meth:`to_check`."""
         r = self.rates
         evidence: dict[str, Any] = {
             "method": self.method,
-            "delay_dependent": bool(self.R),
+            "functional": self.functional.name,
+            "order": self.order,
+            "delay_dependent": self.order is not None,
             "rate": self.rate,
             "c": self.c,
             "mu": self.mu,
@@ -665,12 +248,13 @@ class StabilityCertificate:
             "statement": self.statement,
         }
         if self.halanay is not None:
-            evidence["halanay"] = {
-                "a": self.halanay.a,
-                "b": self.halanay.b,
-                "window": self.halanay.delay,
-                "V_rate": self.halanay.rate,
-            }
+            h = self.halanay
+            evidence["halanay"] = {"a": h.a, "b": h.b, "window": h.delay, "V_rate": h.rate}
+        return evidence
+
+    def to_check(self, id: str) -> Check:
+        """The verdict on "the DDE is globally exponentially stable" (Assumption 1 or 2) as a Check."""
+        r, evidence = self.rates, self.evidence()
         if self.verdict == "holds":
             return Check(
                 id,
@@ -701,305 +285,206 @@ class StabilityCertificate:
         )
 
 
-def _options(solver: str, solver_options: Mapping[str, Any] | None, dde: LureDDE) -> tuple[str, dict[str, Any]]:
-    """The solver (``"auto"`` resolved by the LMI's size, :data:`_AUTO_IPM_SIZE`) and its options, validated."""
-    choices = ("auto",) + _SOLVERS
+# --------------------------------------------------------------------------------------------------
+# The overshoot constant
+# --------------------------------------------------------------------------------------------------
+
+
+def overshoot(dde: LureDDE, solution: LmiSolution, mu: float) -> float:
+    """``c`` of ``||x(t)|| <= c ||x_0||_c e^{-mu t}`` for a Krasovskii certificate at rate ``mu``.
+
+    With ``z = e^{mu t} x`` and ``V`` of :mod:`.lmi` nonincreasing along ``z``: ``V(z_t) >= z^T S z`` with ``S`` the
+    Schur complement of ``Ptilde`` on the ``z`` block (``lambda_low = lambda_min(S)``; ``lambda_min(P)`` without
+    moments), and, at a start time ``t_0`` with ``|z| <= B`` on ``[t_0 - r, t_0]`` (``r = max delta_j``),
+    ``V(z_{t_0}) <= kappa B^2``: ``xi^T Ptilde xi <= lambda_max(W^{-1/2} Ptilde W^{-1/2}) (|z|^2 + sum_j sum_k (2k+1)
+    |Omega_k^j|^2)`` with ``W = diag(1, 2k+1)`` and ``sum_k (2k+1) |Omega_k^j|^2 <= (1/h_j) int |z|^2`` (Bessel),
+    plus ``lambda_max(Q_j) int |z|^2`` and, with ``R_j``, ``lambda_max(R_j) h_j^3 D^2 / 2`` for ``|z'| <= D``
+    (:func:`_bound_weights`).
+
+    * Without ``R_j`` the bound starts at ``t_0 = 0`` (``int_{-h}^0 |z|^2 <= (1 - e^{-2 mu h}) / (2 mu) ||x_0||_c^2``):
+      ``c^2 = (lambda_max(P) + sum_j lambda_max(Q_j) (1 - e^{-2 mu h_j}) / (2 mu)) / lambda_min(P)``.
+    * With ``R_j``, ``V(0)`` needs ``z'`` on the initial segment, so the bound starts at ``t_0 = r``, after the
+      transient of :func:`_transient`: ``|z| <= U ||x_0||_c`` and ``|z'| <= D U ||x_0||_c`` on ``[0, r]``, and
+      ``c = U max(1, sqrt(kappa / lambda_low))``.
+    """
+    n, k, moments = dde.n, dde.k, solution.moments
+    Pt, low = solution.positivity, _lambda_low(solution, n)
+    w = np.concatenate([np.ones(n)] + [np.full(n, 1 / math.sqrt(2 * i + 1)) for _ in range(k) for i in range(moments)])
+    top = float(np.linalg.eigvalsh(w[:, None] * Pt * w[None])[-1])
+    (w_p, w_q, w_r), growth = _bound_weights(dde, mu, moments, bool(solution.R))
+    kappa = w_p * top + sum(wq * np.linalg.eigvalsh(m)[-1] for wq, m in zip(w_q, solution.Q, strict=True))
+    kappa += sum(wr * np.linalg.eigvalsh(m)[-1] for wr, m in zip(w_r, solution.R, strict=True))
+    return growth * max(1.0, math.sqrt(kappa / low))
+
+
+def _lambda_low(solution: LmiSolution, n: int) -> float:
+    """``lambda_min`` of the Schur complement of ``Ptilde`` on the ``z`` block: ``V >= lambda_low |z|^2``."""
+    Pt = solution.positivity
+    schur = Pt[:n, :n] - Pt[:n, n:] @ np.linalg.solve(Pt[n:, n:], Pt[n:, :n]) if solution.moments else Pt
+    return float(np.linalg.eigvalsh(schur)[0])
+
+
+def _least_overshoot(lmi: RateLmi, solution: LmiSolution, mu: float) -> tuple[LmiSolution, float, str]:
+    """The solution at ``mu`` with the smallest overshoot bound: :meth:`~.lmi.RateLmi.minimise_bound` with the weights
+    of :func:`overshoot`, scaled so that ``lambda_low = 1`` and the margin is half the one of ``solution`` (which,
+    scaled, is feasible), kept when it re-checks and ``c`` is smaller; ``(solution, c, note)``."""
+    c = overshoot(lmi.dde, solution, mu)
+    weights, _ = _bound_weights(lmi.dde, mu, solution.moments, bool(solution.R))
+    eps = -solution.lambda_max_theta / (2 * _lambda_low(solution, lmi.n))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the status says what the solvers' warnings would
+        status, better = lmi.minimise_bound(solution.params, eps, weights)
+    c_better = overshoot(lmi.dde, better, mu) if better is not None else math.inf
+    if better is not None and c_better < c:
+        return better, c_better, f"; c minimised at the certified rate ({status}: {c:.4g} -> {c_better:.4g})"
+    return solution, c, f"; the minimisation of c did not improve it ({status})"
+
+
+def _bound_weights(
+    dde: LureDDE, mu: float, moments: int, delay_dependent: bool
+) -> tuple[tuple[float, np.ndarray, np.ndarray], float]:
+    """``((w_P, w_Q, w_R), U)`` of :func:`overshoot`: ``kappa = w_P lambda_max(W^{-1/2} Ptilde W^{-1/2}) +
+    sum_j w_Q_j lambda_max(Q_j) + sum_j w_R_j lambda_max(R_j)`` and ``c = U max(1, sqrt(kappa / lambda_low))``."""
+    h = np.asarray(dde.delays, dtype=float)
+    if not delay_dependent:
+        integral = h if mu == 0 else -np.expm1(-2 * mu * h) / (2 * mu)
+        return (1 + (float(np.sum(integral / h)) if moments else 0.0), integral, np.zeros(0)), 1.0
+    growth, slope = _transient(dde, mu)
+    return (1.0 + (dde.k if moments else 0), h, h**3 * slope**2 / 2), growth
+
+
+def _transient(dde: LureDDE, mu: float) -> tuple[float, float]:
+    """``(U, D)``: ``|z| <= U ||x_0||_c`` and ``|z'| <= D U ||x_0||_c`` on ``[0, r]`` for ``z = e^{mu t} x``.
+
+    ``z' = M_0 z + sum_j M_j z(t - h_j)`` with ``M_0 = A_0 + mu I + E S C_0``, ``M_j = e^{mu h_j} (A_j + E S C_j)``
+    and ``S = S_mid + Delta`` anywhere in the sector box (``|Delta_i| <= rad_i``, also time-varying), so
+    ``D^+ |z| <= m_0 |z| + sum_j beta_j |z(t - h_j)|`` with the logarithmic norm ``m_0 = mu + lambda_max(sym(A_0 +
+    E S_mid C_0)) + ||E diag(rad)|| ||C_0||`` and ``beta_j = e^{mu h_j} (||A_j + E S_mid C_j|| + ||E diag(rad)||
+    ||C_j||)``. On each step of length ``delta = min h_j`` the delayed values are bounded by the bound so far, so
+    ``|z|`` grows at most by ``max(1, e^{m_0 delta} + sum_j beta_j (e^{m_0 delta} - 1) / m_0)`` a step
+    (comparison with the scalar ODE), over ``ceil(r / delta)`` steps; ``D = ||M_0||_box + sum_j beta_j``.
+    """
+    h = np.asarray(dde.delays, dtype=float)
+    mid, rad = (dde.sector_min + dde.sector_max) / 2, (dde.sector_max - dde.sector_min) / 2
+    M = dde.A + np.einsum("ni,i,jim->jnm", dde.E, mid, dde.C)
+    er = float(np.linalg.norm(dde.E * rad, 2)) if dde.r else 0.0
+    cn = np.array([np.linalg.norm(c, 2) if c.size else 0.0 for c in dde.C])
+    m0 = mu + float(np.linalg.eigvalsh((M[0] + M[0].T) / 2)[-1]) + er * cn[0]
+    beta = sum(
+        math.exp(mu * hj) * (float(np.linalg.norm(m, 2)) + er * c) for hj, m, c in zip(h, M[1:], cn[1:], strict=True)
+    )
+    nu0 = float(np.linalg.norm(M[0] + mu * np.eye(dde.n), 2)) + er * cn[0]
+    delta = float(h.min())
+    grow = math.expm1(min(m0 * delta, 700.0))
+    step = 1 + grow + beta * (grow / m0 if m0 != 0 else delta)
+    return max(1.0, step) ** math.ceil(float(h.max()) / delta - 1e-12), nu0 + beta
+
+
+# --------------------------------------------------------------------------------------------------
+# Certificates
+# --------------------------------------------------------------------------------------------------
+
+
+def _functional(method: object, delay_dependent: bool, order: int | None) -> Functional:
+    """The functional of the arguments: ``order`` given or ``delay_dependent`` make it delay-dependent."""
+    if method not in ("krasovskii", "halanay"):
+        raise InputError("method", method, "must be 'krasovskii' or 'halanay'", "pick one")
+    if method == "halanay":
+        if delay_dependent:
+            raise InputError(
+                "delay_dependent",
+                delay_dependent,
+                "applies to the Krasovskii functional only",
+                "use method='krasovskii' or delay_dependent=False",
+            )
+        return Functional("halanay", order)
+    return Functional("krasovskii", DEFAULT_ORDER if order is None and delay_dependent else order)
+
+
+def _solvers(
+    solver: str, solver_options: Mapping[str, Any] | None, size: int, fallback: bool
+) -> tuple[tuple[str, ...], dict[str, Any]]:
+    """The solvers in order (``"auto"`` resolved by the LMI's size, :data:`_AUTO_IPM_SIZE`) and the options."""
+    choices = ("auto",) + SOLVERS
     if not isinstance(solver, str) or solver not in choices:
         raise InputError("solver", solver, f"must be one of {choices}", f"pass one of {choices}")
     if solver_options is not None and not isinstance(solver_options, Mapping):
         raise InputError("solver_options", solver_options, "must be a mapping", "pass e.g. {'max_iter': 100}")
     if solver == "auto":
-        solver = "IPM" if dde.n * (dde.k + 1) + dde.r >= _AUTO_IPM_SIZE else "CLARABEL"
-    return solver, dict(solver_options or {})
+        solver = "IPM" if size >= _AUTO_IPM_SIZE else "CLARABEL"
+    return solver_order(solver, SOLVERS, fallback), dict(solver_options or {})
 
 
-Probe = Callable[[float], tuple[str, Any, float, float]]
-Point = tuple[float, float, float, bool]  # (rate, s, ds/drate, certified)
+def _lmi(
+    dde: LureDDE, functional: Functional, solver: str, options: Mapping[str, Any] | None, fallback: bool
+) -> RateLmi:
+    size = dde.n * (1 + dde.k + dde.k * functional.moments) + int(np.sum(dde.sector_max > dde.sector_min))
+    solvers, opts = _solvers(solver, options, size, fallback)
+    return RateLmi(dde, functional, solvers, opts)
 
 
-def _estimate(points: Sequence[Point], lo: float, hi: float) -> tuple[float, float, int] | None:
-    """Where the margin ``s`` of the LMI crosses the level certification needs: ``(estimate, step, side)``, or None.
-
-    The level is 0, or the largest ``s > 0`` of a probe that failed the numpy re-check (the solver's
-    accuracy shows there).
-
-    ``s`` is smooth on each side of its root (certified rates below, uncertified above) with a slope that
-    jumps at it, so each side is extrapolated on its own: the tangent at the probe nearest to the bracket
-    ``(lo, hi)`` on each side (value and slope, :meth:`_Lmi.sensitivity`); of the tangent roots in the
-    bracket the one with the shorter ``step`` from its probe is taken. ``side`` is where the root likely is
-    relative to it: ``+1`` (above) when ``s`` is convex on that side (the slopes of its two nearest probes
-    increase, or with one probe there, the slopes of the nearest probes of both sides), ``-1`` when
-    concave, 0 when unknown.
-    """
-    # certification needs s above the solver's accuracy: a probe that failed the numpy re-check with s > 0
-    # shows that level, and the root sought is where s reaches it
-    level = max((s for _, s, _, ok in points if not ok and 0 < s < math.inf), default=0.0)
-    below = sorted(
-        ((x, s - level, g) for x, s, g, ok in points if ok and x <= lo and level < s < math.inf and g < 0), reverse=True
-    )
-    above = sorted(
-        (x, s - level, g) for x, s, g, ok in points if not ok and x >= hi and -math.inf < s < level and g < 0
-    )
-    best = None
-    for near, other in ((below, above), (above, below)):
-        if near and lo < near[0][0] - near[0][1] / near[0][2] < hi:
-            (x, s, g), step = near[0], abs(near[0][1] / near[0][2])
-            second = near[1] if len(near) > 1 else other[0] if other else (x, s, g)
-            side = int(np.sign((second[2] - g) * (second[0] - x)))
-            if best is None or step < best[1]:
-                best = (x - s / g, step, side)
-    return best
-
-
-def _search(
-    probes: Sequence[Probe], ceiling: float, rtol: float, pool: ThreadPoolExecutor
-) -> tuple[float, Any, str, int]:
-    """Largest certified rate in ``(0, ceiling)``, to a bracket of ``rtol * ceiling``; ``(0, None, status, rounds)``
-    if none.
-
-    ``probe(rate) -> (status, solution or None, s, ds/drate)`` with ``s`` the maximised margin of the LMI (finite
-    also where it is infeasible, ``-inf`` on a solver failure) and its slope (:meth:`_Lmi.sensitivity`). The
-    LMI only gets harder as the rate grows, so the certified rates form an interval ``(0, rate*)``; the search
-    keeps ``lo`` = the largest certified probe (with its solution; 0 before any) and ``hi`` = the smallest
-    uncertified probe above it (``ceiling`` before any, where no certificate can hold) and stops when
-    ``hi - lo <= rtol * ceiling``: the returned rate is certified and within ``rtol * ceiling`` of a rate that
-    failed, the guarantee of a bisection.
-
-    One probe: bisection, one solve per round, ``ceil(log2(1 / rtol))`` rounds (10 for ``rtol = 1e-3``).
-    Two probes (each with its own LMI instance, run concurrently on ``pool``; each probe always gets the
-    same slot, so the probes and the result do not depend on timing or on the number of cores): a round
-    places two rates in the bracket, by
-
-    * trisection in the first round, when :func:`_estimate` has no root in the bracket, after an
-      interpolation round that shrank the bracket less than ``_SHRINK`` times, and once
-      ``hi - lo <= 3 rtol ceiling`` (where it closes the bracket);
-    * otherwise interpolation around the tangent estimate ``e`` of the root (:func:`_estimate`): ``e`` and
-      ``e -+ spread`` on the side where the root likely is (a pair centred on ``e`` when unknown), clipped
-      inside the bracket, with ``spread = _WIDEN * step`` (the tangent's error was 5-20 % of its step) or
-      ``0.99 rtol ceiling`` when that is below ``3 rtol ceiling``: such a pair closes the bracket when ``e``
-      is within ``0.99 rtol ceiling`` of the root (centred: ``0.495``).
-
-    A trisection round shrinks the bracket 3 times, an interpolation round either ``_SHRINK = 2`` times or
-    is followed by a trisection, so the bracket shrinks at least ``sqrt(3)`` times a round on average and at
-    most ``1 + ceil(2 log3(1 / rtol))`` rounds are run (14 for ``rtol = 1e-3``; bisection: 10 serial solves).
-    Measured (Krasovskii, ``rtol = 1e-3``): 2-5 rounds (mostly 3-4) on the random n = 10 Lur'e systems
-    ``random_lure_system(1..14)`` (``benchmarks/bench_certificates.py`` times seeds 1-10), 2-4 on the
-    pendulum, observer and scalar systems of ``tests/test_lyapunov.py``.
-    """
-    tol = rtol * ceiling
-    half = 0.495 * tol  # a pair 0.99 tol apart: within tol in floating point
-    lo, hi, best, best_status, status = 0.0, ceiling, None, "", "not run"
-    points: list[Point] = []
-    rounds, trust = 0, False
-    while hi - lo > tol:
-        width = hi - lo
-        estimate = _estimate(points, lo, hi) if len(probes) > 1 and trust and width > 3 * tol else None
-        if len(probes) == 1:
-            rates = [lo + width / 2]
-        elif estimate is None:
-            rates = [lo + width / 3, lo + 2 * width / 3]
-        else:
-            e, step, side = estimate
-            spread = _WIDEN * step if _WIDEN * step > 3 * tol else 2 * half
-            first = min(max(e - spread * (1 - side) / 2, lo + half), hi - 3 * half)
-            rates = [first, min(max(first + spread, first + 2 * half), hi - half)]
-        results = list(pool.map(lambda probe, rate: probe(rate), probes, rates))
-        rounds += 1
-        for rate, (status_i, sol, margin, slope) in zip(rates, results, strict=True):
-            points.append((rate, margin, slope, sol is not None))
-            status = status_i
-            if sol is not None and rate > lo:
-                lo, best, best_status = rate, sol, status_i
-        hi = min([x for x, _, _, ok in points if not ok and x > lo], default=ceiling)
-        trust = estimate is None or hi - lo <= width / _SHRINK
-    return lo, best, best_status if best is not None else status, rounds
-
-
-def _probe(lmi: _Lmi, method: Method) -> Probe:
-    """The search's probe on one LMI instance: ``rate -> (status, solution or None, s, ds/drate)``.
-
-    Krasovskii: one solve at ``mu = rate`` (``c = 2 mu``, ``w_j = e^{-2 mu delta_j}``). Halanay (norm rate
-    ``rho``, ``lambda = 2 rho``, ``a = lambda + k b e^{lambda r}``): the ``b`` of this probe's last success
-    first, then ``s`` maximised over ``log b`` in ``[1e-4, 10] ||[A E]||`` until a solution is certified: bisection
-    on the sign of ``ds/dlog b`` (the LMI's dual, :meth:`_Lmi.sensitivity`), regula falsi once the maximum is
-    bracketed, to a bracket of ``_B_TOL`` (:func:`halanay_lmi_certificate`; a golden section needs 16 steps to
-    that bracket); the slope returned is taken at fixed ``b``.
-    """
-    dde = lmi.dde
-    delays = np.asarray(dde.delays, dtype=float)
-    window = float(delays.max(initial=0.0))
-    scale = float(np.linalg.norm(lmi.acat, 2))
-    last = {"log_b": math.log(scale)}
-
-    def lk(mu: float) -> tuple[str, Any, float, float]:
-        w = np.exp(-2 * mu * delays)
-        status, sol, margin, grad = lmi.solve(2 * mu, w)
-        return status, sol, margin, float(2 * grad[0] - grad[1:] @ (2 * delays * w))
-
-    def halanay(rho: float) -> tuple[str, Any, float, float]:
-        lam = 2 * rho  # V decays at twice the norm rate
-
-        def attempt(log_b: float) -> tuple[str, Any, float, float, float]:
-            """``(status, solution, s, ds/drho at fixed b, ds/dlog b)``."""
-            b = math.exp(log_b) if dde.k else 0.0
-            grow = dde.k * b * math.exp(lam * window)
-            status, sol, margin, grad = lmi.solve(lam + grow, np.full(dde.k, b))
-            if sol is not None:
-                sol["b"], last["log_b"] = b, log_b
-            return (
-                status,
-                sol,
-                margin,
-                float(grad[0] * 2 * (1 + window * grow)),
-                float(grad[0] * grow + b * np.sum(grad[1:])),
-            )
-
-        x = last["log_b"]  # the b of the last success first
-        best = result = attempt(x)
-        if best[1] is not None or not dde.k:
-            return best[:4]
-        # maximise s over log b in [1e-4, 10] ||[A E]||: bisection on the sign of ds/dlog b, and the secant
-        # (regula falsi) once bracketed, unless the last step shrank the bracket less than twice
-        lo, hi, g_lo, g_hi = math.log(1e-4 * scale), math.log(10.0 * scale), math.nan, math.nan
-        width = hi - lo
-        for _ in range(_B_STEPS):
-            g = result[4]
-            if not math.isfinite(g):
-                break
-            if g > 0:
-                lo, g_lo = x, g
-            else:
-                hi, g_hi = x, g
-            if hi - lo <= _B_TOL or abs(g) * (hi - lo) <= 1e-9:
-                break
-            secant = not (math.isnan(g_lo) or math.isnan(g_hi)) and hi - lo <= width / 2
-            width = hi - lo
-            x = lo + g_lo / (g_lo - g_hi) * (hi - lo) if secant else (lo + hi) / 2
-            x = min(max(x, lo + 0.05 * (hi - lo)), hi - 0.05 * (hi - lo))
-            result = attempt(x)
-            best = max(best, result, key=lambda r: (r[1] is not None, r[2]))
-            if result[1] is not None:
-                break
-        return best[:4]
-
-    return lk if method == "krasovskii" else halanay
-
-
-def _overshoot(dde: LureDDE, sol: Mapping[str, Any], mu: float) -> float:
-    """``c`` of ``||x(t)|| <= c ||x_0||_c e^{-mu t}`` for the Krasovskii functional (module docstring).
-
-    With ``R_j`` terms ``V(0)`` needs ``||x'||`` on the initial segment, so the bound starts at ``t = r``
-    (``r = max delta_j``): ``||x'|| <= L ||x_t||_c`` with ``L = sum_j (||A_j|| + ||E|| max|sector| ||C_j||)``,
-    ``||x_t||_c <= e^{L t} ||x_0||_c`` (Gronwall), hence ``c = e^{(L + mu) r} max(1, sqrt(kappa / lambda_min(P)))``,
-    ``kappa = lambda_max(P) + sum_j lambda_max(Q_j) (1 - e^{-2 mu delta_j}) / (2 mu)
-    + sum_j lambda_max(R_j) delta_j^3 L^2 / 2``.
-    """
-    ev = np.linalg.eigvalsh(sol["P"])
-    kappa = ev[-1] + sum(
-        float(np.linalg.eigvalsh(q)[-1]) * -math.expm1(-2 * mu * dl) / (2 * mu)
-        for q, dl in zip(sol["Q"], dde.delays, strict=True)
-    )
-    if not sol["R"]:
-        return math.sqrt(kappa / ev[0])
-    smax = float(np.max(np.maximum(np.abs(dde.sector_min), np.abs(dde.sector_max)), initial=0.0))
-    growth = sum(
-        np.linalg.norm(a, 2) + np.linalg.norm(dde.E, 2) * smax * np.linalg.norm(c, 2)
-        for a, c in zip(dde.A, dde.C, strict=True)
-    )
-    kappa += sum(
-        float(np.linalg.eigvalsh(q)[-1]) * dl**3 * growth**2 / 2 for q, dl in zip(sol["R"], dde.delays, strict=True)
-    )
-    return math.exp((growth + mu) * max(dde.delays)) * max(1.0, math.sqrt(kappa / ev[0]))
+def _run_search(lmis: list[RateLmi], ceiling: float, rtol: float) -> SearchResult:
+    """The rate search on one probe per LMI (two run concurrently where the solver releases the GIL)."""
+    probes: list[Probe] = [
+        krasovskii_probe(lmi) if lmi.functional.method == "krasovskii" else HalanayProbe(lmi) for lmi in lmis
+    ]
+    threads = len(lmis) if lmis[0].solvers[0] in _THREADED else 1  # the IPM holds the GIL most of the time
+    with warnings.catch_warnings(), ThreadPoolExecutor(threads) as pool:
+        warnings.simplefilter("ignore")  # the statuses say what the solvers' warnings would
+        return search_rate(probes, ceiling, rtol, pool)
 
 
 def _certificate(
     dde: LureDDE,
-    method: Method,
+    functional: Functional,
     rates: LinearisationRates | None,
     rtol: float,
     solver: str,
     fallback: bool,
     solver_options: Mapping[str, Any] | None,
-    delay_dependent: bool,
     search: Search,
+    minimise_c: bool | None,
 ) -> StabilityCertificate:
     if not isinstance(dde, LureDDE):
         raise InputError("dde", dde, "must be a LureDDE", "build it with closed_loop_dde or observer_error_dde")
     rtol = positive("rtol", rtol)
-    solver, opts = _options(solver, solver_options, dde)
     if search not in ("interpolate", "bisection"):
         raise InputError("search", search, "must be 'interpolate' or 'bisection'", "pick one")
+    if functional.order is not None and not dde.k:
+        functional = Functional("krasovskii")  # no delay: the delay-dependent terms are void
     start = time.perf_counter()
+    lmis = [_lmi(dde, functional, solver, solver_options, fallback) for _ in range(1 if search == "bisection" else 2)]
     rates = linearisation_rates(dde) if rates is None else rates
-    probes = 1 if search == "bisection" else 2
-    lmis = [_Lmi(dde, method, solver, fallback, opts, bool(delay_dependent) and dde.k > 0) for _ in range(probes)]
     if rates.ceiling <= 0:
-        rate, sol, status, rounds = 0.0, None, "not run", 0
+        found = SearchResult(0.0, None, "not run", 0)
         why = f"the frozen slope class contains a system that is not exponentially stable (rate {rates.ceiling:.6g})"
     else:
-        # the IPM holds the GIL most of the time: its two probes run one after the other (same results)
-        with warnings.catch_warnings(), ThreadPoolExecutor(probes if solver in _THREADED else 1) as pool:
-            warnings.simplefilter("ignore")  # the statuses say what the solvers' warnings would
-            rate, sol, status, rounds = _search([_probe(lmi, method) for lmi in lmis], rates.ceiling, rtol, pool)
-        why = f"no solver-optimal solution passed the numpy re-check ({status})"
-    seconds = time.perf_counter() - start
-    solves = sum(lmi.solves for lmi in lmis)
-    if sol is None:
-        return StabilityCertificate(
-            dde,
-            method,
-            "inconclusive",
-            0.0,
-            math.inf,
-            0.0,
-            None,
-            None,
-            (),
-            (),
-            None,
-            math.nan,
-            math.nan,
-            math.nan,
-            status,
-            rates,
-            0.0,
-            solves,
-            rounds,
-            seconds,
-            why,
+        found = _run_search(lmis, rates.ceiling, rtol)
+        why = (
+            f"no probed rate in (0, {rates.ceiling:.6g}) was certified: the LMI's maximised margin was not positive "
+            f"or its solution failed the numpy re-check ({found.status})"
         )
-    hcert = None
-    if method == "krasovskii":
-        c, mu = _overshoot(dde, sol, rate), rate
+    sol, note = found.solution, ""
+
+    def record() -> SearchRecord:
+        return SearchRecord(found.status, sum(lmi.solves for lmi in lmis), found.rounds, time.perf_counter() - start)
+
+    if sol is None:
+        return StabilityCertificate(dde, functional, "inconclusive", 0.0, math.inf, rates, record(), message=why)
+    if functional.method == "krasovskii":
+        rate, hcert = found.rate, None
+        small = functional.order is not None and lmis[0].size < _AUTO_IPM_SIZE  # where Clarabel is fast
+        if small if minimise_c is None else minimise_c:
+            sol, c, note = _least_overshoot(lmis[0], sol, rate)
+        else:
+            c = overshoot(dde, sol, rate)
     else:
-        lam, window = 2 * rate, max(dde.delays, default=0.0)
-        hcert = halanay_certificate(lam + dde.k * sol["b"] * math.exp(lam * window), dde.k * sol["b"], window)
-        ev = np.linalg.eigvalsh(sol["P"])
-        rate, c, mu = hcert.norm_rate, math.sqrt(ev[-1] / ev[0]), 0.0
-    ratio = rate / rates.linearised if rates.linearised > 0 else math.nan
-    return StabilityCertificate(
-        dde,
-        method,
-        "holds",
-        rate,
-        c,
-        mu,
-        hcert,
-        sol["P"],
-        tuple(sol["Q"]),
-        tuple(sol["R"]),
-        sol["t"],
-        sol["lambda_max_theta"],
-        sol["lambda_min_P"],
-        sol["margin"],
-        status,
-        rates,
-        ratio,
-        solves,
-        rounds,
-        seconds,
-        f"{method} certificate re-checked in numpy",
-    )
+        lam, window, b = 2 * found.rate, max(dde.delays, default=0.0), float(sol.params[1] ** 2) if dde.k else 0.0
+        hcert = halanay_certificate(lam + dde.k * b * math.exp(lam * window), dde.k * b, window)
+        ev = np.linalg.eigvalsh(sol.P)
+        rate, c = hcert.norm_rate, math.sqrt(ev[-1] / ev[0])
+    message = f"{functional.name} certificate re-checked in numpy{note}"
+    return StabilityCertificate(dde, functional, "holds", rate, c, rates, record(), sol, hcert, message)
 
 
 def krasovskii_certificate(
@@ -1011,41 +496,55 @@ def krasovskii_certificate(
     fallback: bool = True,
     solver_options: Mapping[str, Any] | None = None,
     delay_dependent: bool = False,
+    order: int | None = None,
     search: Search = "interpolate",
+    minimise_c: bool | None = None,
 ) -> StabilityCertificate:
-    """Largest certified ``mu`` of the exponentially weighted Lyapunov-Krasovskii functional (module docstring).
+    """Largest certified rate ``mu`` of a Lyapunov-Krasovskii functional of ``z = e^{mu t} x`` (:mod:`.lmi`).
 
-    The LMI ``Theta <= 0`` with ``c = 2 mu``, ``Y_j = e^{-2 mu delta_j} Q_j`` gives ``V' + 2 mu V <= 0``;
-    the largest certified ``mu`` in ``(0, rates.ceiling)`` is searched to a bracket of ``rtol * rates.ceiling``
-    (:func:`_search`).
+    The largest certified ``mu`` in ``(0, rates.ceiling)`` is searched to a bracket of ``rtol * rates.ceiling``
+    (:func:`~.search.search_rate`); ``c`` is :func:`overshoot`'s.
 
     Parameters
     ----------
     dde : LureDDE
-        From :func:`closed_loop_dde` (Assumption 1) or :func:`observer_error_dde` (Assumption 2).
+        From :func:`~.lure.closed_loop_dde` (Assumption 1), :func:`~.lure.observer_error_dde` (Assumption 2) or
+        :func:`~.lure.linear_dde`.
     rates : LinearisationRates, optional
-        Precomputed :func:`linearisation_rates`.
+        Precomputed :func:`~.rates.linearisation_rates`.
     rtol : float
         Relative tolerance of the search: ``rate`` is certified and ``rate + rtol * rates.ceiling`` is not
         (or is the ceiling).
     solver : {"auto", "IPM", "CLARABEL", "SCS"}
-        Primary solver: ``"IPM"`` the dedicated interior-point method (:mod:`.margin_ipm`), ``"CLARABEL"`` and
-        ``"SCS"`` through cvxpy; ``"auto"`` takes the IPM for LMIs of size 18 and more (``n (k + 1) + r``) and
-        Clarabel for smaller ones, where it is faster. ``fallback`` retries with the others, in the order of
-        ``("IPM", "CLARABEL", "SCS")``, when the status is not ``optimal``.
+        Primary solver: ``"IPM"`` the dedicated interior-point method (:mod:`.conic`), ``"CLARABEL"`` and
+        ``"SCS"`` through cvxpy; ``"auto"`` takes the IPM for LMIs of size 18 and more (the length of
+        ``zeta``, :mod:`.lmi`) and Clarabel for smaller ones, where it is faster. ``fallback`` retries with the
+        others, in the order of ``("IPM", "CLARABEL", "SCS")``, when the status is not ``optimal``.
     solver_options : mapping, optional
         Keyword options for the primary solver.
     delay_dependent : bool
-        Add ``sum_j delta_j int_{-delta_j}^0 int_{t+theta}^t e^{2 mu (s - t)} x'(s)^T R_j x'(s) ds dtheta``
-        to ``V`` (Jensen's inequality bounds its derivative). This helps where the delayed terms
-        stabilise (e.g. ``x' = -a x + b x(t - tau)`` with ``b < 0``); ``c`` then carries the growth factor
-        of :func:`_overshoot` because ``V(0)`` involves ``x'`` on the initial segment.
+        Use the delay-dependent functional (with the double integrals of ``z'^T R_j z'``) of order ``order``, or
+        :data:`DEFAULT_ORDER` when ``order`` is None. It certifies more where the delayed terms stabilise (e.g.
+        ``x' = -a x + b x(t - tau)`` with ``b < 0``); ``c`` then carries the transient of :func:`overshoot`
+        because ``V(0)`` involves ``x'`` on the initial segment.
+    order : int, optional
+        The order ``N`` of the Bessel-Legendre inequality: 0 Jensen, 1 Wirtinger, ``N >= 2`` (up to 8) the
+        hierarchy of Seuret & Gouaisbaut; giving it makes the functional delay-dependent. The LMI has size
+        ``n (1 + k (N + 1)) + r``.
     search : {"interpolate", "bisection"}
-        How the rate is searched (:func:`_search`): two concurrent solves a round placed by interpolation of
-        the LMI's margin (4-5 rounds measured), or one solve a round by bisection (10 rounds for
+        How the rate is searched (:func:`~.search.search_rate`): two concurrent solves a round placed by
+        interpolation of the LMI's margin (4-5 rounds measured), or one solve a round by bisection (10 rounds for
         ``rtol = 1e-3``). Same guarantee; the rates agree to ``rtol * rates.ceiling``.
+    minimise_c : bool, optional
+        After the search, minimise the bound on ``c`` among the certificates at the certified rate (one more solve,
+        by Clarabel through cvxpy: :func:`_least_overshoot`). By default only for the delay-dependent functionals
+        with LMIs smaller than 18, where Clarabel is fast: it made ``c`` 1.1 to 2 times smaller on the classical
+        benchmark and the pendulum loop (the delay-independent ``c`` of the pendulum loop went from 3.596 to 3.592
+        only), and Clarabel took 40 times an IPM solve on the size-54 Wirtinger LMI of an n = 10 system
+        (``benchmarks/bench_certificates.py``).
     """
-    return _certificate(dde, "krasovskii", rates, rtol, solver, fallback, solver_options, delay_dependent, search)
+    functional = _functional("krasovskii", delay_dependent, order)
+    return _certificate(dde, functional, rates, rtol, solver, fallback, solver_options, search, minimise_c)
 
 
 def halanay_lmi_certificate(
@@ -1060,13 +559,12 @@ def halanay_lmi_certificate(
 ) -> StabilityCertificate:
     """Largest certified Halanay rate of a single quadratic ``V = x^T P x`` (Lemma 1, module docstring).
 
-    For a target norm rate ``rho`` (searched by :func:`_search`) the LMI is tried with ``a = 2 rho + k b e^{2 rho r}``,
-    ``b`` first that of the probe's last success, then maximising the margin ``s`` over ``log b`` (:func:`_probe`),
-    so that the root of ``lambda + k b e^{lambda r} = a`` is
-    ``lambda = 2 rho``; the reported rate is :func:`halanay_certificate`'s (never above the root).
+    For a target norm rate ``rho`` the LMI is tried with ``a = 2 rho + k b e^{2 rho r}`` and ``b`` maximising its
+    margin (:class:`~.search.HalanayProbe`), so that the root of ``lambda + k b e^{lambda r} = a`` is
+    ``lambda = 2 rho``; the reported rate is :func:`~.halanay.halanay_certificate`'s (never above the root).
     Arguments as in :func:`krasovskii_certificate`.
     """
-    return _certificate(dde, "halanay", rates, rtol, solver, fallback, solver_options, False, search)
+    return _certificate(dde, Functional("halanay"), rates, rtol, solver, fallback, solver_options, search, False)
 
 
 def stability_certificate(
@@ -1079,19 +577,19 @@ def stability_certificate(
     fallback: bool = True,
     solver_options: Mapping[str, Any] | None = None,
     delay_dependent: bool = False,
+    order: int | None = None,
     search: Search = "interpolate",
+    minimise_c: bool | None = None,
 ) -> StabilityCertificate:
     """Dispatch to :func:`krasovskii_certificate` or :func:`halanay_lmi_certificate` by ``method``."""
-    if method not in ("krasovskii", "halanay"):
-        raise InputError("method", method, "must be 'krasovskii' or 'halanay'", "pick one")
-    if delay_dependent and method != "krasovskii":
-        raise InputError(
-            "delay_dependent",
-            delay_dependent,
-            "applies to the Krasovskii functional only",
-            "use method='krasovskii' or delay_dependent=False",
-        )
-    return _certificate(dde, method, rates, rtol, solver, fallback, solver_options, delay_dependent, search)
+    functional = _functional(method, delay_dependent, order)
+    minimise = minimise_c if functional.method == "krasovskii" else False
+    return _certificate(dde, functional, rates, rtol, solver, fallback, solver_options, search, minimise)
+
+
+# --------------------------------------------------------------------------------------------------
+# ISS
+# --------------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, eq=False)
@@ -1126,11 +624,11 @@ class IssCertificate:
 def iss_certificate(dde: LureDDE, input_matrix: object, *, rate: float, solver: str = "auto") -> IssCertificate:
     """Certify ISS of ``dde`` with respect to an input ``e`` entering as ``x' = ... + G e``, with an explicit gain.
 
-    One Krasovskii LMI at ``mu = rate`` with its margin ``s`` maximised (:class:`_Lmi`), re-checked in numpy:
-    ``xi^T Theta xi <= -m |xi|^2``. Along ``x' = ... + G e``, ``V' + 2 mu V <= -m |x|^2 + 2 x^T P G e
-    <= ||P G||^2 |e|^2 / m`` (Young), so ``V(t) <= e^{-2 mu t} V(0) + ||P G||^2 sup|e|^2 / (2 mu m)`` and, with
-    ``lambda_min(P) |x|^2 <= V``, ``||x(t)|| <= c ||x_0||_c e^{-mu t} + gain sup|e|`` where
-    ``gain = ||P G|| / sqrt(2 mu m lambda_min(P))`` and ``c`` is :func:`_overshoot`'s. A rate below the largest
+    One delay-independent Krasovskii LMI at ``mu = rate`` with its margin ``s`` maximised (:class:`~.lmi.RateLmi`),
+    re-checked in numpy: ``xi^T Theta xi <= -m |xi|^2``. Along ``x' = ... + G e``, ``V' + 2 mu V <= -m |x|^2 +
+    2 x^T P G e <= ||P G||^2 |e|^2 / m`` (Young), so ``V(t) <= e^{-2 mu t} V(0) + ||P G||^2 sup|e|^2 / (2 mu m)`` and,
+    with ``lambda_min(P) |x|^2 <= V``, ``||x(t)|| <= c ||x_0||_c e^{-mu t} + gain sup|e|`` where
+    ``gain = ||P G|| / sqrt(2 mu m lambda_min(P))`` and ``c`` is :func:`overshoot`'s. A rate below the largest
     certified one (e.g. half of it) leaves a margin ``m`` that makes the gain usable; at the largest, ``m`` is
     the solver's accuracy and the gain huge.
 
@@ -1150,26 +648,20 @@ def iss_certificate(dde: LureDDE, input_matrix: object, *, rate: float, solver: 
     G = np.asarray(input_matrix, dtype=float)
     if G.ndim != 2 or G.shape[0] != dde.n or not np.all(np.isfinite(G)):
         raise InputError("input_matrix", G.shape, f"must be a finite ({dde.n}, p) matrix", "pass B @ K")
-    name, opts = _options(solver, None, dde)
-    lmi = _Lmi(dde, "krasovskii", name, True, opts)
+    lmi = _lmi(dde, Functional("krasovskii"), solver, None, True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the status says what the solvers' warnings would
-        status, sol, _, _ = lmi.solve(2 * rate, np.exp(-2 * rate * np.asarray(dde.delays, dtype=float)))
+        res = lmi.solve(lmi.params(rate))
+    sol = res.solution
     if sol is None:
-        return IssCertificate(
-            "inconclusive",
-            rate,
-            math.inf,
-            math.inf,
-            math.nan,
-            math.nan,
-            math.nan,
-            status,
-            f"no Krasovskii certificate at rate {rate:.6g} passed the numpy re-check ({status})",
+        why = (
+            f"the Krasovskii LMI at rate {rate:.6g} was not certified: its maximised margin {res.s:.3g} is not "
+            f"positive or its solution failed the numpy re-check ({res.status})"
         )
-    m, low = -sol["lambda_max_theta"], sol["lambda_min_P"]
-    norm = float(np.linalg.norm(sol["P"] @ G, 2))
-    gain, c = norm / math.sqrt(2 * rate * m * low), _overshoot(dde, sol, rate)
+        return IssCertificate("inconclusive", rate, math.inf, math.inf, math.nan, math.nan, math.nan, res.status, why)
+    m, low = -sol.lambda_max_theta, sol.lambda_min_P
+    norm = float(np.linalg.norm(sol.P @ G, 2))
+    gain, c = norm / math.sqrt(2 * rate * m * low), overshoot(dde, sol, rate)
     return IssCertificate(
         "holds",
         rate,
@@ -1178,6 +670,137 @@ def iss_certificate(dde: LureDDE, input_matrix: object, *, rate: float, solver: 
         m,
         low,
         norm,
-        status,
+        res.status,
         f"||x(t)|| <= {c:.4g} ||x_0||_c e^(-{rate:.4g} t) + {gain:.4g} sup|e| (Krasovskii LMI re-checked in numpy)",
     )
+
+
+# --------------------------------------------------------------------------------------------------
+# The delay margin
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class DelayMargin:
+    """The largest certified delay of ``x' = A_0 x + A_d x(t - h)`` (:func:`certified_delay_margin`).
+
+    Attributes
+    ----------
+    order : int
+        The Bessel-Legendre order of the functional.
+    lower : float
+        The largest probed ``h`` whose LMI (at rate 0) was certified (0 when none).
+    upper : float
+        The smallest probed ``h`` above it that was not (``inf`` when every probe up to ``h_max`` was; 0 when
+        ``A0 + Ad`` is not Hurwitz and nothing was probed).
+    solution : LmiSolution or None
+        The re-checked LMI at rate 0 and ``h = lower``: exponential stability with some rate (None when
+        ``lower = 0``).
+    certificate : StabilityCertificate or None
+        :func:`krasovskii_certificate` at ``h = lower``, the explicit rate and ``c`` (``inconclusive`` when the rate
+        certified there is below the search's resolution ``rtol * ceiling``, as for Jensen's functional at its
+        margin; None when ``lower = 0``).
+    solves : int
+        SDP solves of the bisection (the certificate's not included).
+    status : str
+        The solvers' status at ``lower`` (or of the last probe when none was certified).
+    message : str
+    """
+
+    order: int
+    lower: float
+    upper: float
+    solution: LmiSolution | None
+    certificate: StabilityCertificate | None
+    solves: int
+    status: str
+    message: str
+
+
+def certified_delay_margin(
+    A0: object,
+    Ad: object,
+    *,
+    order: int = MARGIN_ORDER,
+    rtol: float = 1e-5,
+    h_max: float = 1e3,
+    solver: str = "auto",
+    fallback: bool = True,
+) -> DelayMargin:
+    """The largest ``h`` for which ``x' = A0 x + Ad x(t - h)`` is certified by the functional of order ``order``.
+
+    When ``A0 + Ad`` is not Hurwitz nothing is certified (the system is unstable for small delays: the roots are
+    continuous at ``h = 0`` for retarded systems). Otherwise the LMI at rate 0 (``Theta < 0``: exponential stability
+    with some rate) is solved at ``h = 1 / ||[A0 Ad]||``,
+    then at doubled (or halved) delays until the bracket ``[lower, upper]`` of a certified and an uncertified delay is
+    found (or ``h_max`` is certified, ``upper = inf``), then by bisection until ``upper - lower <= rtol * lower``.
+    The certified delays are taken to form an interval from 0 (the bisection finds one end of certification).
+    ``solution`` is the re-checked LMI at ``h = lower``, ``certificate`` :func:`krasovskii_certificate` there.
+
+    Parameters
+    ----------
+    A0, Ad : array_like, shape (n, n)
+    order : int
+        The Bessel-Legendre order (0 Jensen, 1 Wirtinger, ...; :data:`MARGIN_ORDER` by default).
+    rtol : float
+        Relative width of the final bracket.
+    h_max : float
+        The largest delay probed.
+    solver, fallback : as in :func:`krasovskii_certificate`.
+    """
+    functional = Functional("krasovskii", order)
+    rtol, h_max = positive("rtol", rtol), positive("h_max", h_max)
+    probe = _DelayProbe(A0, Ad, functional, solver, fallback)
+    if np.max(np.linalg.eigvals(probe.dde.A[0] + probe.dde.A[1]).real) >= 0:
+        why = "A0 + Ad is not Hurwitz: the system is unstable without delay, and so for small delays"
+        return DelayMargin(order, 0.0, 0.0, None, None, 0, "not run", why)
+    lower, upper = _bracket(probe, min(1.0 / probe.scale, h_max), h_max)
+    while math.isfinite(upper) and lower > 0 and upper - lower > rtol * lower:
+        mid = (lower + upper) / 2
+        lower, upper = (mid, upper) if probe(mid) else (lower, mid)
+    cert = krasovskii_certificate(linear_dde(A0, [(lower, Ad)]), order=order, solver=solver) if lower > 0 else None
+    what = f"{functional.name}: certified for h <= {lower:.8g}"
+    what += f", not at {upper:.8g}" if math.isfinite(upper) else f" (every probe up to h_max = {h_max:g})"
+    found = probe.results.get(lower)
+    status = found.status if found is not None else probe.last
+    solution = found.solution if found is not None else None
+    return DelayMargin(order, lower, upper, solution, cert, probe.solves, status, what)
+
+
+class _DelayProbe:
+    """``h -> certified?`` for the LMI at rate 0 of ``x' = A0 x + Ad x(t - h)``, recording solves and statuses."""
+
+    def __init__(self, A0: object, Ad: object, functional: Functional, solver: str, fallback: bool) -> None:
+        self.dde = linear_dde(A0, [(1.0, Ad)])
+        self.functional, self.solver, self.fallback = functional, solver, fallback
+        self.scale = float(np.linalg.norm(np.hstack(list(self.dde.A)), 2)) or 1.0
+        self.solves, self.last = 0, "not run"
+        self.results: dict[float, LmiResult] = {}
+
+    def __call__(self, h: float) -> bool:
+        dde = linear_dde(self.dde.A[0], [(h, self.dde.A[1])])
+        lmi = _lmi(dde, self.functional, self.solver, None, self.fallback)
+        if lmi.solvers[0] == "IPM":  # the margins near the largest certified delay are about 1e-8
+            lmi.options = {"refine": _REFINE}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the status says what the solvers' warnings would
+            res = lmi.solve(lmi.params(0.0))
+        self.solves, self.results[h], self.last = self.solves + lmi.solves, res, res.status
+        return res.solution is not None
+
+
+def _bracket(probe: _DelayProbe, h: float, h_max: float) -> tuple[float, float]:
+    """``(certified, uncertified)`` delays by doubling up from ``h`` (or halving down to ``1e-6 h``)."""
+    if probe(h):
+        while h < h_max:
+            nxt = min(2 * h, h_max)
+            if not probe(nxt):
+                return h, nxt
+            h = nxt
+        return h, math.inf
+    floor = 1e-6 * h
+    while h > floor:
+        h /= 2
+        if probe(h):
+            return h, 2 * h
+    return 0.0, h

@@ -87,7 +87,7 @@ class SpectralResult:
 
 def _square(name: str, value: object, n: int | None) -> np.ndarray:
     """Return ``value`` as an ``(n, n)`` float matrix (a scalar counts as ``1 x 1``)."""
-    if np.iscomplexobj(value):  # as_array would drop the imaginary part with only a warning
+    if np.iscomplexobj(np.asarray(value)):  # as_array would drop the imaginary part with only a warning
         raise InputError(
             name,
             value,
@@ -384,23 +384,35 @@ def spectral_abscissa(
     A = _square("A0", A0, None)
     taus, mats = _parse_delayed(delayed, A.shape[0])
     tol_v = positive("tol", tol, "pass a small positive tolerance such as 1e-10")
-    if N is not None:
-        N = positive_int("N", N, "pass an integer Chebyshev degree >= 2")
-        if N < 2:
-            raise InputError("N", N, "must be >= 2", "pass an integer Chebyshev degree >= 2")
-        if (N + 1) * A.shape[0] > 4 * _MAX_DIM:
-            raise InputError(
-                "N",
-                N,
-                f"gives a {(N + 1) * A.shape[0]}-row discretisation, beyond {4 * _MAX_DIM}",
-                "pass a smaller N (or none: it is chosen automatically)",
-            )
+    N = _degree(N, A.shape[0])
     blocks = _irreducible_blocks(A, mats)
     results = []
     for index in blocks:
         sub = mats[:, index[:, None], index[None, :]]
         keep = np.any(sub != 0, axis=(1, 2))
         results.append(_solve_block(A[np.ix_(index, index)], taus[keep], sub[keep], N, tol_v))
+    return _combined(blocks, results)
+
+
+def _degree(N: int | None, n: int) -> int | None:
+    """The validated initial Chebyshev degree of :func:`spectral_abscissa` (None: chosen per block)."""
+    if N is None:
+        return None
+    N = positive_int("N", N, "pass an integer Chebyshev degree >= 2")
+    if N < 2:
+        raise InputError("N", N, "must be >= 2", "pass an integer Chebyshev degree >= 2")
+    if (N + 1) * n > 4 * _MAX_DIM:
+        raise InputError(
+            "N",
+            N,
+            f"gives a {(N + 1) * n}-row discretisation, beyond {4 * _MAX_DIM}",
+            "pass a smaller N (or none: it is chosen automatically)",
+        )
+    return N
+
+
+def _combined(blocks: Sequence[np.ndarray], results: Sequence[_BlockResult]) -> SpectralResult:
+    """The :class:`SpectralResult` of the diagonal blocks' results (:func:`spectral_abscissa`)."""
     alpha = float(max(r.estimate for r in results))
     best = max(range(len(results)), key=lambda i: results[i].estimate)
     band = _RIGHTMOST_BAND * (1.0 + abs(alpha))
