@@ -1,4 +1,5 @@
-"""Issue #4's goal: Lipschitz SDP + stability certificate in under 1 s (n = 10, 2 delays, 4 nonlinearities).
+"""Issue #4's goal: Lipschitz SDP + stability certificate in under 1 s (n = 10, 2 delays, 4 nonlinearities), the
+functionals of every order side by side, and LipSDP alone by both its solvers.
 
 One *pipeline* is what a user runs to certify Assumption 1 of a Lur'e system: ``lipschitz_sdp`` (the certified
 LipSDP bound on (Lf)), ``linearisation_rates`` (the exact rate of the linearisation, the search's ceiling) and
@@ -6,7 +7,8 @@ LipSDP bound on (Lf)), ``linearisation_rates`` (the exact rate of the linearisat
 run, best and median of ``--repeat``, interleaved:
 
 * ``default``: the defaults: LipSDP by Clarabel, the certificate's LMIs by ``solver="auto"`` (the package's
-  interior-point method ``margin_ipm`` at n = 10; Clarabel for the pendulum's small LMIs), the interpolated search;
+  interior-point method of ``certificates/conic.py`` at n = 10; Clarabel for the pendulum's small LMIs), the
+  interpolated search;
 * ``clarabel``: the certificate's LMIs by Clarabel (two concurrent solves a round: Clarabel releases the GIL);
 * ``bisection``: ``search="bisection"`` (one solve a round);
 * ``barrier``: LipSDP by the package's log-det barrier method (``solver="BARRIER"``), the rest as ``default``.
@@ -17,6 +19,11 @@ Systems (fixed seeds):
   4 tanh channels; its docstring gives the draws) with ``K = 0`` (the open loop is the closed loop (s2));
 * ``pendulum-loop``: the pendulum (delta = 1) with ``alpha = -25 (x1 + x2)``;
 * ``pendulum-observer``: its Luenberger observer error (Assumption 2, L = [1, 1.5]^T; LipSDP of (LF')).
+
+Then the functionals of every order side by side (``orders_section``: delay-independent, Jensen, Wirtinger,
+Bessel-Legendre 2 and 3 on the classical benchmark at h = 1 and 3, a scalar loop, the pendulum loop and n10-1: rate
+/ ceiling, c, solves and seconds of the certificate, and one LMI solve by each solver), and LipSDP alone on a random
+n = 10 system with 2 delays and 4 nonlinearities by Clarabel and by the log-det barrier method (``lipsdp_section``).
 
 The machine has 2 cores shared with other jobs (timings are noisy, up to ~2x): compare the columns of one run.
 
@@ -36,16 +43,18 @@ from _env import command_line, heading
 from bench_integrator import markdown_table
 
 from seqpred_verify import linear_controller
-from seqpred_verify.certificates import LipschitzBound, lipschitz_sdp
-from seqpred_verify.certificates.lyapunov import (
+from seqpred_verify.certificates import (
+    LipschitzBound,
     LureDDE,
     StabilityCertificate,
-    _Lmi,
     closed_loop_dde,
     krasovskii_certificate,
+    linear_dde,
     linearisation_rates,
+    lipschitz_sdp,
     observer_error_dde,
 )
+from seqpred_verify.certificates.lmi import Functional, RateLmi
 from seqpred_verify.control.design import luenberger
 from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum, random_lure_system
 
@@ -129,18 +138,19 @@ def measure(
     return runs
 
 
-def per_solve(dde: LureDDE, repeat: int = 5) -> dict[str, float]:
-    """Median seconds of one Krasovskii LMI solve at half the ceiling, by the IPM and by Clarabel (cvxpy)."""
+def per_solve(dde: LureDDE, repeat: int = 5, order: int | None = None) -> dict[str, float]:
+    """Median seconds of one Krasovskii LMI solve at half the ceiling, by the IPM and by Clarabel (cvxpy), for the
+    functional of ``order`` (None: delay-independent)."""
     rate = 0.5 * linearisation_rates(dde).ceiling
-    w = np.exp(-2 * rate * np.asarray(dde.delays))
     out = {}
     for solver in ("IPM", "CLARABEL"):
-        lmi = _Lmi(dde, "krasovskii", solver, False, {})
-        lmi.solve(2 * rate, w)  # cvxpy builds its problem on the first solve
+        lmi = RateLmi(dde, Functional("krasovskii", order), (solver,), {})
+        p = lmi.params(rate)
+        lmi.solve(p)  # cvxpy builds its problem on the first solve
         times = []
         for _ in range(repeat):
             t0 = time.perf_counter()
-            lmi.solve(2 * rate, w)
+            lmi.solve(p)
             times.append(time.perf_counter() - t0)
         out[solver] = statistics.median(times)
     return out
@@ -255,7 +265,84 @@ def run(quick: bool, repeat: int = 3) -> str:
         f"interior-point method {one['IPM']:.3f} s, {one['CLARABEL'] / one['IPM']:.1f}x; its two probes run "
         f"one after the other because it holds the GIL). Load average at the end {os.getloadavg()[0]:.2f}.\n\n"
         'One Krasovskii LMI solve at half the ceiling (median of 5) by size, the basis of `solver="auto"` '
-        "(the IPM from size 18 on):\n\n" + crossover + "\n"
+        "(the IPM from size 18 on):\n\n" + crossover + "\n" + orders_section(quick) + lipsdp_section()
+    )
+
+
+#: The systems of the order comparison (the benchmark x' = A x + A_d x(t - h) of tests/test_bessel_legendre.py)
+ORDER_SYSTEMS = (
+    ("benchmark h=1", lambda: linear_dde([[-2.0, 0.0], [0.0, -0.9]], [(1.0, [[-1.0, 0.0], [-1.0, -1.0]])])),
+    ("benchmark h=3", lambda: linear_dde([[-2.0, 0.0], [0.0, -0.9]], [(3.0, [[-1.0, 0.0], [-1.0, -1.0]])])),
+    ("x' = -x - 0.5 x(t-1)", lambda: linear_dde([[-1.0]], [(1.0, [[-0.5]])])),
+    ("pendulum-loop", lambda: closed_loop_dde(pendulum(1.0), linear_controller(PENDULUM_ALPHA))),
+    ("n10-1", lambda: closed_loop_dde(random_lure_system(1), linear_controller(np.zeros((2, 10))))),
+)
+ORDERS = (None, 0, 1, 2, 3)
+
+
+def orders_section(quick: bool) -> str:
+    """The functionals side by side: rate / ceiling, c, solves and seconds of the whole certificate, and one solve
+    at half the ceiling by the IPM and Clarabel (n10-1: orders up to 1 only, or 2 without --quick)."""
+    rows = []
+    for name, build in ORDER_SYSTEMS if not quick else ORDER_SYSTEMS[::2]:
+        dde = build()
+        rates = linearisation_rates(dde)
+        for order in ORDERS:
+            if dde.n == 10 and order is not None and order > (1 if quick else 2):
+                continue
+            cert = krasovskii_certificate(dde, rates=rates, order=order)
+            one = per_solve(dde, 3, order)
+            size = dde.n * (1 + dde.k + dde.k * (order or 0)) + dde.r
+            rows.append(
+                (
+                    name,
+                    "delay-independent" if order is None else str(order),
+                    str(size),
+                    f"{cert.rate / rates.ceiling:.4f}",
+                    f"{cert.c:.3g}",
+                    f"{cert.solves}",
+                    f"{cert.seconds:.2f}",
+                    f"{1e3 * one['IPM']:.1f}",
+                    f"{1e3 * one['CLARABEL']:.1f}",
+                )
+            )
+    header = ["system", "order", "LMI size", "rate / ceiling", "c", "solves", "certificate s", "IPM ms", "Clarabel ms"]
+    return (
+        "\nThe functionals (`krasovskii_certificate(dde, order=N)`; 0 Jensen, 1 Wirtinger, >= 2 Bessel-Legendre, "
+        '`solver="auto"`, c minimised at the certified rate for the delay-dependent ones), and one LMI solve at half '
+        "the ceiling (median of 3):\n\n" + markdown_table(header, rows) + "\n"
+    )
+
+
+def lipsdp_section(repeat: int = 5) -> str:
+    """LipSDP of a random n = 10 system with 2 delays and 4 nonlinearities by Clarabel and by the log-det barrier
+    method (formerly a wall-time assertion in tests/test_lipschitz.py: under 2 s and 1 s)."""
+    rng = np.random.default_rng(0)  # tests/test_lipschitz.py's _random_system(10, 2, 4, False, 0)
+    A, C, E = rng.standard_normal((3, 10, 10)), rng.standard_normal((3, 4, 10)), rng.standard_normal((10, 4))
+    B, alpha, beta = rng.standard_normal((10, 1)), -np.ones(4), np.ones(4)
+    rows = []
+    for solver, limit in (("CLARABEL", 2.0), ("BARRIER", 1.0)):
+        lipschitz_sdp(A, C, E, B, alpha, beta, solver=solver)  # imports and first compile out of the timings
+        times = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            res = lipschitz_sdp(A, C, E, B, alpha, beta, solver=solver)
+            times.append(time.perf_counter() - t0)
+        rows.append(
+            (
+                solver,
+                f"{res.upper:.6g}",
+                res.solver_status,
+                f"{min(times):.3f}",
+                f"{statistics.median(times):.3f}",
+                f"{limit:g}",
+            )
+        )
+    header = ["LipSDP solver", "upper", "status", "best s", "median s", "former test limit s"]
+    return (
+        f"\nLipSDP, n = 10, 2 delays, 4 nonlinearities (best and median of {repeat}):\n\n"
+        + markdown_table(header, rows)
+        + "\n"
     )
 
 
