@@ -156,13 +156,53 @@ def per_solve(dde: LureDDE, repeat: int = 5, order: int | None = None) -> dict[s
     return out
 
 
-def run(quick: bool, repeat: int = 3) -> str:
-    """The markdown section (``quick``: seeds 1, 2 only)."""
-    cases = [n10_case(seed) for seed in ((1, 2) if quick else range(1, 11))] + pendulum_cases()
-    for _, search, solver, cert_solver in VARIANTS:
-        pipeline(cases[0], search, solver, cert_solver)  # import and first-solve costs out of the timings
-    rows, rounds = [], []
-    sizes, timed = [], {}  # solver="auto"'s crossover: per-solve times against the LMI's size n (k + 1) + r
+PIPELINE_HEADER = (
+    "system",
+    "LipSDP upper",
+    "certified rate",
+    "ceiling",
+    "rate / ceiling",
+    "LMI solver",
+    "rounds / solves",
+    "default: seconds best / median",
+    "of which LipSDP",
+    "clarabel: median",
+    "|default - clarabel| / tol",
+    "bisection: median",
+    "|default - bisection| / tol",
+    "barrier: median",
+    "BARRIER vs Clarabel LipSDP (rel.)",
+)
+
+
+def pipeline_row(
+    name: str, runs: dict[str, tuple[list[float], list[float], LipschitzBound, StabilityCertificate]], med: dict
+) -> tuple[str, ...]:
+    """One row of the pipeline table (:data:`PIPELINE_HEADER`) from :func:`measure`'s runs and their medians."""
+    times, lip_t, bound, new = runs["default"]
+    tol = 1e-3 * new.rates.ceiling
+    return (
+        name,
+        f"{bound.upper:.4f}",
+        f"{new.rate:.5f}",
+        f"{new.rates.ceiling:.5f}",
+        f"{new.rate / new.rates.ceiling:.3f}",
+        new.solver_status.split(":")[0],
+        f"{new.rounds} / {new.solves}",
+        f"{min(times):.3f} / {med['default']:.3f}",
+        f"{statistics.median(lip_t):.3f}",
+        f"{med['clarabel']:.3f}",
+        f"{abs(new.rate - runs['clarabel'][3].rate) / tol:.2f}",
+        f"{med['bisection']:.3f}",
+        f"{abs(new.rate - runs['bisection'][3].rate) / tol:.2f}",
+        f"{med['barrier']:.3f}",
+        f"{abs(runs['barrier'][2].upper - bound.upper) / bound.upper:.0e}",
+    )
+
+
+def crossover_table() -> tuple[str, dict[str, float]]:
+    """solver="auto"'s crossover: per-solve times against the LMI's size n (k + 1) + r, and the n = 10 times."""
+    sizes, timed = [], {}
     for n in (2, 3, 4, 6, 8, 10):
         dde = closed_loop_dde(random_lure_system(1, n=n, r=min(4, n)), linear_controller(np.zeros((2, n))))
         t = timed[n] = per_solve(dde)
@@ -175,62 +215,30 @@ def run(quick: bool, repeat: int = 3) -> str:
                 f"{t['CLARABEL'] / t['IPM']:.2f}x",
             )
         )
-    one = timed[10]  # random_lure_system(1) is n10-1, cases[0]
-    crossover = markdown_table(
-        ["n (random_lure_system(1, n))", "LMI size", "IPM ms", "Clarabel ms", "Clarabel / IPM"], sizes
-    )
+    header = ["n (random_lure_system(1, n))", "LMI size", "IPM ms", "Clarabel ms", "Clarabel / IPM"]
+    return markdown_table(header, sizes), timed[10]
+
+
+def run(quick: bool, repeat: int = 3) -> str:
+    """The markdown section (``quick``: seeds 1, 2 only)."""
+    cases = [n10_case(seed) for seed in ((1, 2) if quick else range(1, 11))] + pendulum_cases()
+    for _, search, solver, cert_solver in VARIANTS:
+        pipeline(cases[0], search, solver, cert_solver)  # import and first-solve costs out of the timings
+    rows, rounds = [], []
+    crossover, one = crossover_table()  # one: the n = 10 row; random_lure_system(1) is n10-1, cases[0]
     late: dict[str, list[float]] = {name: [] for name, *_ in VARIANTS}  # n = 10: median - goal
     speedup: dict[str, list[float]] = {"clarabel": [], "bisection": []}  # n = 10: their median / default's
     for case in cases:
         runs = measure(case, repeat)
         med = {name: statistics.median(runs[name][0]) for name in runs}
-        times, lip_t, bound, new = runs["default"]
-        rounds.append(new.rounds)
+        rounds.append(runs["default"][3].rounds)
         if case.name.startswith("n10"):
             for name in late:
                 late[name].append(med[name] - GOAL)
             for name in speedup:
                 speedup[name].append(med[name] / med["default"])
-        tol = 1e-3 * new.rates.ceiling
-        rows.append(
-            (
-                case.name,
-                f"{bound.upper:.4f}",
-                f"{new.rate:.5f}",
-                f"{new.rates.ceiling:.5f}",
-                f"{new.rate / new.rates.ceiling:.3f}",
-                new.solver_status.split(":")[0],
-                f"{new.rounds} / {new.solves}",
-                f"{min(times):.3f} / {med['default']:.3f}",
-                f"{statistics.median(lip_t):.3f}",
-                f"{med['clarabel']:.3f}",
-                f"{abs(new.rate - runs['clarabel'][3].rate) / tol:.2f}",
-                f"{med['bisection']:.3f}",
-                f"{abs(new.rate - runs['bisection'][3].rate) / tol:.2f}",
-                f"{med['barrier']:.3f}",
-                f"{abs(runs['barrier'][2].upper - bound.upper) / bound.upper:.0e}",
-            )
-        )
-    table = markdown_table(
-        [
-            "system",
-            "LipSDP upper",
-            "certified rate",
-            "ceiling",
-            "rate / ceiling",
-            "LMI solver",
-            "rounds / solves",
-            "default: seconds best / median",
-            "of which LipSDP",
-            "clarabel: median",
-            "|default - clarabel| / tol",
-            "bisection: median",
-            "|default - bisection| / tol",
-            "barrier: median",
-            "BARRIER vs Clarabel LipSDP (rel.)",
-        ],
-        rows,
-    )
+        rows.append(pipeline_row(case.name, runs, med))
+    table = markdown_table(PIPELINE_HEADER, rows)
 
     def verdict(name: str) -> str:
         missed = [x for x in late[name] if x >= 0]

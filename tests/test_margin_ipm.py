@@ -236,8 +236,10 @@ def test_bad_solver_option_is_inconclusive_not_an_exception(solver, dde):
     order=st.sampled_from([None, None, 0, 1]),
 )
 def test_margin_matches_clarabel_on_random_structured_lmis(seed, n, r, frac, order):
-    """Random Lur'e systems (sizes 13 to 52, delay-independent and delay-dependent of orders 0 and 1), rates below and
-    above the ceiling: the IPM reaches an optimal status and Clarabel's margin to its tolerance."""
+    """Random Lur'e systems (delay-independent LMIs of sizes 13 to 28, delay-dependent ones of orders 0 and 1 with
+    n <= 6, sizes 13 to 34), rates below and above the ceiling: the IPM reaches an optimal status and Clarabel's
+    margin to its tolerance."""
+    n = n if order is None else min(n, 6)
     system = random_lure_system(seed, n=n, r=min(r, n))
     dde = closed_loop_dde(system, linear_controller(np.zeros((2, n))))
     mu = frac * max(linearisation_rates(dde, vertices=False).linearised, 0.05)

@@ -758,7 +758,8 @@ def certified_delay_margin(
     while math.isfinite(upper) and lower > 0 and upper - lower > rtol * lower:
         mid = (lower + upper) / 2
         lower, upper = (mid, upper) if probe(mid) else (lower, mid)
-    cert = krasovskii_certificate(linear_dde(A0, [(lower, Ad)]), order=order, solver=solver) if lower > 0 else None
+    dde = linear_dde(A0, [(lower, Ad)]) if lower > 0 else None
+    cert = None if dde is None else krasovskii_certificate(dde, order=order, solver=solver, fallback=fallback)
     what = f"{functional.name}: certified for h <= {lower:.8g}"
     what += f", not at {upper:.8g}" if math.isfinite(upper) else f" (every probe up to h_max = {h_max:g})"
     found = probe.results.get(lower)
