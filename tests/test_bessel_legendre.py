@@ -74,7 +74,7 @@ def test_a_delay_just_above_the_exact_margin_is_never_certified(order):
 @pytest.mark.parametrize(("order", "low", "tol"), [(1, 1.567, 4e-3), (2, math.pi / 2 - 1e-3, 1e-3), (3, 0, 1e-3)])
 def test_scalar_delay_margin(order, low, tol):
     """x' = -x(t - h): certified 1.5675 (Wirtinger), 1.570758 and 1.570796 (orders 2, 3) against pi / 2."""
-    margin = certified_delay_margin([[0.0]], [[-1.0]], order=order)
+    margin = certified_delay_margin([[0.0]], [[-1.0]], order=order, rtol=1e-4)
     assert max(low, math.pi / 2 - tol) <= margin.lower <= math.pi / 2
 
 
@@ -132,5 +132,5 @@ def test_an_unstable_system_and_a_second_scalar_margin():
     margin = certified_delay_margin([[0.5]], [[-0.1]], order=1)
     assert margin.lower == 0.0 and margin.certificate is None and margin.solution is None and margin.solves == 0
     exact = math.acos(-0.1) / math.sqrt(0.99)
-    margin = certified_delay_margin([[-0.1]], [[-1.0]], order=2)
+    margin = certified_delay_margin([[-0.1]], [[-1.0]], order=2, rtol=1e-4)
     assert 0.999 * exact <= margin.lower <= exact
