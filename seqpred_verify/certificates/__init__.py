@@ -20,6 +20,7 @@ from .lmi import Functional, LmiSolution
 from .lure import KNOWN_SECTORS, LureDDE, closed_loop_dde, linear_dde, observer_error_dde
 from .lyapunov import (
     DEFAULT_ORDER,
+    MARGIN_ORDER,
     DelayMargin,
     IssCertificate,
     SearchRecord,
@@ -57,6 +58,7 @@ __all__ = [
     "Functional",
     "LmiSolution",
     "DEFAULT_ORDER",
+    "MARGIN_ORDER",
     "DelayMargin",
     "IssCertificate",
     "SearchRecord",
