@@ -317,8 +317,8 @@ def orders_section(quick: bool) -> str:
     header = ["system", "order", "LMI size", "rate / ceiling", "c", "solves", "certificate s", "IPM ms", "Clarabel ms"]
     return (
         "\nThe functionals (`krasovskii_certificate(dde, order=N)`; 0 Jensen, 1 Wirtinger, >= 2 Bessel-Legendre, "
-        '`solver="auto"`, c minimised at the certified rate for the delay-dependent ones), and one LMI solve at half '
-        "the ceiling (median of 3):\n\n" + markdown_table(header, rows) + "\n"
+        '`solver="auto"`, c minimised at the certified rate for the delay-dependent LMIs smaller than 18), and one '
+        "LMI solve at half the ceiling (median of 3):\n\n" + markdown_table(header, rows) + "\n"
     )
 
 

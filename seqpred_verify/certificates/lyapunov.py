@@ -62,7 +62,8 @@ Search = Literal["interpolate", "bisection"]
 #: (1) certifies 0.976-0.9995 of the ceiling where Jensen's (0) certifies 0.51-0.94 (the classical benchmark at
 #: h = 1, 3, the scalar loops with b < 0, the pendulum loops), orders 2 and 3 add at most 0.024 there with a larger c
 #: (250 and 902 against 7.4 and 58 on a scalar loop and the benchmark at h = 1); on n10-1 Jensen's already reached
-#: 0.9995 (the delay-independent functional 0.86) and Wirtinger's LMI (size 54 against 34) solved 1.3 times slower.
+#: 0.9995 (the delay-independent functional 0.86) and Wirtinger's LMI (size 54 against 34) solved 5 times slower
+#: (1.1 s against 0.21 s a solve by the IPM, median of 4 on the shared machine).
 #: The default functional of the certificates stays the delay-independent one: it certifies less (nothing on the
 #: classical benchmark, which is not stable for every delay; 0.29-0.90 of the ceiling on the others) but with
 #: c = 1.2-3.9 against 4.8-1500, in 2-7 times less time, and the committed reports rest on it.
