@@ -92,7 +92,12 @@ def test_certificate_on_the_recovered_structure_matches_the_original() -> None:
         design = state_feedback(system, controller, d=2.0, L_f=1.0, gain=1.3, m=4)
         checks[name] = {c.id: c for c in check_assumptions(design)}
     ref, rec = checks["reference"]["assumption1"], checks["recovered"]["assumption1"]
-    assert ref.verdict == rec.verdict == "holds" and rec.certified
+    assert ref.verdict == "holds" and ref.certified
+    # the recovered system keeps the user's own f: that f equals the structure is only sampled, so the
+    # certificate's verdict cannot be "holds" (issue #18); its rate is the reference's all the same
+    assert rec.verdict == "inconclusive" and not rec.certified
+    status = {h["id"]: h["status"] for h in rec.evidence["hypotheses"]}
+    assert status["structure.f"] == "sampled" and "lure_system" in rec.message
     assert rec.evidence["rate"] == pytest.approx(ref.evidence["rate"], rel=1e-6)
     assert not checks["plain"]["assumption1"].certified  # without the structure: simulation evidence only
 
