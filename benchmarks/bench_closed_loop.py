@@ -32,7 +32,7 @@ from bench_integrator import batch_histories, best_time, markdown_table
 from seqpred_verify import ConstantHistory, get_example, linear_controller, simulate, state_feedback
 from seqpred_verify.control.design import OutputFeedbackDesign
 from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum
-from seqpred_verify.control.fast import simulate_fast
+from seqpred_verify.control.simulate import simulate_fast
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers"))
 

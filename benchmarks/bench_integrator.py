@@ -19,7 +19,7 @@ import numpy as np
 
 from seqpred_verify import ConstantHistory, linear_controller, simulate, state_feedback
 from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum
-from seqpred_verify.control.fast import simulate_fast
+from seqpred_verify.control.simulate import simulate_fast
 
 H = 0.01
 

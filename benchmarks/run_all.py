@@ -31,7 +31,7 @@ _FIRST_CALL = """
 import time
 t0 = time.perf_counter()
 from seqpred_verify import get_example
-from seqpred_verify.control.fast import simulate_fast
+from seqpred_verify.control.simulate import simulate_fast
 ex = get_example("pendulum-o1")
 t1 = time.perf_counter()
 simulate_fast(ex.design, ex.x_history, ex.z_history, T=1.0)

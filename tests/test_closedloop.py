@@ -209,7 +209,7 @@ def test_one_call_of_f_per_stage_for_plant_and_all_predictors():
     counted = RetardedSystem(f=f, n=2, p=1, delays=sysx.delays)
     des = state_feedback(counted, ex.design.controller, d=2.0, L_f=1.0, gain=1.3, m=4)
     calls.clear()
-    r = simulate(des, ex.x_history, ex.z_history, T=1.0)
+    r = simulate(des, ex.x_history, ex.z_history, T=1.0, engine="numpy")
     assert len(calls) == r.raw.nfev and set(calls) == {(1, 5, 2)}
 
 

@@ -35,6 +35,7 @@ from seqpred_verify import (  # noqa: E402
 )
 from seqpred_verify.control import fast  # noqa: E402
 from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum  # noqa: E402
+from seqpred_verify.control.simulate import simulate_fast  # noqa: E402
 from seqpred_verify.errors import InputError  # noqa: E402
 
 TOL = 1e-11
@@ -60,7 +61,7 @@ def _same_layout(a, b) -> None:
 def test_paper_examples_match_numpy_path(name):
     ex = get_example(name)
     ref = simulate(ex.design, ex.x_history, ex.z_history, T=ex.T)
-    got = fast.simulate_fast(ex.design, ex.x_history, ex.z_history, T=ex.T)
+    got = simulate_fast(ex.design, ex.x_history, ex.z_history, T=ex.T)
     _same_layout(ref, got)
     diffs = _max_diff(ref, got)
     assert max(diffs.values()) <= TOL, diffs
@@ -74,7 +75,7 @@ def test_s2_matches_numpy_path_to_its_rounding_sensitivity():
     ex = get_example("pendulum-s2")
     ref = simulate(ex.design, ex.x_history, ex.z_history, T=ex.T)
     ulp = simulate(ex.design, [1.0 + 2.0**-52, 0.0], ex.z_history, T=ex.T)  # x(0) moved by one ulp
-    got = fast.simulate_fast(ex.design, ex.x_history, ex.z_history, T=ex.T)
+    got = simulate_fast(ex.design, ex.x_history, ex.z_history, T=ex.T)
     _same_layout(ref, got)
     sensitivity = max(_max_diff(ref, ulp).values())
     diff = max(_max_diff(ref, got).values())
@@ -95,7 +96,7 @@ def test_random_batches_with_nonzero_predictor_histories():
     times = np.linspace(-2.0, 0.0, 5)
     zh = stack_histories([PiecewiseLinearHistory(times, rng.normal(size=(5, m * n))) for _ in range(B)])
     ref = simulate(s1, xh, zh, T=12.0)
-    got = fast.simulate_fast(s1, xh, zh, T=12.0)
+    got = simulate_fast(s1, xh, zh, T=12.0)
     _same_layout(ref, got)
     assert max(_max_diff(ref, got).values()) <= TOL
     assert np.abs(ref.z[:, 0] - got.z[:, 0]).max() <= TOL and np.abs(got.z[:, 0]).max() > 0.1  # nonzero z(0)
@@ -104,7 +105,7 @@ def test_random_batches_with_nonzero_predictor_histories():
     xo = ConstantHistory(rng.normal(size=(3, n)))
     zo = ConstantHistory(rng.normal(size=(3, (o1.m + 1) * n)))
     ref = simulate(o1, xo, zo, T=8.0, h=o1.spacing / 4)
-    got = fast.simulate_fast(o1, xo, zo, T=8.0, h=o1.spacing / 4)
+    got = simulate_fast(o1, xo, zo, T=8.0, h=o1.spacing / 4)
     _same_layout(ref, got)
     assert got.raw.h == pytest.approx(0.025)
     assert max(_max_diff(ref, got).values()) <= TOL
@@ -113,7 +114,7 @@ def test_random_batches_with_nonzero_predictor_histories():
 def test_chain_with_several_nonlinearities_and_state_delay_in_phi():
     ex = get_example("chain-3")  # n = 3, three sin channels of x(t - delta), LQR gains
     ref = simulate(ex.design, ex.x_history, ex.z_history, T=10.0)
-    got = fast.simulate_fast(ex.design, ex.x_history, ex.z_history, T=10.0)
+    got = simulate_fast(ex.design, ex.x_history, ex.z_history, T=10.0)
     assert max(_max_diff(ref, got).values()) <= TOL
 
 
@@ -132,7 +133,7 @@ def test_tanh_and_sat_channels():
     design = state_feedback(sys_, linear_controller([[-2.0, -3.0]]), d=1.0, L_f=2.0, eps=0.5, m=5)
     xh = ConstantHistory(rng.normal(size=(3, 2)))
     ref = simulate(design, xh, 0.3, T=10.0)
-    got = fast.simulate_fast(design, xh, 0.3, T=10.0)
+    got = simulate_fast(design, xh, 0.3, T=10.0)
     assert max(_max_diff(ref, got).values()) <= TOL
     assert np.abs(got.x).max() > 1.0  # the saturation is active (|C x| > 1 somewhere)
 
@@ -142,13 +143,13 @@ def test_blow_up_is_detected_per_trajectory_as_in_numpy_path(copies):
     design = state_feedback(pendulum(1.0), linear_controller(PENDULUM_ALPHA), d=2.0, L_f=19.0, gain=20.0, m=4)
     xh = np.tile([[1.0, 0.0], [0.0, 0.0], [0.5, 0.1]], (copies, 1))  # the zero history stays at 0
     ref = simulate(design, xh, 0.0, T=10.0)
-    got = fast.simulate_fast(design, xh, 0.0, T=10.0)
+    got = simulate_fast(design, xh, 0.0, T=10.0)
     np.testing.assert_array_equal(got.blown_up, [True, False, True] * copies)
     np.testing.assert_array_equal(got.blown_up, ref.blown_up)
     np.testing.assert_array_equal(got.raw.t_blowup, ref.raw.t_blowup)
     assert got.raw.t_blowup[0] == pytest.approx(3.62)
     np.testing.assert_array_equal(np.isnan(got.x), np.isnan(ref.x))
-    assert got.status == 1 and not got.success and f"{2 * copies} of {3 * copies} trajectories blew up" in got.message
+    assert got.status == -1 and not got.success and f"{2 * copies} of {3 * copies} trajectories blew up" in got.message
     fin = np.isfinite(ref.x)
     assert np.abs(ref.x[fin]).max() > 1e4  # the comparison covers the growth up to the threshold
     assert (np.abs(ref.x - got.x)[fin] / np.maximum(1.0, np.abs(ref.x[fin]))).max() <= TOL
@@ -193,43 +194,48 @@ def _design_with_phi(phi: Nonlinearity):
         (_general_observer_design, "not a Luenberger observer"),
         (lambda: _design_with_phi(Nonlinearity("atan", np.arctan, 0.0, 1.0)), "has no compiled version"),
         (lambda: _design_with_phi(Nonlinearity("sin", lambda v: np.sin(v) / 2, -0.5, 0.5)), "does not compute"),
-        (lambda: "pendulum-s1", "is not a StateFeedbackDesign"),
     ],
 )
-def test_unsupported_designs_give_reason_and_input_error(make, reason):
+def test_designs_outside_the_lure_kernel_run_traced_and_match_numpy(make, reason):
+    """What the Lur'e specialisation refuses (with its reason), the traced kernel compiles; both engines agree."""
     design = make()
-    ok, why = fast.supports(design)
-    assert not ok and reason in why, why
-    with pytest.raises(InputError, match="compiled path") as info:
-        fast.simulate_fast(design, [1.0, 0.0], T=1.0)
-    assert reason in str(info.value) and "seqpred_verify.simulate" in info.value.fix
+    assert reason in fast.lure_reason(design)
+    assert fast.supports(design) == ("compiled", "")
+    with pytest.raises(InputError, match="Lur'e kernel does not apply") as info:
+        simulate(design, [1.0, 0.0] if design.system.n == 2 else [1.0], T=1.0, engine="lure")
+    assert reason in str(info.value) and "engine='auto'" in info.value.fix
+    x0 = [[1.0, 0.0], [0.3, -0.2]] if design.system.n == 2 else [[1.0], [0.5]]
+    ref = simulate(design, x0, 0.1, T=6.0, engine="numpy")
+    got = simulate(design, x0, 0.1, T=6.0)
+    assert got.engine == "compiled" and ref.engine == "numpy"
+    _same_layout(ref, got)
+    assert max(_max_diff(ref, got).values()) <= 1e-10
 
 
 def test_supported_examples_and_bad_step():
     for name in ("pendulum-s1", "pendulum-s2", "pendulum-o1", "linear-scalar", "chain-3"):
-        assert fast.supports(get_example(name).design) == (True, "")
+        assert fast.supports(get_example(name).design) == ("lure", "")
+    assert fast.supports("pendulum-s1") == ("", "str is not a StateFeedbackDesign or OutputFeedbackDesign")
     ex = get_example("pendulum-s1")
-    with pytest.raises(InputError, match="must divide every delay"):
-        fast.simulate_fast(ex.design, ex.x_history, T=1.0, h=0.3)
+    with pytest.raises(InputError, match="not all multiples of one step"):
+        simulate_fast(ex.design, ex.x_history, T=1.0, h=0.3)
+    assert simulate(ex.design, ex.x_history, T=1.0, h=0.3).engine == "numpy"  # auto falls back
     with pytest.raises(InputError, match="T="):
-        fast.simulate_fast(ex.design, ex.x_history, T=-1.0)
+        simulate_fast(ex.design, ex.x_history, T=-1.0)
 
 
-def test_missing_numba_gives_install_hint(monkeypatch):
-    fast._kernel.cache_clear()
+def test_missing_numba_falls_back_or_says_so(monkeypatch):
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba now raises ImportError
     ex = get_example("linear-scalar")
-    with pytest.raises(InputError, match="numba") as info:
-        fast.simulate_fast(ex.design, ex.x_history, T=1.0)
-    assert info.value.fix == "pip install seqpred-verify[fast]"
-    monkeypatch.undo()
-    fast._kernel.cache_clear()  # the next call loads the compiled kernel again (from numba's cache)
+    assert simulate(ex.design, ex.x_history, T=1.0).engine == "numpy"
+    with pytest.raises(InputError, match="numba cannot be imported"):
+        simulate_fast(ex.design, ex.x_history, T=1.0)
 
 
 def test_horizon_shorter_than_output_delay():
     ex = get_example("pendulum-o1")  # tau = 1 > T: every saved y(t) = H x(t - tau) comes from the history
     ref = simulate(ex.design, ex.x_history, ex.z_history, T=0.5, save_dt=0.1)
-    got = fast.simulate_fast(ex.design, ex.x_history, ex.z_history, T=0.5, save_dt=0.1)
+    got = simulate_fast(ex.design, ex.x_history, ex.z_history, T=0.5, save_dt=0.1)
     _same_layout(ref, got)
     np.testing.assert_array_equal(got.y, ref.y)
     np.testing.assert_array_equal(got.y[0, :, 0], np.ones(got.t.size))  # x_1 = 1 on the history
@@ -272,14 +278,14 @@ def test_batches_agree_with_single_runs_and_any_thread_count():
     rng = np.random.default_rng(5)
     ex = get_example("pendulum-s1")
     x0 = rng.normal(scale=0.5, size=(9, 2))
-    batch = fast.simulate_fast(ex.design, x0, 0.0, T=10.0)
+    batch = simulate_fast(ex.design, x0, 0.0, T=10.0)
     for b in (0, 4, 8):
-        alone = fast.simulate_fast(ex.design, x0[b : b + 1], 0.0, T=10.0)
+        alone = simulate_fast(ex.design, x0[b : b + 1], 0.0, T=10.0)
         assert np.abs(batch.x[b] - alone.x[0]).max() <= 1e-12  # sin differs by <= 1 ulp between the two kernels
     saved = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
-        serial = fast.simulate_fast(ex.design, x0, 0.0, T=10.0)
+        serial = simulate_fast(ex.design, x0, 0.0, T=10.0)
     finally:
         numba.set_num_threads(saved)
     np.testing.assert_array_equal(serial.x, batch.x)
@@ -289,7 +295,7 @@ def test_batches_agree_with_single_runs_and_any_thread_count():
 _FORK_AFTER_BATCH = """
 import multiprocessing, numpy, numba
 from seqpred_verify import get_example
-from seqpred_verify.control.fast import simulate_fast
+from seqpred_verify.control.simulate import simulate_fast
 ex = get_example("pendulum-s1")
 simulate_fast(ex.design, numpy.zeros((20, 2)), 0.0, T=1.0)  # the parallel (16-lane) kernel has run
 with multiprocessing.get_context("fork").Pool(2) as pool:

@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 
 from seqpred_verify.errors import InputError, NotCommensurateError
 from seqpred_verify.integrate import Lag, aligned_step, solve_dde
-from seqpred_verify.model.history import CallableHistory, ConstantHistory, PolynomialHistory
+from seqpred_verify.model.history import CallableHistory, ConstantHistory
 
 
 def exact_minus_delay(t: np.ndarray) -> np.ndarray:
@@ -131,19 +131,54 @@ def test_step_choice_aligns_every_delay():
     assert info.value.argument == "delays" and "1e+09" in str(info.value)
 
 
-def test_non_aligned_delays_with_caller_step():
-    """Delays that are not multiples of h are interpolated; the error still falls with h (order >= 2.5)."""
-    hist = PolynomialHistory([[1.0], [0.5]])  # 1 + s/2
+def exact_minus_irrational_delay(t: np.ndarray) -> np.ndarray:
+    """Exact solution of x' = -x(t - 1/sqrt 2), x = 1 on [-1/sqrt 2, 0] (method of steps in closed form, mpmath).
+
+    On [k tau, (k+1) tau] it is sum_{j <= k+1} (-1)^j (t - (j-1) tau)^j / j!, evaluated at 40 digits.
+    """
+    mpmath = pytest.importorskip("mpmath")
+    mpmath.mp.dps = 40
+    tau = 1 / mpmath.sqrt(2)
+    out = []
+    for tt in t:
+        s = mpmath.mpf(float(tt))
+        out.append(sum((-1) ** j * (s - (j - 1) * tau) ** j / mpmath.factorial(j) for j in range(int(s / tau) + 2)))
+    return np.array([float(v) for v in out])
+
+
+def test_irrational_delay_keeps_fourth_order():
+    """A delay that no step divides: the steps holding a breaking point (sums of up to three delays) are split,
+    so the measured order stays 4 (without the split it is 2: a kink of x'' inside a step costs O(h^2)).
+
+    The order is the least-squares slope of log(max error) over five halvings (the pointwise maximum moves
+    with the breaking points' places in the grid: single halvings measured 4.0, 4.3, 4.8, 2.8, 4.3)."""
+    tau = 1 / math.sqrt(2)
+    hs = [1 / 10, 1 / 20, 1 / 40, 1 / 80, 1 / 160]
     errs = []
-    ref = solve_dde(lambda t, y, lag, st: -lag[0][:, 0, :], hist, 3.0, [Lag((1.0,))], h=1 / 2048)
-    for h in [1 / 40, 1 / 80, 1 / 160]:  # 1/40 does not divide... it does; use delay 1 with odd offsets below
-        r = solve_dde(lambda t, y, lag, st: -lag[0][:, 0, :] * 1.0, hist, 3.0, [Lag((1.0 + h / 3,))], h=h)
-        assert not r.aligned and "interpolated" in r.message
-        refi = solve_dde(lambda t, y, lag, st: -lag[0][:, 0, :], hist, 3.0, [Lag((1.0 + h / 3,))], h=h / 64)
-        errs.append(np.abs(r.y[0, -1] - refi.y[0, -1]).max())
-    assert ref.aligned
-    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
-    assert orders.min() >= 2.5, (errs, orders)
+    for h in hs:
+        r = solve_dde(lambda t, y, lag, st: -lag[0][:, 0, :], ConstantHistory([1.0]), 5.0, [Lag((tau,))], h=h)
+        assert not r.aligned and "split at breaking points" in r.message
+        errs.append(np.abs(r.y[0, :, 0] - exact_minus_irrational_delay(r.t)).max())
+    order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert order >= 3.7 and errs[-1] < 1e-11, (errs, order)
+
+
+def test_irrational_delay_with_started_jump_keeps_fourth_order():
+    """y' = -y + w(t - 1/sqrt 2), w = y after 0 and 0 before: the jump of the read lands inside a step and is
+    taken one-sided there (the substeps before and after it); against the same problem at h / 128 on the
+    grid of h = 0.2, order by least squares over four halvings."""
+    tau = 1 / math.sqrt(2)
+
+    def run(i):
+        return solve_dde(_jump_rhs, ConstantHistory([1.0]), 3.0, [Lag((tau,))], h=0.2 / 2**i, save_every=2**i).y[
+            0, :, 0
+        ]
+
+    ref = run(9)
+    hs = 0.2 / 2 ** np.arange(5)
+    errs = [np.abs(run(i) - ref).max() for i in range(5)]
+    order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert order >= 3.7, (errs, order)
 
 
 def test_blow_up_is_reported_per_trajectory():
@@ -155,7 +190,7 @@ def test_blow_up_is_reported_per_trajectory():
         h=1e-3,
         blowup_threshold=1e8,
     )
-    assert r.status == 1 and not r.success
+    assert r.status == -1 and not r.success
     assert list(r.blown_up) == [True, False]
     assert 0.99 < r.t_blowup[0] < 1.01 and np.isnan(r.t_blowup[1])
     assert np.isnan(r.y[0, -1]).all() and np.isfinite(r.y[1]).all()

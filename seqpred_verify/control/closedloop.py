@@ -1,4 +1,4 @@
-"""Closed loops with sequential predictors, built exactly as the paper's equations state.
+"""Closed loops with sequential predictors, built exactly as the paper's equations state (the numpy engine).
 
 State feedback, (u)+(sq) / (sq') / (sq3): the state is ``[x, z_1, ..., z_m]`` (``z_0 = x``)::
 
@@ -16,7 +16,9 @@ Output feedback, (uo)+(sqo) / (sqo') / (sqo''): the state is ``[x, zhat_0, ..., 
 
 Per integrator stage the right-hand side makes one vectorised call of ``alpha`` for the whole input
 schedule and one call of the user's ``f`` for the plant and all predictors of all batch members
-(for a Luenberger observer; a general observer map ``F`` gets one call of its own).
+(for a Luenberger observer; a general observer map ``F`` gets one call of its own). Every call's
+result is checked (shape, real numbers; integers and lists are converted) and the arrays handed to
+the user's functions are read-only.
 
 With ``m = 0`` the state-feedback loop is the no-predictor baseline ``u(t) = alpha(x(t))`` applied
 through the delay.
@@ -24,22 +26,145 @@ through the delay.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from .._validate import positive
 from ..errors import InputError
 from ..integrate import Lag, solve_dde
-from ..integrate.grid import aligned_step
+from ..model.history import History
 from ..model.system import RetardedSystem
 from .design import Controller, OutputFeedbackDesign, StateFeedbackDesign, _check_controller
-from .result import ClosedLoopResult, finish, initial_histories, save_stride
+from .loop import LoopPlan, loop_plan
+from .result import ClosedLoopResult, finish, initial_histories
 
-__all__ = ["simulate_state_feedback", "simulate_output_feedback", "simulate_no_predictor"]
+__all__ = ["simulate_state_feedback", "simulate_output_feedback", "simulate_no_predictor", "simulate_numpy", "called"]
 
 
-def _alpha(controller: Controller, z: np.ndarray, started: np.ndarray) -> np.ndarray:
-    """alpha on a stack (B, G, n), zero where the read lies before t = 0 (the paper's u = 0 there)."""
-    return np.where(started[None, :, None], controller(z), 0.0)
+def called(name: str, func: Callable[..., object], shape: tuple[int, ...], *args: np.ndarray) -> np.ndarray:
+    """``func(*args)`` with read-only arguments, its result checked: a real float64 array of ``shape``.
+
+    Integer, bool and list results are converted; any other result raises :class:`InputError` naming ``name``.
+    Non-finite values pass (the integrator's blow-up rule handles them).
+    """
+    for a in args:
+        a.setflags(write=False)
+    out = func(*args)
+    if type(out) is np.ndarray and out.dtype == np.float64 and out.shape == shape:
+        return out
+    arr = np.asarray(out) if isinstance(out, (np.ndarray, list, tuple, float, int, np.generic)) else None
+    if arr is None or arr.dtype.kind not in "fiub" or arr.shape != shape:
+        kind = "complex values" if arr is not None and arr.dtype.kind == "c" else f"shape {getattr(arr, 'shape', '?')}"
+        raise InputError(
+            name,
+            func,
+            f"must return real numbers of shape {shape} for inputs of shape {[a.shape for a in args]}; "
+            f"returned {type(out).__name__} with {kind}",
+            "return a real numpy array with the documented shape (batch axes first)",
+        )
+    return arr.astype(np.float64)
+
+
+def _lags(plan: LoopPlan) -> list[Lag]:
+    """The delayed reads of the closed loop: input schedule, predictor spacing, output delay, state delays."""
+    n, N, last = plan.n, plan.N, (plan.blocks - 1) * plan.n
+    lags = [Lag(tuple(dl for dl in plan.u_delays if dl > 0), slice(last, N))]
+    if plan.m:
+        lags.append(Lag((plan.spacing,), slice(plan.coupled * n, N)))
+    if plan.kind == "output":
+        lags.append(Lag((plan.plant_tau,), slice(0, n)))
+    if plan.state_delays:
+        lags.append(Lag(plan.state_delays, slice(0, N)))
+    return lags
+
+
+def _inputs(plan: LoopPlan, controller: Controller, p: int, X: np.ndarray, lagged: tuple, started: tuple) -> np.ndarray:
+    """u(t - u_delays[b]) for every block (B, blocks, p): alpha of the last block's reads, 0 before t = 0."""
+    if plan.blocks > 1:
+        z, on = np.concatenate([lagged[0], X[:, -1:]], axis=1), np.append(started[0], True)
+    else:
+        z, on = lagged[0], started[0]
+    U = called("controller", controller.alpha, (*z.shape[:2], p), z)
+    return np.where(on[None, :, None], U, 0.0)
+
+
+def _rhs(plan: LoopPlan, system: RetardedSystem, controller: Controller, observer: object) -> Callable[..., np.ndarray]:
+    """The closed loop's right-hand side for :func:`~seqpred_verify.integrate.solve_dde`."""
+    n, k, nb, m = plan.n, len(plan.state_delays), plan.blocks, plan.m
+    c0, out_kind = plan.coupled, plan.kind == "output"
+    F = getattr(observer, "F", None)
+    Lgain = getattr(observer, "L", None)
+
+    def rhs(t: float, y: np.ndarray, lagged: tuple, started: tuple) -> np.ndarray:
+        B = y.shape[0]
+        X = y.reshape(B, nb, n)
+        U = _inputs(plan, controller, system.p, X, lagged, started)
+        Xd = lagged[-1].reshape(B, k, nb, n).transpose(0, 2, 1, 3) if k else np.empty((B, nb, 0, n))
+        if out_kind:
+            out = _output_part(system, F, Lgain, X, Xd, U, lagged[2])
+        else:
+            out = called("f", system.f, (B, nb, n), X, Xd, U)
+        if m:
+            out = out.copy()
+            out[:, c0:] -= plan.gain * (lagged[1].reshape(B, m, n) - X[:, c0 - 1 : -1])
+        return out.reshape(B, nb * n)
+
+    return rhs
+
+
+def _output_part(
+    system: RetardedSystem, F: object, Lgain: object, X: np.ndarray, Xd: np.ndarray, U: np.ndarray, y_read: np.ndarray
+) -> np.ndarray:
+    """Plant and observer/predictor derivatives of (sqo'): f for the plant, F(., y) for zhat_0..zhat_m."""
+    B, nb, n = X.shape
+    hmap = system.h
+    assert hmap is not None
+    Yall = called("h", hmap, (B, nb, system.q), np.concatenate([y_read, X[:, 1:]], axis=1))
+    Yin = np.concatenate([Yall[:, :1], Yall[:, 2:]], axis=1)  # y(t) for zhat_0, h(zhat_i) for i >= 1
+    if Lgain is not None:
+        out = called("f", system.f, (B, nb, n), X, Xd, U).copy()
+        out[:, 1:] += (Yin - Yall[:, 1:]) @ np.asarray(Lgain).T
+        return out
+    plant = called("f", system.f, (B, 1, n), X[:, :1], Xd[:, :1], U[:, :1])
+    obs = called("observer", F, (B, nb - 1, n), X[:, 1:], Xd[:, 1:], U[:, 1:], Yin)  # type: ignore[arg-type]
+    return np.concatenate([plant, obs], axis=1)
+
+
+def simulate_numpy(
+    design: StateFeedbackDesign | OutputFeedbackDesign,
+    plan: LoopPlan,
+    hist: History,
+    x_history: object,
+    *,
+    save_derivative: bool,
+    blowup_threshold: float,
+) -> ClosedLoopResult:
+    """Integrate the closed loop laid out by ``plan`` with :func:`~seqpred_verify.integrate.solve_dde`."""
+    res = solve_dde(
+        _rhs(plan, design.system, design.controller, design.observer),
+        hist,
+        plan.nsteps * plan.h,
+        _lags(plan),
+        h=plan.h,
+        save_every=plan.save_every,
+        save_derivative=save_derivative,
+        blowup_threshold=blowup_threshold,
+    )
+    return finish(
+        plan.kind,
+        res,
+        design.system,
+        design.controller,
+        x_history,
+        plan.d,
+        plan.tau,
+        plan.spacing,
+        plan.m,
+        save_derivative,
+        y_delay=plan.plant_tau if plan.kind == "output" else None,
+        engine="numpy",
+    )
 
 
 def simulate_state_feedback(
@@ -55,7 +180,7 @@ def simulate_state_feedback(
     blowup_threshold: float = 1e8,
     plant_d: float | None = None,
 ) -> ClosedLoopResult:
-    """Simulate (s1) under (u)+(sq') for a batch of initial histories.
+    """Simulate (s1) under (u)+(sq') for a batch of initial histories with the numpy engine.
 
     Parameters
     ----------
@@ -68,7 +193,9 @@ def simulate_state_feedback(
     T : float
         Final time.
     h_max, h : float
-        Step bound, or an explicit step (see :func:`seqpred_verify.integrate.solve_dde`).
+        Step bound, or an explicit step (see :func:`seqpred_verify.integrate.solve_dde`). The automatic
+        step aligns every delay when it can, else the prediction spacing and input delay (the others are
+        then read between grid points, still at order 4).
     save_dt : float
         Requested spacing of saved points (rounded so that ``d/m`` and ``d`` are multiples of it).
     save_derivative : bool
@@ -81,21 +208,13 @@ def simulate_state_feedback(
     """
     if not isinstance(design, StateFeedbackDesign):
         raise InputError("design", design, "must be a StateFeedbackDesign", "build it with state_feedback(...)")
-    return _simulate_state(
-        design.system,
-        design.controller,
-        design.d,
-        design.m,
-        design.gain,
-        x_history,
-        z_history,
-        T=T,
-        h_max=h_max,
-        h=h,
-        save_dt=save_dt,
-        save_derivative=save_derivative,
-        blowup_threshold=blowup_threshold,
-        plant_d=design.d if plant_d is None else positive("plant_d", plant_d),
+    hist = initial_histories(design.system, x_history, z_history, design.m)
+    plan = loop_plan(
+        design, T=T, h=h, h_max=h_max, save_dt=save_dt, batch=hist.batch, save_derivative=save_derivative,
+        plant_d=plant_d,
+    )  # fmt: skip
+    return simulate_numpy(
+        design, plan, hist, x_history, save_derivative=save_derivative, blowup_threshold=blowup_threshold
     )
 
 
@@ -113,83 +232,10 @@ def simulate_no_predictor(
     """Baseline: ``u(t) = alpha(x(t))`` applied through the input delay, no predictors."""
     _check_controller(system, controller)
     d = positive("d", d)
-    return _simulate_state(
-        system,
-        controller,
-        d,
-        0,
-        0.0,
-        x_history,
-        None,
-        T=T,
-        h_max=h_max,
-        h=None,
-        save_dt=save_dt,
-        save_derivative=False,
-        blowup_threshold=blowup_threshold,
-        plant_d=d,
-    )
-
-
-def _simulate_state(
-    system: RetardedSystem,
-    controller: Controller,
-    d: float,
-    m: int,
-    gain: float,
-    x_history: object,
-    z_history: object,
-    *,
-    T: float,
-    h_max: float,
-    h: float | None,
-    save_dt: float,
-    save_derivative: bool,
-    blowup_threshold: float,
-    plant_d: float,
-) -> ClosedLoopResult:
-    n, k = system.n, system.k
-    T, save_dt = positive("T", T), positive("save_dt", save_dt)
-    hp = d / m if m else d
-    N = (m + 1) * n
-    hist = initial_histories(system, x_history, z_history, m)
-    # u schedule, read from z_m: u(t - plant_d) for the plant, u(t - d + i d/m) for predictor i = 1..m-1
-    lags = [Lag((plant_d,) + tuple(d - i * hp for i in range(1, m)), slice(m * n, N))]
-    if m:
-        lags.append(Lag((hp,), slice(n, N)))  # z_i(t - d/m), i = 1..m
-    if k:
-        lags.append(Lag(system.delays, slice(0, N)))  # state delays, every block
-    f, alpha_c = system.f, controller
-
-    def rhs(t: float, y: np.ndarray, lagged: tuple, started: tuple) -> np.ndarray:
-        B = y.shape[0]
-        X = y.reshape(B, m + 1, n)
-        zsched = np.concatenate([lagged[0], X[:, m:]], axis=1) if m else lagged[0]
-        started_all = np.append(started[0], True) if m else started[0]
-        U = _alpha(alpha_c, zsched, started_all)  # (B, m+1, p): u(t - d + i d/m), i = 0..m
-        Xd = lagged[-1].reshape(B, k, m + 1, n).transpose(0, 2, 1, 3) if k else np.empty((B, m + 1, 0, n))
-        out = f(X, Xd, U)
-        if m:
-            out = out.copy()
-            out[:, 1:] -= gain * (lagged[1].reshape(B, m, n) - X[:, :-1])
-        return out.reshape(B, N)
-
-    step = h if h is not None else _auto_h(lags, h_max)  # chosen once, for the stride and the integrator
-    res = solve_dde(
-        rhs,
-        hist,
-        T,
-        lags,
-        h=step,
-        save_every=save_stride(step, save_dt, [hp, d, plant_d]),
-        save_derivative=save_derivative,
-        blowup_threshold=blowup_threshold,
-    )
-    return finish("state", res, system, controller, x_history, d, 0.0, hp, m, save_derivative)
-
-
-def _auto_h(lags: list[Lag], h_max: float) -> float:
-    return aligned_step([dl for g in lags for dl in g.delays], positive("h_max", h_max))[0]
+    design = StateFeedbackDesign(system, controller, d, 1, 0.0, 0.0, 0.0, ())
+    hist = initial_histories(system, x_history, None, 0)
+    plan = loop_plan(design, T=T, h=None, h_max=h_max, save_dt=save_dt, batch=hist.batch, m=0, d=d)
+    return simulate_numpy(design, plan, hist, x_history, save_derivative=False, blowup_threshold=blowup_threshold)
 
 
 def simulate_output_feedback(
@@ -206,7 +252,7 @@ def simulate_output_feedback(
     plant_d: float | None = None,
     plant_tau: float | None = None,
 ) -> ClosedLoopResult:
-    """Simulate (s1)-(y) under (uo)+(sqo') for a batch of initial histories.
+    """Simulate (s1)-(y) under (uo)+(sqo') for a batch of initial histories with the numpy engine.
 
     ``z_history`` gives the histories of ``zhat_0..zhat_m`` (observer and predictors): ``n``
     components (the same for all) or ``(m + 1) n``. ``plant_d`` and ``plant_tau`` are the plant's actual
@@ -215,45 +261,11 @@ def simulate_output_feedback(
     """
     if not isinstance(design, OutputFeedbackDesign):
         raise InputError("design", design, "must be an OutputFeedbackDesign", "build it with output_feedback(...)")
-    system, controller, obs = design.system, design.controller, design.observer
-    n, k, m = system.n, system.k, design.m
-    d, tau, H, K = design.d, design.tau, design.spacing, design.gain
-    T, save_dt = positive("T", T), positive("save_dt", save_dt)
-    pd = d if plant_d is None else positive("plant_d", plant_d)
-    ptau = tau if plant_tau is None else positive("plant_tau", plant_tau)
-    N = (m + 2) * n
-    hist = initial_histories(system, x_history, z_history, m + 1)
-    sched = (pd, d + tau) + tuple(d + tau - i * H for i in range(1, m))  # plant, zhat_0, zhat_1..zhat_{m-1}
-    lags = [Lag(sched, slice((m + 1) * n, N)), Lag((H,), slice(2 * n, N)), Lag((ptau,), slice(0, n))]
-    if k:
-        lags.append(Lag(system.delays, slice(0, N)))
-    f, hmap, F, Lgain = system.f, system.h, obs.F, obs.L
-    assert hmap is not None
-
-    def rhs(t: float, yv: np.ndarray, lagged: tuple, started: tuple) -> np.ndarray:
-        B = yv.shape[0]
-        X = yv.reshape(B, m + 2, n)
-        U = _alpha(controller, np.concatenate([lagged[0], X[:, m + 1 :]], axis=1), np.append(started[0], True))
-        Xd = lagged[3].reshape(B, k, m + 2, n).transpose(0, 2, 1, 3) if k else np.empty((B, m + 2, 0, n))
-        Yall = hmap(np.concatenate([lagged[2], X[:, 1:]], axis=1))  # h(x(t - tau)), h(zhat_0..zhat_m)
-        Yin = np.concatenate([Yall[:, :1], Yall[:, 2:]], axis=1)  # y(t) for zhat_0, h(zhat_i) for i >= 1
-        if Lgain is not None:
-            out = f(X, Xd, U).copy()
-            out[:, 1:] += (Yin - Yall[:, 1:]) @ Lgain.T
-        else:
-            out = np.concatenate([f(X[:, :1], Xd[:, :1], U[:, :1]), F(X[:, 1:], Xd[:, 1:], U[:, 1:], Yin)], axis=1)
-        out[:, 2:] -= K * (lagged[1].reshape(B, m, n) - X[:, 1:-1])
-        return out.reshape(B, N)
-
-    step = h if h is not None else _auto_h(lags, h_max)  # chosen once, for the stride and the integrator
-    res = solve_dde(
-        rhs,
-        hist,
-        T,
-        lags,
-        h=step,
-        save_every=save_stride(step, save_dt, [H, d, tau, ptau]),
-        save_derivative=save_derivative,
-        blowup_threshold=blowup_threshold,
+    hist = initial_histories(design.system, x_history, z_history, design.m + 1)
+    plan = loop_plan(
+        design, T=T, h=h, h_max=h_max, save_dt=save_dt, batch=hist.batch, save_derivative=save_derivative,
+        plant_d=plant_d, plant_tau=plant_tau,
+    )  # fmt: skip
+    return simulate_numpy(
+        design, plan, hist, x_history, save_derivative=save_derivative, blowup_threshold=blowup_threshold
     )
-    return finish("output", res, system, controller, x_history, d, tau, H, m, save_derivative, y_delay=ptau)

@@ -1,55 +1,51 @@
-"""A numba-compiled fast path for structured closed loops (issues 2.7 and 3.7).
+"""The compiled engine: the closed loops of :mod:`seqpred_verify.control.closedloop`, in one numba kernel.
 
-It integrates the same closed loops as :mod:`seqpred_verify.control.closedloop` -- state feedback (u)+(sq')
-and output feedback (uo)+(sqo') -- with the same numerical method as
-:func:`seqpred_verify.integrate.solve_dde`: classical RK4, every delay an integer multiple of the
-step ``h`` so that each delayed stage value is a lookup on the half-step grid, a ring of
-``2 K_max + 3`` half-step slots, midpoints by the tableau's dense-output weights, the input schedule
-``u(t - D) = 0`` for reads that lie before ``t = 0`` from inside the step (Section II), and blow-up
-detection per trajectory at the end of every step. Results agree with the numpy path to rounding:
-in max norm over all saved states 5e-13 on S1 and 2e-12 on O1 of Section VI; S2 amplifies rounding
-(one ulp in x(0) moves its solution by 9e-11 in the numpy path itself) and agrees to 6e-11.
+It integrates the same closed loops -- state feedback (u)+(sq') and output feedback (uo)+(sqo') --
+with the same method and the same schedule (:class:`~seqpred_verify.control.loop.LoopPlan`, read
+plans of :class:`~seqpred_verify.integrate.ring.ReadPlan`, the RK4 tableau): classical RK4, every
+delay an integer multiple of the step so that each delayed stage value is a lookup in a ring of
+``2 K_max + 3`` half-step slots, the input schedule ``u(t - D) = 0`` for reads before ``t = 0`` from
+inside the step (Section II), blow-up detection per trajectory at the end of every step, and, on
+request, the stage-1 slopes (``save_derivative``). One stepper (:func:`seqpred_verify.integrate._lanes._chunk`)
+takes one of two right-hand sides:
 
-What it covers (:func:`supports` says why a design is not covered):
+* ``engine="compiled"``: the user's own ``f``, ``alpha`` (and ``h``, ``F``), traced into scalar code
+  (:mod:`seqpred_verify.integrate.trace`) and compiled into the kernel; one trajectory per thread.
+* ``engine="lure"``, its specialisation for a :func:`~seqpred_verify.model.system.lure_system` plant
+  with sin/tanh/sat channels, a linear controller and a Luenberger observer: the matrices are kernel
+  arguments and 16 trajectories run side by side in SIMD lanes (measured faster than the traced
+  kernel on the pendulum loops: ``benchmarks/RESULTS.md``).
 
-* the plant is a :class:`~seqpred_verify.model.system.LureStructure` system built by
-  :func:`~seqpred_verify.model.system.lure_system`,
-  ``f = A_0 x + sum_j A_j x(t - delta_j) + B u + E phi(C_0 x + sum_j C_j x(t - delta_j))``, with every
-  ``phi`` one of the elementwise nonlinearities in :data:`COMPILED_PHI` (sin, tanh, sat);
-* the controller is linear, ``alpha(x) = K x`` (:func:`~seqpred_verify.control.design.linear_controller`);
-* for output feedback, the observer is a Luenberger observer ``F = f + L (y - H xhat)``
-  (:func:`~seqpred_verify.control.design.luenberger`) and the output is linear, ``y = H x(t - tau)``;
-* the step aligns every delay (the automatic step always does).
-
-Every closed loop is one compiled kernel (:mod:`seqpred_verify.integrate._lanes`) with the batch loop
-inside: a batch of 8 or more trajectories is integrated 16 at a time, one per SIMD lane, the chunks
-shared out over numba's threads; smaller batches one trajectory at a time. The two widths agree to
-a few ulp of sin (the lanes use a vectorisable polynomial sin, within 2 ulp of the exact one). numba
-is imported on first use; the kernel is compiled once per width and cached on disk
-(``cache=True``): the first call in a fresh environment compiles for several seconds
-(``benchmarks/RESULTS.md`` gives the measured time), later processes load the cached machine code.
+:func:`supports` says which applies, or exactly which construct of which function blocked the trace
+(the numpy engine then runs). Kernels are compiled once per model and cached on disk by numba,
+keyed by the traced source (and this package's kernel source); the first compilation prints one
+line on stderr. Results agree with the numpy engine to rounding (tests/test_fast.py, tests/test_engines.py).
 """
 
 from __future__ import annotations
 
 import functools
-import importlib.util
-import math
+import hashlib
+import inspect
+import sys
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .._validate import positive
-from ..errors import InputError
-from ..integrate.grid import aligned_step, alignment
-from ..integrate.result import STATUS_MESSAGES, DDEResult
+from ..integrate.kernel_args import KernelPlan, LureModel, UserModel
+from ..integrate.result import DDEResult, Status
+from ..integrate.ring import ReadPlan
 from ..integrate.tableau import RK4
+from ..integrate.trace import TraceBlocked, TracedFunction, trace
 from ..model.history import ConcatHistory, History
+from .closedloop import _lags
 from .design import OutputFeedbackDesign, StateFeedbackDesign
-from .result import ClosedLoopResult, finish, initial_histories, save_stride
+from .loop import LoopPlan
+from .result import ClosedLoopResult, finish
 
-__all__ = ["numba_available", "COMPILED_PHI", "supports", "simulate_fast"]
+__all__ = ["COMPILED_PHI", "supports", "lure_reason", "traced_model", "simulate_compiled", "TracedModel"]
 
 #: Nonlinearities with a compiled version, by name: name -> (kernel code, numpy reference).
 COMPILED_PHI: dict[str, tuple[int, Callable[[np.ndarray], np.ndarray]]] = {
@@ -59,69 +55,39 @@ COMPILED_PHI: dict[str, tuple[int, Callable[[np.ndarray], np.ndarray]]] = {
 }
 
 _PROBE = np.random.default_rng(12345).standard_normal((7, 5)) * 3.0
+#: Relative agreement the traced code must reach against the user's function on random probes.
+PROBE_RTOL = 1e-12
 
 
-def supports(design: object) -> tuple[bool, str]:
-    """Whether :func:`simulate_fast` can integrate ``design``, and why not.
-
-    Parameters
-    ----------
-    design : StateFeedbackDesign or OutputFeedbackDesign
-
-    Returns
-    -------
-    ok : bool
-    reason : str
-        Empty when ``ok``; otherwise what is missing and how to get it.
-    """
+def lure_reason(design: object) -> str:
+    """Empty when the Lur'e specialisation of the kernel integrates ``design``, else why it does not."""
     if not isinstance(design, StateFeedbackDesign | OutputFeedbackDesign):
-        return False, f"{type(design).__name__} is not a StateFeedbackDesign or OutputFeedbackDesign"
+        return f"{type(design).__name__} is not a StateFeedbackDesign or OutputFeedbackDesign"
     system = design.system
     s = system.structure
     if s is None:
-        return False, f"system {system.name!r} has no LureStructure (build it with lure_system)"
+        return f"system {system.name!r} has no LureStructure (build it with lure_system)"
     if system.f != s.f:
-        return False, f"system {system.name!r} has a vector field f other than its LureStructure's"
+        return f"system {system.name!r} has a vector field f other than its LureStructure's"
     for phi in s.phi:
         if phi.name not in COMPILED_PHI:
-            return False, (
-                f"nonlinearity {phi.name!r} has no compiled version (compiled: {', '.join(sorted(COMPILED_PHI))})"
-            )
+            return f"nonlinearity {phi.name!r} has no compiled version (compiled: {', '.join(sorted(COMPILED_PHI))})"
         if not np.array_equal(np.asarray(phi.func(_PROBE), dtype=float), COMPILED_PHI[phi.name][1](_PROBE)):
-            return False, f"nonlinearity {phi.name!r} does not compute the function of that name"
+            return f"nonlinearity {phi.name!r} does not compute the function of that name"
     ctrl = design.controller
     if ctrl.K is None:
-        return False, f"controller {ctrl.name!r} is not linear (Controller.K is None)"
+        return f"controller {ctrl.name!r} is not linear (Controller.K is None)"
     probe = np.random.default_rng(12345).standard_normal((7, system.n))
     if np.asarray(ctrl.K).shape != (system.p, system.n) or not np.allclose(
         ctrl(probe), probe @ np.asarray(ctrl.K).T, rtol=1e-14, atol=1e-14
     ):
-        return False, f"controller {ctrl.name!r} does not compute alpha(x) = K x with its K"
+        return f"controller {ctrl.name!r} does not compute alpha(x) = K x with its K"
     if isinstance(design, OutputFeedbackDesign):
         if design.observer.L is None:
-            return False, f"observer {design.observer.name!r} is not a Luenberger observer (Observer.L is None)"
+            return f"observer {design.observer.name!r} is not a Luenberger observer (Observer.L is None)"
         if s.H is None or system.h != s.h:
-            return False, f"system {system.name!r} has no linear output y = H x in its LureStructure"
-    return True, ""
-
-
-def numba_available() -> bool:
-    """True when numba can be imported (the fast path's optional dependency, ``seqpred-verify[fast]``)."""
-    return importlib.util.find_spec("numba") is not None
-
-
-@functools.cache
-def _kernel() -> Callable[..., Any]:
-    """The compiled closed-loop kernel (:func:`seqpred_verify.integrate._lanes.compiled`); numba imported here."""
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        raise InputError(
-            "numba", None, "must be installed for the compiled fast path", "pip install seqpred-verify[fast]"
-        ) from None
-    from ..integrate import _lanes
-
-    return _lanes.compiled
+            return f"system {system.name!r} has no linear output y = H x in its LureStructure"
+    return ""
 
 
 def _history_values(hist: History, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -161,184 +127,204 @@ def _history_values(hist: History, s: np.ndarray) -> tuple[np.ndarray, np.ndarra
     )
 
 
-def _plan(design: StateFeedbackDesign | OutputFeedbackDesign) -> dict[str, Any]:
-    """The kernel's description of the closed loop: block schedule and delays (not yet in steps)."""
-    system, m = design.system, design.m
-    if isinstance(design, StateFeedbackDesign):
-        d, hp = design.d, design.spacing
-        return dict(
-            kind="state",
-            nb=m + 1,
-            pred_blocks=m,
-            u_delays=[d - i * hp for i in range(m)] + [0.0],
-            c0=1,
-            spacing=hp,
-            obs_blk=-1,
-            tau=0.0,
-            spans=[hp, d],
-            d=d,
-            delays=[d - i * hp for i in range(m)] + [hp] + list(system.delays),
+@dataclass(frozen=True)
+class TracedModel:
+    """A design's functions traced into kernel source (:func:`traced_model`); ``key`` names its compiled kernel."""
+
+    source: str
+    key: str
+
+
+def _probe_check(name: str, func: Callable[..., Any], traced: TracedFunction) -> None:
+    """Raise :class:`TraceBlocked` unless the traced code reproduces ``func`` on seeded random inputs."""
+    rng = np.random.default_rng(2024)
+    args = [rng.standard_normal((5, *s)) for s in traced.inputs]
+    ref = np.asarray(func(*args), dtype=float)
+    run = traced.python()
+    got = np.empty((5, traced.n_out))
+    for i in range(5):
+        run(*(a[i] for a in args), got[i])
+    diff = np.abs(got - ref)
+    if not np.all(diff <= PROBE_RTOL * np.maximum(1.0, np.abs(ref))):
+        raise TraceBlocked(
+            f"a result that the trace does not reproduce on random inputs (max difference {np.nanmax(diff):.3g}): "
+            f"{name} depends on something besides its arguments (random numbers, global state, a branch)"
         )
-    d, tau, H = design.d, design.tau, design.spacing
-    sched = [d, d + tau] + [d + tau - i * H for i in range(1, m)]
-    return dict(
-        kind="output",
-        nb=m + 2,
-        pred_blocks=m + 1,
-        u_delays=sched + [0.0],
-        c0=2,
-        spacing=H,
-        obs_blk=1,
-        tau=tau,
-        spans=[H, d, tau],
-        d=d,
-        delays=sched + [H, tau] + list(system.delays),
-    )
 
 
-def simulate_fast(
-    design: StateFeedbackDesign | OutputFeedbackDesign,
-    x_history: object,
-    z_history: object = 0.0,
-    *,
-    T: float,
-    h_max: float = 0.01,
-    h: float | None = None,
-    save_dt: float = 0.05,
-    blowup_threshold: float = 1e8,
-) -> ClosedLoopResult:
-    """Simulate a state- or output-feedback design with the compiled kernel.
+def _kernel_source() -> str:
+    from ..integrate import _lanes
+    from ..integrate import trace as trace_module
 
-    Same closed loops, arguments and result as :func:`seqpred_verify.control.simulate.simulate` (without
-    ``save_derivative``): (s1) under (u)+(sq') or (s1)-(y) under (uo)+(sqo').
+    return inspect.getsource(_lanes) + inspect.getsource(trace_module)
+
+
+@functools.cache
+def _kernel_digest() -> str:
+    """A digest of the kernel's own source (part of every model's cache key)."""
+    return hashlib.sha256(_kernel_source().encode()).hexdigest()
+
+
+def traced_model(design: StateFeedbackDesign | OutputFeedbackDesign) -> TracedModel:
+    """Trace the design's ``f``, ``alpha`` (and ``h``, ``F``) into the kernel's ``_user_*`` functions.
+
+    Raises :class:`TraceBlocked` with ``"<function>: <construct> at <file>:<line>"`` when one cannot be traced.
+    """
+    system = design.system
+    n, k, p, q = system.n, system.k, system.p, system.q
+    parts: list[tuple[str, str, Callable[..., Any], list[tuple[int, ...]], int]] = [
+        ("f", "_user_f", system.f, [(n,), (k, n), (p,)], n),
+        ("alpha", "_user_alpha", design.controller.alpha, [(n,)], p),
+    ]
+    if isinstance(design, OutputFeedbackDesign):
+        assert system.h is not None
+        parts += [
+            ("h", "_user_h", system.h, [(n,)], q),
+            ("F", "_user_F", design.observer.F, [(n,), (k, n), (p,), (q,)], n),
+        ]
+    sources = []
+    for label, name, func, shapes, n_out in parts:
+        try:
+            traced = trace(func, name, shapes, n_out)
+            _probe_check(label, func, traced)
+        except TraceBlocked as exc:
+            raise TraceBlocked(f"{label}: {exc.construct}", exc.where) from None
+        sources.append(traced.source)
+    if not isinstance(design, OutputFeedbackDesign):
+        sources += ["def _user_h(a0, out):\n    pass\n", "def _user_F(a0, a1, a2, a3, out):\n    pass\n"]
+    source = "\n".join(sources)
+    key = hashlib.sha256((source + _kernel_digest()).encode()).hexdigest()[:16]
+    return TracedModel(source, key)
+
+
+def supports(design: object) -> tuple[str, str]:
+    """Which compiled engine integrates ``design`` (``"lure"`` or ``"compiled"``), or ``""`` and why none does.
 
     Parameters
     ----------
     design : StateFeedbackDesign or OutputFeedbackDesign
-        Must satisfy :func:`supports`.
-    x_history, z_history : History or array_like
-        Plant and predictor (observer) histories, as in :func:`~seqpred_verify.control.simulate.simulate`.
-    T : float
-        Final time.
-    h_max, h : float
-        Step bound, or an explicit step; an explicit step must make every delay a multiple of it.
-    save_dt : float
-        Requested spacing of saved points (rounded as in the numpy path).
-    blowup_threshold : float
-        Max-norm beyond which a trajectory counts as blown up.
 
     Returns
     -------
-    ClosedLoopResult
-
-    Raises
-    ------
-    InputError
-        For an unsupported design, a step that does not align the delays, or when numba is missing
-        (fix: ``pip install seqpred-verify[fast]``).
+    engine : {"lure", "compiled", ""}
+    reason : str
+        Empty when an engine applies; otherwise the construct that blocked the trace, e.g.
+        ``"f: a Python dict lookup or set keyed by a state value at mymod.py:12"``.
     """
-    ok, why = supports(design)
-    if not ok:
-        raise InputError(
-            "design",
-            design,
-            f"must be supported by the compiled path: {why}",
-            "use seqpred_verify.simulate (the numpy path), which takes any design",
-        )
-    kernel = _kernel()
-    T, save_dt = positive("T", T), positive("save_dt", save_dt)
-    threshold = positive("blowup_threshold", blowup_threshold)
-    plan = _plan(design)
-    delays = plan["delays"]
-    if h is None:
-        h = aligned_step(delays, positive("h_max", h_max))[0]
-    else:
-        h = positive("h", h)
-        if not alignment(delays, h)[1].all() or min(delays) < h * (1 - 1e-12):
-            raise InputError(
-                "h",
-                h,
-                f"must divide every delay of the loop ({min(delays):g} is the smallest) for the compiled path",
-                "pass h=None (automatic step) or use seqpred_verify.simulate",
-            )
-    system = design.system
-    s, n = system.structure, system.n
+    if not isinstance(design, StateFeedbackDesign | OutputFeedbackDesign):
+        return "", f"{type(design).__name__} is not a StateFeedbackDesign or OutputFeedbackDesign"
+    if not lure_reason(design):
+        return "lure", ""
+    try:
+        traced_model(design)
+    except TraceBlocked as exc:
+        return "", str(exc)
+    return "compiled", ""
+
+
+def numba_available() -> bool:
+    """True when numba can be imported (a core dependency; a broken install makes this False)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _read_plans(plan: LoopPlan) -> tuple[ReadPlan, ...]:
+    return tuple(ReadPlan.build(g, plan.h, plan.N) for g in _lags(plan))
+
+
+def aligned(plan: LoopPlan) -> bool:
+    """True when every delay of the loop is a multiple of its step (the compiled engines' grid)."""
+    return all(bool(np.all(r.steps == np.rint(r.steps))) for r in _read_plans(plan))
+
+
+def kernel_plan(plan: LoopPlan, p: int, q: int, threshold: float) -> KernelPlan:
+    """The kernel's schedule, from the same read plans as the numpy engine's (:func:`.closedloop._lags`)."""
+    reads = _read_plans(plan)
+    steps = [np.rint(r.steps).astype(np.int64) for r in reads]
+    Kin = np.concatenate([steps[0], np.zeros(1, dtype=np.int64)]) if plan.blocks > 1 else steps[0]
+    i = 1 + bool(plan.m)
+    Ktau = int(steps[i][0]) if plan.kind == "output" else 0
+    Kd = steps[-1] if plan.state_delays else np.zeros(0, dtype=np.int64)
+    back = max((r.back for r in reads), default=0)
+    return KernelPlan(
+        nsteps=plan.nsteps, save_every=plan.save_every, h=float(plan.h), L=2 * back + 3, n=plan.n, p=p, q=q,
+        Kin=Kin, Kd=np.ascontiguousarray(Kd), c0=plan.coupled, Ks=int(steps[1][0]) if plan.m else 0,
+        gain=float(plan.gain), obs_blk=plan.observer, Ktau=Ktau, threshold=float(threshold),
+        a=np.array([RK4.a[1][0], RK4.a[2][1], RK4.a[3][2]]), bw=np.array(RK4.b), mw=np.array(RK4.mid),
+    )  # fmt: skip
+
+
+def _lure_model(design: StateFeedbackDesign | OutputFeedbackDesign) -> LureModel:
+    s, n = design.system.structure, design.system.n
     assert s is not None
-    save_every = save_stride(h, save_dt, plan["spans"])
-    nsteps = int(math.ceil(T / (h * save_every) - 1e-9)) * save_every
-    Kin = np.rint(np.asarray(plan["u_delays"]) / h).astype(np.int64)
-    Kd = alignment(system.delays, h)[0] if system.k else np.zeros(0, dtype=np.int64)
-    Ks = int(round(plan["spacing"] / h))
-    Ktau = int(round(plan["tau"] / h))
-    back = int(max(Kin.max(), Ks, Ktau, Kd.max(initial=0)))
-    L = 2 * back + 3
-    hist = initial_histories(system, x_history, z_history, plan["pred_blocks"])
-    shared, varying, col = _history_values(hist, np.arange(-2 * back, 1) * (h / 2))
     if isinstance(design, OutputFeedbackDesign):
-        Hm, Lg, gain = s.H, np.asarray(design.observer.L, dtype=float), design.gain
+        Hm, Lg = s.H, np.asarray(design.observer.L, dtype=float)
     else:
-        Hm, Lg, gain = np.zeros((0, n)), np.zeros((n, 0)), design.gain
+        Hm, Lg = np.zeros((0, n)), np.zeros((n, 0))
     f64 = functools.partial(np.array, dtype=float, order="C")  # a writable copy: one compiled signature
-    a = np.array([RK4.a[1][0], RK4.a[2][1], RK4.a[3][2]])
     phic = np.array([COMPILED_PHI[p.name][0] for p in s.phi], dtype=np.int64)
-    y, blown, t_blow = kernel(
-        shared,
-        varying,
-        col,
-        hist.batch,
-        nsteps,
-        save_every,
-        float(h),
-        L,
-        n,
-        f64(s.A),
-        f64(s.B),
-        f64(s.E),
-        f64(s.C),
-        phic,
-        f64(design.controller.K),
-        f64(Hm),
-        f64(Lg),
-        Kin,
-        np.ascontiguousarray(Kd, dtype=np.int64),
-        plan["c0"],
-        Ks,
-        float(gain),
-        plan["obs_blk"],
-        Ktau,
-        threshold,
-        a,
-        np.array(RK4.b),
-        np.array(RK4.mid),
-    )
-    status = 1 if blown.any() else 0
-    message = f"{STATUS_MESSAGES[status]} Step h = {h:.6g}; every delay is a multiple of h (compiled path)."
-    if status:
+    return LureModel(f64(s.A), f64(s.B), f64(s.E), f64(s.C), phic, f64(design.controller.K), f64(Hm), f64(Lg))
+
+
+def _announce(kern: Any, label: str) -> None:
+    from ..integrate._lanes import cache_state
+
+    cached, where = cache_state(kern)
+    if not cached:
+        print(f"compiling the closed-loop kernel for {label} ... once, cached in {where}", file=sys.stderr, flush=True)
+
+
+def simulate_compiled(
+    design: StateFeedbackDesign | OutputFeedbackDesign,
+    plan: LoopPlan,
+    hist: History,
+    x_history: object,
+    *,
+    engine: str,
+    save_derivative: bool,
+    blowup_threshold: float,
+) -> ClosedLoopResult:
+    """Integrate the closed loop laid out by ``plan`` with the compiled kernel (``engine`` "lure" or "compiled")."""
+    from ..integrate import _lanes
+
+    system = design.system
+    kp = kernel_plan(plan, system.p, system.q, blowup_threshold)
+    model: LureModel | UserModel
+    if engine == "lure":
+        lanes = _lanes.LANES if hist.batch >= _lanes.LANES // 2 else 1
+        kern, model, label = _lanes.kernel(lanes), _lure_model(design), f"Lur'e systems ({lanes} lanes)"
+    else:
+        traced = traced_model(design)
+        kern, model, label = _lanes.kernel(1, traced.source, traced.key), UserModel(0), repr(system.name)
+    if not kern.signatures:
+        _announce(kern, label)
+    back2 = kp.L - 3
+    shared, varying, col = _history_values(hist, np.arange(-back2, 1) * (plan.h / 2))
+    y, dy, blown, t_blow = _lanes.run(kern, shared, varying, col, hist.batch, save_derivative, kp, model)
+    status = Status.BLOWUP if blown.any() else Status.SUCCESS
+    message = f"{status.message} Step h = {plan.h:.6g}; every delay is a multiple of h ({engine} engine)."
+    if blown.any():
         message += f" {int(blown.sum())} of {hist.batch} trajectories blew up (first at t = {np.nanmin(t_blow):.6g})."
     res = DDEResult(
-        t=np.arange(y.shape[1]) * (h * save_every),
+        t=np.arange(y.shape[1]) * (plan.h * plan.save_every),
         y=y,
-        dy=None,
+        dy=dy if save_derivative else None,
         status=status,
         message=message,
-        success=status == 0,
+        success=status >= 0,
         blown_up=blown,
         t_blowup=t_blow,
-        h=h,
+        h=plan.h,
         aligned=True,
-        nfev=4 * nsteps,
-        nsteps=nsteps,
-        history_slots=L,
+        nfev=4 * plan.nsteps + (1 if save_derivative else 0),
+        nsteps=plan.nsteps,
+        history_slots=kp.L,
     )
+    y_delay = plan.plant_tau if plan.kind == "output" else None
     return finish(
-        plan["kind"],
-        res,
-        design.system,
-        design.controller,
-        x_history,
-        plan["d"],
-        plan["tau"],
-        design.spacing,
-        design.m,
-        False,
-    )
+        plan.kind, res, system, design.controller, x_history, plan.d, plan.tau, plan.spacing, plan.m,
+        save_derivative, y_delay=y_delay, engine=engine,
+    )  # fmt: skip

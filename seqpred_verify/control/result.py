@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..integrate import DDEResult
+from ..integrate import DDEResult, Status
 from ..model.history import History, as_history, concat_histories
 from ..model.system import RetardedSystem
 from .design import Controller
@@ -46,6 +46,9 @@ class ClosedLoopResult:
         The integrator's result (status, message, blow-up per trajectory, counts).
     d, tau, spacing : float
     m : int
+    engine : {"numpy", "compiled", "lure"}
+        Which engine integrated the loop: the numpy reference path, the compiled kernel of the user's
+        functions, or its Lur'e specialisation (:mod:`seqpred_verify.control.fast`).
     """
 
     kind: str
@@ -63,10 +66,11 @@ class ClosedLoopResult:
     tau: float
     spacing: float
     m: int
+    engine: str = "numpy"
 
     @property
-    def status(self) -> int:
-        """0 when every trajectory reached the end, 1 when one blew up."""
+    def status(self) -> Status:
+        """``Status.SUCCESS`` (0) when every trajectory reached the end, ``Status.BLOWUP`` (-1) when one blew up."""
         return self.raw.status
 
     @property
@@ -101,7 +105,10 @@ def save_stride(h: float, save_dt: float, spans: list[float]) -> int:
     g = 0
     for s in spans:
         g = math.gcd(g, int(round(s / h)))
-    return max(d for d in range(1, min(want, g) + 1) if g % d == 0) if g else want
+    if not g:
+        return want
+    divisors = {q for i in range(1, math.isqrt(g) + 1) if g % i == 0 for q in (i, g // i)}
+    return max(q for q in divisors if q <= want)
 
 
 def initial_histories(system: RetardedSystem, x_history: object, z_history: object, blocks: int) -> History:
@@ -125,6 +132,7 @@ def finish(
     m: int,
     keep_dy: bool,
     y_delay: float | None = None,
+    engine: str = "numpy",
 ) -> ClosedLoopResult:
     """Build the :class:`ClosedLoopResult` from the integrated state ``[x, z...]`` (used by every backend).
 
@@ -165,4 +173,5 @@ def finish(
         tau=tau,
         spacing=spacing,
         m=m,
+        engine=engine,
     )

@@ -1,15 +1,22 @@
-"""One entry point for every engine: :func:`simulate` dispatches a design to the numpy path
-(:mod:`.closedloop`) or the compiled path (:mod:`.fast`)."""
+"""One entry point for every engine: :func:`simulate` lays out the closed loop once
+(:func:`~seqpred_verify.control.loop.loop_plan`) and runs it on the numpy engine (:mod:`.closedloop`) or a
+compiled one (:mod:`.fast`)."""
 
 from __future__ import annotations
 
 from ..errors import InputError
 from . import fast
-from .closedloop import simulate_output_feedback, simulate_state_feedback
+from .closedloop import simulate_numpy
 from .design import OutputFeedbackDesign, StateFeedbackDesign
-from .result import ClosedLoopResult
+from .loop import loop_plan
+from .result import ClosedLoopResult, initial_histories
 
-__all__ = ["simulate"]
+__all__ = ["simulate", "simulate_fast", "ENGINES"]
+
+#: ``engine`` values: ``"auto"`` (a compiled engine when one applies, else numpy), ``"numpy"`` (the
+#: reference), ``"compiled"`` (the user's traced functions), ``"lure"`` (the Lur'e specialisation) and
+#: ``"fast"`` (whichever compiled engine applies; an error when none does).
+ENGINES = ("auto", "numpy", "compiled", "lure", "fast")
 
 
 def simulate(
@@ -17,37 +24,94 @@ def simulate(
     x_history: object,
     z_history: object = 0.0,
     *,
-    engine: str = "numpy",
-    **kwargs: object,
+    T: float,
+    engine: str = "auto",
+    h_max: float = 0.01,
+    h: float | None = None,
+    save_dt: float = 0.05,
+    save_derivative: bool = False,
+    blowup_threshold: float = 1e8,
+    plant_d: float | None = None,
+    plant_tau: float | None = None,
 ) -> ClosedLoopResult:
-    """Simulate a state- or output-feedback design (dispatches on its type).
+    """Simulate a state- or output-feedback design: (s1) under (u)+(sq'), or (s1)-(y) under (uo)+(sqo').
 
-    ``engine="numpy"`` is the reference path; ``"fast"`` the compiled path of :mod:`seqpred_verify.control.fast`
-    (structured systems with linear gains; needs numba); ``"auto"`` takes the fast path when it supports the
-    design and numba is installed, else the reference. Other keywords go to :func:`simulate_state_feedback` /
-    :func:`simulate_output_feedback`.
+    Parameters
+    ----------
+    design : StateFeedbackDesign or OutputFeedbackDesign
+    x_history, z_history : History or array_like
+        Plant and predictor (observer) histories, as in
+        :func:`~seqpred_verify.control.closedloop.simulate_state_feedback`.
+    T : float
+        Final time.
+    engine : {"auto", "numpy", "compiled", "lure", "fast"}
+        ``"auto"`` runs a compiled engine when :func:`.fast.supports` finds one for the design, every delay
+        is a multiple of the step and numba imports, else the numpy engine (``result.engine`` says which
+        ran). An explicit compiled engine that does not apply raises :class:`InputError` with the reason.
+    h_max, h, save_dt, save_derivative, blowup_threshold, plant_d, plant_tau
+        As in :func:`~seqpred_verify.control.closedloop.simulate_output_feedback` (``plant_tau`` for output
+        feedback only).
+
+    Returns
+    -------
+    ClosedLoopResult
     """
-    if engine not in ("numpy", "fast", "auto"):
-        raise InputError("engine", engine, "must be 'numpy', 'fast' or 'auto'", "pick one")
-    numpy_only = [k for k in ("save_derivative", "plant_d", "plant_tau") if kwargs.get(k)]
-    if engine == "fast" and numpy_only:
+    if engine not in ENGINES:
+        raise InputError("engine", engine, f"must be one of {', '.join(ENGINES)}", "pick one (default 'auto')")
+    if not isinstance(design, StateFeedbackDesign | OutputFeedbackDesign):
         raise InputError(
-            "engine",
-            engine,
-            f"the fast path does not support {', '.join(numpy_only)}",
-            "use engine='numpy' (or 'auto', which falls back to it)",
+            "design",
+            design,
+            "must be a StateFeedbackDesign or OutputFeedbackDesign",
+            "build it with state_feedback(...) or output_feedback(...)",
         )
-    if engine != "numpy" and not numpy_only:
-        ok, _ = fast.supports(design)
-        if engine == "fast" or (ok and fast.numba_available()):
-            return fast.simulate_fast(design, x_history, z_history, **kwargs)  # type: ignore[arg-type]
-    if isinstance(design, StateFeedbackDesign):
-        return simulate_state_feedback(design, x_history, z_history, **kwargs)  # type: ignore[arg-type]
-    if isinstance(design, OutputFeedbackDesign):
-        return simulate_output_feedback(design, x_history, z_history, **kwargs)  # type: ignore[arg-type]
-    raise InputError(
-        "design",
-        design,
-        "must be a StateFeedbackDesign or OutputFeedbackDesign",
-        "build it with state_feedback(...) or output_feedback(...)",
+    if plant_tau is not None and isinstance(design, StateFeedbackDesign):
+        raise InputError("plant_tau", plant_tau, "applies to output feedback only", "drop plant_tau")
+    hist = initial_histories(design.system, x_history, z_history, design.blocks)
+    plan = loop_plan(
+        design, T=T, h=h, h_max=h_max, save_dt=save_dt, batch=hist.batch, save_derivative=save_derivative,
+        plant_d=plant_d, plant_tau=plant_tau,
+    )  # fmt: skip
+    kind = "numpy" if engine == "numpy" else _compiled_engine(design, plan, engine, hist.batch)
+    if kind == "numpy":
+        return simulate_numpy(
+            design, plan, hist, x_history, save_derivative=save_derivative, blowup_threshold=blowup_threshold
+        )
+    return fast.simulate_compiled(
+        design, plan, hist, x_history, engine=kind, save_derivative=save_derivative, blowup_threshold=blowup_threshold
     )
+
+
+#: Batches below this size run the traced kernel even for a Lur'e design: one trajectory at a time it is as
+#: fast or faster than the Lur'e kernel's single lane (measured: benchmarks/RESULTS.md, "engines").
+LURE_MIN_BATCH = 8
+
+
+def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: object, engine: str, batch: int) -> str:
+    """The compiled engine that runs ``design`` ("lure" or "compiled"), "numpy" for "auto" when none applies."""
+    found, why = fast.supports(design)
+    if found == "lure" and (engine == "compiled" or (engine != "lure" and batch < LURE_MIN_BATCH)):
+        found = "compiled"
+    if engine == "lure" and found == "compiled":
+        found, why = "", f"the Lur'e kernel does not apply: {fast.lure_reason(design)}"
+    if found and not fast.aligned(plan):  # type: ignore[arg-type]
+        found, why = "", "the delays are not all multiples of one step (the compiled kernels read a half-step grid)"
+    if found and not fast.numba_available():
+        found, why = "", "numba cannot be imported"
+    if found:
+        return found
+    if engine == "auto":
+        return "numpy"
+    raise InputError(
+        "engine",
+        engine,
+        f"must be an engine that applies to this design: {why}",
+        "use engine='auto' (it falls back to the numpy engine) or engine='numpy'",
+    )
+
+
+def simulate_fast(
+    design: StateFeedbackDesign | OutputFeedbackDesign, x_history: object, z_history: object = 0.0, **kwargs: object
+) -> ClosedLoopResult:
+    """:func:`simulate` with ``engine="fast"``: a compiled engine, or an InputError saying why none applies."""
+    return simulate(design, x_history, z_history, engine="fast", **kwargs)  # type: ignore[arg-type]

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import types
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -29,7 +30,9 @@ import llvmlite.binding as llvm  # numba's own dependency
 import numba
 import numpy as np
 
-__all__ = ["LANES", "compiled"]
+from .kernel_args import KernelPlan, LureModel
+
+__all__ = ["LANES", "kernel", "run", "cache_state"]
 
 #: Trajectories integrated side by side, one per SIMD lane, in batches.
 LANES = 16
@@ -144,22 +147,21 @@ def _phi(code: int, x: tuple[float, ...]) -> tuple[float, ...]:
     return _sat(x)
 
 
-def _positions(
-    now: int, step: int, L: int, Kin: np.ndarray, Kd: np.ndarray, Ks: int, Ktau: int, pos: np.ndarray
-) -> None:
+def _positions(now: int, step: int, kp: KernelPlan, pos: np.ndarray) -> None:
     """Ring slots of the delayed reads at a stage node of ``step`` whose own slot is ``now``.
 
     A read ``t - D`` (``D = K h``) at half-step slot ``now`` is slot ``now - 2 K`` (mod ``L``). ``pos``
     gets the input reads of the blocks (-1 where the read lies before t = 0 from inside the step:
     u = 0 there), then the state delays, the predictor spacing and the output delay.
     """
+    Kin, Kd, L = kp.Kin, kp.Kd, kp.L
     nb, k = Kin.shape[0], Kd.shape[0]
     for b in range(nb):
         pos[b] = _back(now, Kin[b], L) if step >= Kin[b] else -1
     for j in range(k):
         pos[nb + j] = _back(now, Kd[j], L)
-    pos[nb + k] = _back(now, Ks, L)
-    pos[nb + k + 1] = _back(now, Ktau, L)
+    pos[nb + k] = _back(now, kp.Ks, L)
+    pos[nb + k + 1] = _back(now, kp.Ktau, L)
 
 
 def _back(now: int, K: int, L: int) -> int:
@@ -174,32 +176,13 @@ def _ahead(now: int, half_steps: int, L: int) -> int:
     return s - L if s >= L else s
 
 
-def _rhs(
-    st: np.ndarray,
-    slot: int,
-    ring: np.ndarray,
-    pos: np.ndarray,
-    n: int,
-    Kin: np.ndarray,
-    A: np.ndarray,
-    Bm: np.ndarray,
-    E: np.ndarray,
-    C: np.ndarray,
-    phic: np.ndarray,
-    Kc: np.ndarray,
-    Hm: np.ndarray,
-    Lg: np.ndarray,
-    c0: int,
-    gain: float,
-    obs_blk: int,
-    u: np.ndarray,
-    v: np.ndarray,
-    innov: np.ndarray,
+def _rhs_lure(
+    st: np.ndarray, slot: int, ring: np.ndarray, pos: np.ndarray, kp: KernelPlan, model: LureModel, scratch: Any
 ) -> None:
     """The closed-loop right-hand side at one stage for ``LANES`` trajectories, delayed reads at ring slots ``pos``.
 
     The stage value is ``st[1]`` and the slope goes to ``st[slot]`` (``st`` is (6, N, LANES): y, the
-    stage value, k1 .. k4); ``ring`` is (L, N, LANES); ``u``, ``v``, ``innov`` are scratch. Block
+    stage value, k1 .. k4); ``ring`` is (L, N, LANES); ``scratch`` is ``(u, v, innov)`` (:func:`_scratch_lure`). Block
     ``b`` of the state (``n`` components) obeys, as in :mod:`seqpred_verify.control.closedloop`,
     ``X_b' = f(X_b, X_b(t - delta), u(t - D_b)) [+ L (H x(t - tau) - H X_b)]
     - gain (X_b(t - spacing) - X_{b-1}(t))`` with ``u = K z_m`` (``K zhat_m``); the bracket only for the
@@ -208,6 +191,9 @@ def _rhs(
     terms with a zero coefficient are skipped (they add exactly nothing to finite values; the
     pendulum's matrices are two-thirds zeros).
     """
+    A, Bm, E, C, phic, Kc, Hm, Lg = model
+    Kin, n, c0, gain, obs_blk = kp.Kin, kp.n, kp.c0, kp.gain, kp.obs_blk
+    u, v, innov = scratch
     nb, k = Kin.shape[0], A.shape[0] - 1
     p, r, q = Bm.shape[1], E.shape[1], Hm.shape[0]
     zs = (nb - 1) * n  # the input schedule reads the last block (z_m, resp. zhat_m)
@@ -278,55 +264,45 @@ def _rhs(
             _store(st, slot, base + i, acc)
 
 
+def _scratch_lure(kp: KernelPlan, model: LureModel) -> Any:
+    """Work arrays of :func:`_rhs_lure`: the inputs, the nonlinearities' values and the innovation, lane-wise."""
+    return (
+        np.empty((1, model.Bm.shape[1], LANES)),
+        np.empty((1, model.E.shape[1], LANES)),
+        np.empty((1, model.Hm.shape[0], LANES)),
+    )
+
+
 def _chunk(
     first: int,
     y_out: np.ndarray,
+    dy_out: np.ndarray,
     blown: np.ndarray,
     t_blow: np.ndarray,
     shared: np.ndarray,
     varying: np.ndarray,
     col: np.ndarray,
-    nsteps: int,
-    save_every: int,
-    h: float,
-    L: int,
-    n: int,
-    A: np.ndarray,
-    Bm: np.ndarray,
-    E: np.ndarray,
-    C: np.ndarray,
-    phic: np.ndarray,
-    Kc: np.ndarray,
-    Hm: np.ndarray,
-    Lg: np.ndarray,
-    Kin: np.ndarray,
-    Kd: np.ndarray,
-    c0: int,
-    Ks: int,
-    gain: float,
-    obs_blk: int,
-    Ktau: int,
-    threshold: float,
-    a: np.ndarray,
-    bw: np.ndarray,
-    mw: np.ndarray,
+    kp: KernelPlan,
+    model: Any,
 ) -> None:
-    """RK4 over ``nsteps`` steps for trajectories ``first .. first + LANES - 1`` (those below ``B``).
+    """RK4 over ``kp.nsteps`` steps for trajectories ``first .. first + LANES - 1`` (those below ``B``).
 
     Lanes beyond the batch (the last chunk's padding) integrate a copy of trajectory ``B - 1`` and
     are discarded. The history at the half-step times ``-K_max h .. 0`` is ``shared[0, :, col[c]]``
     for state component ``c`` when ``col[c] >= 0`` (the same for every trajectory), else
-    ``varying[b, :, -1 - col[c]]``. ``a`` are the tableau's sub-diagonal coefficients (a21, a32,
-    a43), ``bw`` its weights, ``mw`` its dense-output weights at the midpoint. A lane that blows up
-    gets NaN from its first save after the blow-up, and is zeroed and carried on, ignored.
+    ``varying[b, :, -1 - col[c]]``. The right-hand side is ``_rhs`` (the model's: :func:`_rhs_lure` or
+    the generated one of a user's functions). ``dy_out`` (empty when not asked for) gets the stage-1
+    slopes at the saved steps. A lane that blows up gets NaN from its first save after the blow-up, and
+    is zeroed and carried on, ignored.
     """
-    B, N = y_out.shape[0], Kin.shape[0] * n
+    B, N = y_out.shape[0], kp.Kin.shape[0] * kp.n
+    nsteps, save_every, h, L = kp.nsteps, kp.save_every, kp.h, kp.L
+    save_dy = dy_out.shape[0] > 0
     back2 = shared.shape[1] - 1
     ring = np.empty((L, N, LANES))
     st = np.empty((6, N, LANES))  # y, the stage value, k1, k2, k3, k4
-    u, v = np.empty((1, Bm.shape[1], LANES)), np.empty((1, E.shape[1], LANES))
-    innov = np.empty((1, Hm.shape[0], LANES))
-    pos = np.empty(Kin.shape[0] + Kd.shape[0] + 2, dtype=np.int64)
+    scratch = _scratch(kp, model)  # type: ignore[name-defined]  # noqa: F821 (the model's, set by _build)
+    pos = np.empty(kp.Kin.shape[0] + kp.Kd.shape[0] + 2, dtype=np.int64)
     live = np.zeros(LANES, dtype=np.bool_)
     for w in range(LANES):
         live[w] = first + w < B
@@ -336,29 +312,39 @@ def _chunk(
                 ring[(s - back2) % L, c, w] = shared[0, s, col[c]] if col[c] >= 0 else varying[hb, s, -1 - col[c]]
     st[0] = ring[0]
     st[1] = ring[0]
-    ha1, ha2, ha3 = h * a[0], h * a[1], h * a[2]
+    ha1, ha2, ha3 = h * kp.a[0], h * kp.a[1], h * kp.a[2]
     cur = 0  # the ring slot of t = step h: 2 step mod L
     for step in range(nsteps + 1):
-        if step % save_every == 0:
+        saving = step % save_every == 0
+        if saving:
             for w in range(LANES):
                 if live[w]:
                     for c in range(N):
                         y_out[first + w, step // save_every, c] = st[0, c, w]
-        if step == nsteps:
+        if step == nsteps and not save_dy:
             break
         for stage in range(4):  # RK4 stages at c = 0, 1/2, 1/2, 1: ring nodes 0, 1, 1, 2
             if stage != 2:
-                _positions(_ahead(cur, (stage + 1) // 2, L), step, L, Kin, Kd, Ks, Ktau, pos)
-            _rhs(st, 2 + stage, ring, pos, n, Kin, A, Bm, E, C, phic, Kc, Hm, Lg, c0, gain, obs_blk, u, v, innov)
+                _positions(_ahead(cur, (stage + 1) // 2, L), step, kp, pos)
+            _rhs(st, 2 + stage, ring, pos, kp, model, scratch)  # type: ignore[name-defined]  # noqa: F821 (the model's, set by _build)
+            if stage == 0 and save_dy and saving:
+                for w in range(LANES):
+                    if live[w]:
+                        for c in range(N):
+                            dy_out[first + w, step // save_every, c] = st[2, c, w]
+            if step == nsteps:
+                break
             if stage < 3:
                 hs = ha1 if stage == 0 else (ha2 if stage == 1 else ha3)
                 for i in range(N):
                     _store(st, 1, i, _axpy(_load(st, 0, i), hs, st, 2 + stage, i))
+        if step == nsteps:
+            break
         pm, pe = _ahead(cur, 1, L), _ahead(cur, 2, L)
         for i in range(N):
             y0, s1, s2, s3, s4 = _load(st, 0, i), _load(st, 2, i), _load(st, 3, i), _load(st, 4, i), _load(st, 5, i)
-            _store(ring, pm, i, _combine(y0, h, mw, s1, s2, s3, s4))
-            y1 = _combine(y0, h, bw, s1, s2, s3, s4)
+            _store(ring, pm, i, _combine(y0, h, kp.mw, s1, s2, s3, s4))
+            y1 = _combine(y0, h, kp.bw, s1, s2, s3, s4)
             _store(st, 0, i, y1)
             _store(st, 1, i, y1)
             _store(ring, pe, i, y1)
@@ -367,10 +353,12 @@ def _chunk(
             if live[w]:
                 bad = False
                 for i in range(N):
-                    bad = bad or not abs(st[0, i, w]) <= threshold  # as ~(max|y| <= threshold): NaN counts as bad
+                    bad = bad or not abs(st[0, i, w]) <= kp.threshold  # as ~(max|y| <= threshold): NaN counts as bad
                 if bad:
                     live[w], blown[first + w], t_blow[first + w] = False, True, (step + 1) * h
                     y_out[first + w, (step + save_every) // save_every :, :] = np.nan
+                    if save_dy:
+                        dy_out[first + w, (step + save_every) // save_every :, :] = np.nan
                     ring[:, :, w] = 0.0
                     st[:, :, w] = 0.0
         if not live.any():
@@ -378,107 +366,121 @@ def _chunk(
 
 
 def _integrate(
-    shared: np.ndarray,
-    varying: np.ndarray,
-    col: np.ndarray,
-    B: int,
-    nsteps: int,
-    save_every: int,
-    h: float,
-    L: int,
-    n: int,
-    A: np.ndarray,
-    Bm: np.ndarray,
-    E: np.ndarray,
-    C: np.ndarray,
-    phic: np.ndarray,
-    Kc: np.ndarray,
-    Hm: np.ndarray,
-    Lg: np.ndarray,
-    Kin: np.ndarray,
-    Kd: np.ndarray,
-    c0: int,
-    Ks: int,
-    gain: float,
-    obs_blk: int,
-    Ktau: int,
-    threshold: float,
-    a: np.ndarray,
-    bw: np.ndarray,
-    mw: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """RK4 over ``nsteps`` steps for ``B`` trajectories, ``LANES`` at a time (:func:`_chunk`).
+    shared: np.ndarray, varying: np.ndarray, col: np.ndarray, B: int, save_dy: bool, kp: KernelPlan, model: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """RK4 over ``kp.nsteps`` steps for ``B`` trajectories, ``LANES`` at a time (:func:`_chunk`).
 
     The chunks are shared out over numba's threads (``numba.prange``; ``NUMBA_NUM_THREADS``, by
     default one per core). Lanes and chunks do not interact, so the results do not depend on the
     number of threads. Returns the saved states (B, S, N) (NaN from the first save after a blow-up),
-    the blow-up flags and times.
+    the saved slopes (B, S, N) when ``save_dy`` (else an empty array), the blow-up flags and times.
     """
-    y_out = np.empty((B, nsteps // save_every + 1, Kin.shape[0] * n))
+    S, N = kp.nsteps // kp.save_every + 1, kp.Kin.shape[0] * kp.n
+    y_out = np.empty((B, S, N))
+    dy_out = np.empty((B, S, N)) if save_dy else np.empty((0, S, N))
     blown = np.zeros(B, dtype=np.bool_)
     t_blow = np.full(B, np.nan)
     for chunk in numba.prange((B + LANES - 1) // LANES):
-        _chunk(
-            np.int64(chunk) * LANES,
-            y_out,
-            blown,
-            t_blow,
-            shared,
-            varying,
-            col,
-            nsteps,
-            save_every,
-            h,
-            L,
-            n,
-            A,
-            Bm,
-            E,
-            C,
-            phic,
-            Kc,
-            Hm,
-            Lg,
-            Kin,
-            Kd,
-            c0,
-            Ks,
-            gain,
-            obs_blk,
-            Ktau,
-            threshold,
-            a,
-            bw,
-            mw,
-        )
-    return y_out, blown, t_blow
+        _chunk(np.int64(chunk) * LANES, y_out, dy_out, blown, t_blow, shared, varying, col, kp, model)
+    return y_out, dy_out, blown, t_blow
 
 
-def _build(lanes: int) -> Any:
-    """The kernel (:func:`_integrate`) for ``lanes`` lanes: this module's functions compiled over that width's helpers.
+def _scratch_user(kp: KernelPlan, model: Any) -> Any:
+    """Work arrays of :func:`_rhs_user`: one block's state, delayed states, input, output, slope, and a spare."""
+    n, k, q = kp.n, kp.Kd.shape[0], max(kp.q, 1)
+    return (np.empty(n), np.empty((k, n)), np.empty(kp.p), np.empty(q), np.empty(n), np.empty(n))
 
-    Each function is re-created over a copy of the module's globals in which ``LANES`` and the
-    helpers are those of the width, under its own name (``_rhs_16``, ``_rhs_1``, ...) so that numba
-    caches the widths apart. The generated helpers (:func:`_lanewise`) are not cached themselves:
-    they are compiled into their callers, which are.
+
+def _rhs_user(
+    st: np.ndarray, slot: int, ring: np.ndarray, pos: np.ndarray, kp: KernelPlan, model: Any, scratch: Any
+) -> None:
+    """The closed loop of a user's compiled ``f``, ``alpha`` (and ``h``, ``F``) at one stage, lane by lane.
+
+    As in :mod:`seqpred_verify.control.closedloop`: block ``b`` gets ``u = alpha(z(t - D_b))`` of the
+    last block (0 for a read before t = 0), ``f`` for the plant and every state-feedback predictor, ``F``
+    with ``y = h(x(t - tau))`` for the observer and ``y = h(X_b)`` for the output-feedback predictors,
+    then the coupling ``- gain (X_b(t - spacing) - X_{b-1}(t))`` from block ``c0`` on. ``_user_f``,
+    ``_user_alpha``, ``_user_h`` and ``_user_F`` are the traced functions (:mod:`.trace`).
+    """
+    x, xd, u, y, out, z = scratch
+    Kin, n = kp.Kin, kp.n
+    nb, k = Kin.shape[0], kp.Kd.shape[0]
+    zs = (nb - 1) * n
+    ps, pt = pos[nb + k], pos[nb + k + 1]
+    for w in range(LANES):
+        for b in range(nb):
+            base, pu = b * n, pos[b]
+            if Kin[b] == 0 or pu >= 0:
+                for i in range(n):
+                    z[i] = st[1, zs + i, w] if Kin[b] == 0 else ring[pu, zs + i, w]
+                _user_alpha(z, u)  # type: ignore[name-defined]  # noqa: F821 (traced, set by _build)
+            else:
+                u[:] = 0.0
+            for i in range(n):
+                x[i] = st[1, base + i, w]
+            for j in range(k):
+                for i in range(n):
+                    xd[j, i] = ring[pos[nb + j], base + i, w]
+            if b == 0 or kp.obs_blk < 0:
+                _user_f(x, xd, u, out)  # type: ignore[name-defined]  # noqa: F821 (traced, set by _build)
+            else:
+                if b == kp.obs_blk:
+                    for i in range(n):
+                        z[i] = ring[pt, i, w]
+                _user_h(z if b == kp.obs_blk else x, y)  # type: ignore[name-defined]  # noqa: F821 (traced, set by _build)
+                _user_F(x, xd, u, y, out)  # type: ignore[name-defined]  # noqa: F821 (traced, set by _build)
+            for i in range(n):
+                coupling = kp.gain * (ring[ps, base + i, w] - st[1, base - n + i, w]) if b >= kp.c0 else 0.0
+                st[slot, base + i, w] = out[i] - coupling if b >= kp.c0 else out[i]
+
+
+def _build(lanes: int, user: str, key: str) -> Any:
+    """The kernel (:func:`_integrate`) for ``lanes`` lanes and a model: this module's functions compiled over
+    that width's helpers and that model's right-hand side.
+
+    ``user`` is empty for the Lur'e model (:func:`_rhs_lure`) or the source of the traced
+    ``_user_f``, ``_user_alpha``, ``_user_h``, ``_user_F`` (:func:`_rhs_user`); ``key`` (a digest of
+    that source and of this module) names the compiled functions, so that numba's on-disk cache
+    (``cache=True``) keeps one entry per model and never serves one model's code for another. Each
+    function is re-created over a copy of the module's globals in which ``LANES``, the helpers and
+    ``_rhs`` are those of the width and model, under its own name (``_rhs_lure_16``, ``_chunk_1_<key>``,
+    ...). The generated helpers are not cached themselves: they are compiled into their callers, which are.
     """
     space = dict(globals(), LANES=lanes)
+    suffix = f"{lanes}_{key}" if user else f"{lanes}"
+    options = {"error_model": "numpy"} if user else {}
 
-    def jit(name: str, **options: Any) -> Any:
+    def jit(name: str, alias: str | None = None, **extra: Any) -> Any:
         func = space[name]
-        clone = types.FunctionType(func.__code__, space, f"{name}_{lanes}", func.__defaults__)
-        clone.__qualname__, clone.__doc__ = f"{name}_{lanes}", func.__doc__
-        space[name] = numba.njit(**options)(clone)
-        return space[name]
+        clone = types.FunctionType(func.__code__, space, f"{name}_{suffix}", func.__defaults__)
+        clone.__qualname__, clone.__doc__ = f"{name}_{suffix}", func.__doc__
+        space[alias or name] = numba.njit(**options, **extra)(clone)
+        return space[alias or name]
 
     jit("_sin1")
     for name, func in zip((*_LANEWISE, "_store", "_within"), _lanewise(lanes, space), strict=True):
         space[name] = numba.njit(func)
+    if user:
+        made: dict[str, Any] = {}
+        exec(compile(user, f"<seqpred_verify traced model {key}>", "exec"), space, made)
+        for name, func in made.items():
+            space[name] = numba.njit(**options)(func)
     for name in ("_phi", "_back", "_ahead", "_positions"):
         jit(name)
-    jit("_rhs", cache=True)
+    model = "_user" if user else "_lure"
+    jit(f"_scratch{model}", "_scratch")
+    jit(f"_rhs{model}", "_rhs", cache=True)
     jit("_chunk", cache=True)
-    return jit("_integrate", cache=True, parallel=lanes > 1)
+    return jit("_integrate", cache=True, parallel=lanes > 1 or bool(user))
+
+
+def cache_state(kernel: Any) -> tuple[bool, str]:
+    """Whether numba's on-disk cache holds ``kernel`` (best effort: its index file exists), and the cache folder."""
+    try:
+        cache = kernel._cache
+        return os.path.exists(cache._cache_file._index_path), str(cache._cache_path)
+    except AttributeError:
+        return False, "numba's cache"
 
 
 def _fork_safe_threads() -> None:
@@ -495,22 +497,22 @@ def _fork_safe_threads() -> None:
         numba.config.THREADING_LAYER = "forksafe"
 
 
-#: Kernels by lane count, built on first use.
-_KERNELS: dict[int, Any] = {}
+#: Kernels by (lanes, model key), built on first use.
+_KERNELS: dict[tuple[int, str], Any] = {}
 
 
-def compiled(*args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Run the kernel on :func:`_integrate`'s arguments: ``LANES`` lanes for a batch of at least
-    ``LANES // 2`` trajectories (padding costs less than running them one by one), else one lane.
-
-    A kernel's first call compiles it (or loads it from numba's cache) with the SLP vectoriser on.
-    """
-    lanes = LANES if args[3] >= LANES // 2 else 1
-    if lanes not in _KERNELS:
+def kernel(lanes: int, user: str = "", key: str = "") -> Any:
+    """The kernel for ``lanes`` lanes and a model (see :func:`_build`), built once per process."""
+    if (lanes, key) not in _KERNELS:
         _fork_safe_threads()
-        _KERNELS[lanes] = _build(lanes)
-    kernel = _KERNELS[lanes]
-    if kernel.signatures:
-        return kernel(*args)
+        _KERNELS[lanes, key] = _build(lanes, user, key)
+    return _KERNELS[lanes, key]
+
+
+def run(kern: Any, *args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Call a kernel on :func:`_integrate`'s arguments; a first call compiles it (or loads it from numba's
+    cache) with the SLP vectoriser on."""
+    if kern.signatures:
+        return kern(*args)  # type: ignore[no-any-return]
     with _slp():
-        return kernel(*args)
+        return kern(*args)  # type: ignore[no-any-return]

@@ -9,7 +9,7 @@ import numpy as np
 from .._validate import positive
 from ..errors import InputError, NotCommensurateError
 
-__all__ = ["ALIGN_RTOL", "aligned_step", "alignment"]
+__all__ = ["ALIGN_RTOL", "aligned_step", "alignment", "auto_step"]
 
 #: Relative tolerance within which ``delay / h`` must be an integer for the delay to count as aligned.
 ALIGN_RTOL = 1e-12
@@ -85,3 +85,19 @@ def aligned_step(delays: Sequence[float], h_max: float) -> tuple[float, np.ndarr
         "round the delays to commensurate values, or pass h explicitly (the delays are then read by "
         "Hermite interpolation and the order drops near breaking points)",
     )
+
+
+def auto_step(spans: Sequence[float], others: Sequence[float], h_max: float) -> float:
+    """The step a closed loop integrates at: aligned to every delay when one ``h >= h_max / 64`` is, else aligned
+    to ``spans`` (the delays the saved grid must step in whole strides: prediction spacing, input and output
+    delays) with the ``others`` read between grid points, else ``min(h_max, every delay)``.
+
+    The solver keeps order 4 in every case (non-aligned delays: Hermite reads and split steps).
+    """
+    h_max = positive("h_max", h_max)
+    for group in (list(spans) + list(others), list(spans)):
+        try:
+            return aligned_step(group, h_max)[0]
+        except NotCommensurateError:
+            continue
+    return min([h_max, *spans, *others])

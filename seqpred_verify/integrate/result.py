@@ -1,22 +1,36 @@
-"""The immutable result of an integration (scipy.integrate-like fields)."""
+"""The immutable result of an integration (scipy.integrate-like fields and status convention)."""
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["DDEResult", "STATUS_MESSAGES"]
+__all__ = ["DDEResult", "Status"]
 
-STATUS_MESSAGES = {
-    0: "The integration reached t_end for every trajectory.",
-    1: "At least one trajectory blew up (non-finite or beyond the threshold); see blown_up and t_blowup.",
-}
+
+class Status(enum.IntEnum):
+    """How an integration ended, in scipy's ``OdeResult`` convention: failures negative, ``success = status >= 0``.
+
+    ``SUCCESS`` (0): every trajectory reached the end. ``BLOWUP`` (-1): at least one trajectory blew up
+    (non-finite or beyond the threshold); see ``blown_up`` and ``t_blowup``.
+    """
+
+    SUCCESS = 0
+    BLOWUP = -1
+
+    @property
+    def message(self) -> str:
+        """The sentence that opens a result's message."""
+        if self is Status.SUCCESS:
+            return "The integration reached t_end for every trajectory."
+        return "At least one trajectory blew up (non-finite or beyond the threshold); see blown_up and t_blowup."
 
 
 @dataclass(frozen=True)
 class DDEResult:
-    """Output of :func:`seqpred_verify.integrate.solve_dde`.
+    """Output of :func:`seqpred_verify.integrate.solve_dde` (and of the compiled kernel).
 
     Attributes
     ----------
@@ -26,12 +40,12 @@ class DDEResult:
         Saved states, batch axis first. Entries of a blown-up trajectory after its blow-up are NaN.
     dy : ndarray, shape (B, S, N) or None
         Right derivatives ``y'(t+)`` at the saved times (the stage-1 slope), when requested.
-    status : int
-        0 if every trajectory reached the end, 1 if at least one blew up.
+    status : Status
+        ``Status.SUCCESS`` (0) if every trajectory reached the end, ``Status.BLOWUP`` (-1) if at least one blew up.
     message : str
         Human-readable description of ``status`` and of the step used.
     success : bool
-        ``status == 0``.
+        ``status >= 0``.
     blown_up : ndarray of bool, shape (B,)
         Which trajectories blew up.
     t_blowup : ndarray, shape (B,)
@@ -39,7 +53,7 @@ class DDEResult:
     h : float
         The step used.
     aligned : bool
-        True when every delay was an integer multiple of ``h`` (the order-4 regime).
+        True when every delay was an integer multiple of ``h`` (every read a ring lookup).
     nfev : int
         Number of right-hand-side calls (each evaluates the whole batch).
     nsteps : int
@@ -52,7 +66,7 @@ class DDEResult:
     t: np.ndarray
     y: np.ndarray
     dy: np.ndarray | None
-    status: int
+    status: Status
     message: str
     success: bool
     blown_up: np.ndarray
