@@ -1,19 +1,23 @@
-"""Closed loops of Section VI at matched accuracy: the compiled fast path against JiTCDDE.
+"""Closed loops at matched accuracy: our compiled engines against JiTCDDE.
 
-Cases S1, S2 (state feedback, Figs. 1-4) and O1 (output feedback, Figs. 5-6), T = 30, the paper's
-initial data. Accuracy = max absolute error over all states at t = 0, 0.1, ..., 30 against a
-converged reference: our own RK4 at h = 1/2560 (checked against h = 1/1280: the table prints the
+Cases S1, S2 (state feedback, Figs. 1-4) and O1 (output feedback, Figs. 5-6) of Section VI on the Lur'e
+kernel; the same pendulum loops written as plain numpy callables (S1-plain, O1-plain:
+seqpred_verify.control.plain) on the traced kernel; Section V's scalar-cubic (CUBIC) and the 3-state
+chain of seqpred_verify.control.plain.cubic_chain (CHAIN, neither Lur'e nor affine in u) on the traced
+kernel. T = 30, the paper's (the examples') initial data. Accuracy = max absolute error over all
+states at t = 0, 0.1, ..., 30 against a converged reference: our own RK4 at h = 1/2560
+(checked against h = 1/1280: the table prints the
 difference). For each method and each target (1e-6, 1e-8) the cheapest setting that reaches it is
 found on a ladder: our step h = 0.1/j, JiTCDDE's rtol = 1e-4 .. 1e-12 (atol = rtol/100, its
 ``exact`` discontinuity handling: benchmarks/peers/JITCDDE_NOTES.md). Times:
 
-* ours, single trajectory: the whole ``simulate_fast`` call (history, kernel, packaging), best of 5;
-* ours, B = 1000: one ``simulate_fast`` call on 1000 random constant histories, divided by 1000 (one
+* ours, single trajectory: the whole ``simulate`` call (history, kernel, packaging), best of 5;
+* ours, B = 1000: one ``simulate`` call on 1000 random constant histories, divided by 1000 (one
   run: it lasts seconds);
 * JiTCDDE: the integration only (module loaded, past set, discontinuities, steps), best of 3. It
   integrates one trajectory per call, so its time per trajectory is the same for B = 1 and B = 1000.
 
-Run:  OPENBLAS_NUM_THREADS=1 PYTHONPATH=. python benchmarks/bench_closed_loop.py [--quick]
+Run:  OPENBLAS_NUM_THREADS=1 PYTHONPATH=. python benchmarks/bench_closed_loop.py [--quick] [--cases S1 ...]
 """
 
 from __future__ import annotations
@@ -29,19 +33,47 @@ from collections.abc import Sequence
 import numpy as np
 from bench_integrator import batch_histories, best_time, markdown_table
 
-from seqpred_verify import ConstantHistory, get_example, linear_controller, simulate, state_feedback
+from seqpred_verify import ConstantHistory, InputError, get_example, linear_controller, simulate, state_feedback
 from seqpred_verify.control.design import OutputFeedbackDesign
 from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum
+from seqpred_verify.control.plain import cubic_chain, pendulum_plain
 from seqpred_verify.control.simulate import simulate_fast
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers"))
 
 T, GRID = 30.0, 0.1
-CASES = {"S1": "pendulum-s1", "S2": "pendulum-s2", "O1": "pendulum-o1"}
+#: case -> (our loop: an example name or a plain-numpy design, our engine, JiTCDDE's case of the same equations)
+CASES = {
+    "S1": ("pendulum-s1", "lure", "S1"),
+    "S2": ("pendulum-s2", "lure", "S2"),
+    "O1": ("pendulum-o1", "lure", "O1"),
+    "S1-plain": ("s1", "compiled", "S1"),
+    "O1-plain": ("o1", "compiled", "O1"),
+    "CUBIC": ("scalar-cubic", "compiled", "CUBIC"),
+    "CHAIN": ("chain", "compiled", "CHAIN"),
+}
 TARGETS = (1e-6, 1e-8)
 H_LADDER = tuple(GRID / j for j in (1, 2, 4, 5, 8, 10, 16, 20, 25, 32, 40, 50, 64, 80, 100, 128))
 RTOL_LADDER = tuple(10.0**-e for e in range(4, 13))
 JITCDDE_DIR = os.path.join(tempfile.gettempdir(), "seqpred_verify_jitcdde_modules")
+
+
+def loop(case: str):
+    """(design, x history, z history, engine) of a case: the example's data, or the plain designs' (the same)."""
+    name, engine, _ = CASES[case]
+    if name in ("s1", "o1"):
+        ex = get_example(f"pendulum-{name}")
+        return pendulum_plain(name), ex.x_history, ex.z_history, engine
+    if name == "chain":
+        return cubic_chain(), ConstantHistory([0.5, 0.0, 0.0]), ConstantHistory([0.0, 0.0, 0.0]), engine
+    ex = get_example(name)
+    return ex.design, ex.x_history, ex.z_history, engine
+
+
+def ours(case: str, h: float, xh=None):
+    """Our simulation of ``case`` at step ``h`` on the comparison grid (``xh``: other plant histories)."""
+    design, x0, z0, engine = loop(case)
+    return simulate(design, x0 if xh is None else xh, z0, T=T, h=h, save_dt=GRID, engine=engine)
 
 
 def states(res) -> np.ndarray:
@@ -49,26 +81,22 @@ def states(res) -> np.ndarray:
     return res.raw.y[0]
 
 
-def reference(name: str) -> tuple[np.ndarray, float]:
+def reference(case: str) -> tuple[np.ndarray, float]:
     """Our RK4 at h = 1/2560 on the comparison grid, and its difference to h = 1/1280."""
-    ex = get_example(name)
-    fine, coarse = (
-        states(simulate_fast(ex.design, ex.x_history, ex.z_history, T=T, h=h, save_dt=GRID))
-        for h in (GRID / 256, GRID / 128)
-    )
+    fine, coarse = (states(ours(case, h)) for h in (GRID / 256, GRID / 128))
     return fine, float(np.abs(fine - coarse).max())
 
 
-def ours_ladder(name: str, ref: np.ndarray) -> list[tuple[float, float]]:
-    """(h, max error) down the h ladder until the finest target is met."""
-    ex = get_example(name)
+def ours_ladder(case: str, ref: np.ndarray) -> list[tuple[float, float]]:
+    """(h, max error) down the h ladder (steps that align every delay) until the finest target is met."""
     out = []
     for h in H_LADDER:
-        if h > ex.design.spacing:
+        if h > loop(case)[0].spacing:
             continue
-        err = float(
-            np.abs(states(simulate_fast(ex.design, ex.x_history, ex.z_history, T=T, h=h, save_dt=GRID)) - ref).max()
-        )
+        try:
+            err = float(np.abs(states(ours(case, h)) - ref).max())
+        except InputError:  # h does not divide every delay of this loop
+            continue
         out.append((h, err))
         if err <= min(TARGETS):
             break
@@ -91,19 +119,18 @@ def cheapest(ladder: Sequence[tuple], target: float) -> tuple | None:
     return next((row for row in ladder if row[1] <= target), None)
 
 
-def time_ours(name: str, h: float, B: int, repeat: int) -> float:
-    """Seconds per trajectory of simulate_fast at step h for a batch of B."""
-    ex = get_example(name)
-    xh = ex.x_history if B == 1 else batch_histories(B, seed=1)
-    return (
-        best_time(lambda: simulate_fast(ex.design, xh, ex.z_history, T=T, h=h, save_dt=GRID), repeat, min_total=0.2) / B
-    )
+def time_ours(case: str, h: float, B: int, repeat: int) -> float:
+    """Seconds per trajectory of our compiled engine at step h for a batch of B (random constant histories)."""
+    design, x0, _, _ = loop(case)
+    base = x0(np.zeros(1))[0, 0]
+    xh = None if B == 1 else ConstantHistory(base + 0.2 * np.random.default_rng(1).standard_normal((B, base.size)))
+    return best_time(lambda: ours(case, h, xh), repeat, min_total=0.2) / B
 
 
-def time_numpy(name: str, h: float) -> float:
-    """Seconds of one numpy-path trajectory at step h (one run: it is the slow reference)."""
-    ex = get_example(name)
-    return best_time(lambda: simulate(ex.design, ex.x_history, ex.z_history, T=T, h=h, save_dt=GRID), 1)
+def time_numpy(case: str, h: float) -> float:
+    """Seconds of one numpy-engine trajectory at step h (one run: it is the slow reference)."""
+    design, x0, z0, _ = loop(case)
+    return best_time(lambda: simulate(design, x0, z0, T=T, h=h, save_dt=GRID, engine="numpy"), 1)
 
 
 def time_jitcdde(name: str, rtol: float, J, repeat: int) -> float:
@@ -242,36 +269,39 @@ def scaling(quick: bool) -> str:
     )
 
 
-def run(quick: bool = False) -> tuple[str, list[tuple[str, float, float, float]]]:
+def run(quick: bool = False, cases: Sequence[str] = tuple(CASES)) -> tuple[str, list[tuple[str, float, float, float]]]:
     """All tables as markdown, and per (case, target) the speed-ups (JiTCDDE / ours) for B = 1 and the batch."""
     import jitcdde_loops as J
 
     warnings.filterwarnings("ignore", message="The target time is smaller than the current time")
 
-    simulate_fast(get_example("pendulum-s1").design, [1.0, 0.0], T=0.5)  # compile / load the kernel
     B = 200 if quick else 1000
     sections, summary, details, goals = [], [], [], []
-    for case, name in CASES.items():
+    limit = ""
+    for case in cases:
+        name, jcase = CASES[case][0], CASES[case][2]
+        for batch in (1, B):  # compile / load the kernels (the Lur'e one has two widths)
+            time_ours(case, GRID, batch, 1) if GRID <= loop(case)[0].spacing else None
         t0 = time.perf_counter()
-        ref, conv = reference(name)
+        ref, conv = reference(case)
         t_ref = time.perf_counter() - t0
         t0 = time.perf_counter()
-        J.build(case, JITCDDE_DIR)
-        info = J.BUILD_INFO[(case, False)]
+        J.build(jcase, JITCDDE_DIR)
+        info = J.BUILD_INFO[(jcase, False)]
         build = (
             f"compiled in {info['compile_s']:.1f} s" if "compile_s" in info else f"loaded from {JITCDDE_DIR}"
         ) + f" ({time.perf_counter() - t0:.1f} s)"
-        ours = ours_ladder(name, ref)
-        jit = jitcdde_ladder(case, ref, J, quick)
+        mine = ours_ladder(case, ref)
+        jit = jitcdde_ladder(jcase, ref, J, quick)
         print(
-            f"{case}: reference diff {conv:.2e}; ours {[(f'{h:.4g}', f'{e:.1e}') for h, e in ours]}; "
+            f"{case}: reference diff {conv:.2e}; ours {[(f'{h:.4g}', f'{e:.1e}') for h, e in mine]}; "
             f"jitcdde {[(f'{r:.0e}', f'{e:.1e}') for r, e, _ in jit]}",
             flush=True,
         )
         details.append(
             f"**{case}** ({name}): reference h = 1/2560 vs 1/1280 differ by {conv:.2e} (so the reference "
             f"is within about {conv / 15:.1e}); {t_ref:.1f} s. JiTCDDE module {build}.\n\n"
-            + markdown_table(["our h", "max error"], [(f"{h:.5g}", f"{e:.2e}") for h, e in ours])
+            + markdown_table(["our h", "max error"], [(f"{h:.5g}", f"{e:.2e}") for h, e in mine])
             + "\n\n"
             + markdown_table(
                 ["JiTCDDE rtol", "max error", "time [ms]"],
@@ -279,18 +309,18 @@ def run(quick: bool = False) -> tuple[str, list[tuple[str, float, float, float]]
             )
         )
         for target in TARGETS:
-            o, j = cheapest(ours, target), cheapest(jit, target)
+            o, j = cheapest(mine, target), cheapest(jit, target)
             if o is None:
                 summary.append((case, f"{target:.0e}", "not reached", "", "", "", "", "", "", "", "", ""))
                 continue
             h = o[0]
-            t1 = time_ours(name, h, 1, 5)
-            tb = time_ours(name, h, B, 1)
-            tn = time_numpy(name, h)
+            t1 = time_ours(case, h, 1, 5)
+            tb = time_ours(case, h, B, 1)
+            tn = time_numpy(case, h)
             if j is None:
                 jt, jcol = float("nan"), ("not reached", f"best {min(e for _, e, _ in jit):.1e}", "")
             else:
-                jt = time_jitcdde(case, j[0], J, 1 if quick or j[2] > 1.0 else 3)
+                jt = time_jitcdde(jcase, j[0], J, 1 if quick or j[2] > 1.0 else 3)
                 jcol = (f"{j[0]:.0e}", f"{j[1]:.1e}", f"{jt * 1e3:.1f}")
             goals.append((case, target, jt / t1, jt / tb))
             if case == "O1" and target == TARGETS[0]:
@@ -338,15 +368,19 @@ def run(quick: bool = False) -> tuple[str, list[tuple[str, float, float, float]]
     sections.append(
         "Ladders (error against the reference, max over all states at t = 0, 0.1, ..., 30):\n\n" + "\n\n".join(details)
     )
-    sections.append(limit)
-    sections.append(scaling(quick))
+    if limit:
+        sections.append(limit)
+    if "S1" in cases:
+        sections.append(scaling(quick))
     return "\n\n".join(sections), goals
 
 
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter rtol ladder, B = 200, fewer repetitions")
-    print(run(ap.parse_args(argv).quick)[0])
+    ap.add_argument("--cases", nargs="+", choices=list(CASES), default=list(CASES), help="cases to run (default all)")
+    args = ap.parse_args(argv)
+    print(run(args.quick, args.cases)[0])
 
 
 if __name__ == "__main__":

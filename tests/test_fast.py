@@ -178,9 +178,9 @@ def _design_with_phi(phi: Nonlinearity):
 @pytest.mark.parametrize(
     "make, reason",
     [
-        (lambda: get_example("scalar-cubic").design, "has no LureStructure"),
+        pytest.param(lambda: get_example("scalar-cubic").design, "has no LureStructure", marks=pytest.mark.slow),
         (_nonlinear_controller_design, "is not linear"),
-        (
+        pytest.param(
             lambda: state_feedback(
                 pendulum(1.0),
                 Controller(lambda x: x @ PENDULUM_ALPHA.T * 2.0, K=PENDULUM_ALPHA),
@@ -190,10 +190,19 @@ def _design_with_phi(phi: Nonlinearity):
                 m=4,
             ),
             "does not compute alpha(x) = K x",
+            marks=pytest.mark.slow,  # each case compiles a kernel of its own (about 20 s)
         ),
         (_general_observer_design, "not a Luenberger observer"),
-        (lambda: _design_with_phi(Nonlinearity("atan", np.arctan, 0.0, 1.0)), "has no compiled version"),
-        (lambda: _design_with_phi(Nonlinearity("sin", lambda v: np.sin(v) / 2, -0.5, 0.5)), "does not compute"),
+        pytest.param(
+            lambda: _design_with_phi(Nonlinearity("atan", np.arctan, 0.0, 1.0)),
+            "has no compiled version",
+            marks=pytest.mark.slow,
+        ),
+        pytest.param(
+            lambda: _design_with_phi(Nonlinearity("sin", lambda v: np.sin(v) / 2, -0.5, 0.5)),
+            "does not compute",
+            marks=pytest.mark.slow,
+        ),
     ],
 )
 def test_designs_outside_the_lure_kernel_run_traced_and_match_numpy(make, reason):

@@ -82,6 +82,12 @@ class Case:
     L: tuple = (0.0, 0.0)
     x0: tuple = (1.0, 0.0)
     z0: tuple = (0.2, 0.1)
+    plant: str = "pendulum"  # "pendulum", "cubic" (Section V's (cex)) or "chain" (seqpred_verify.control.plain)
+
+    @property
+    def n(self) -> int:
+        """State dimension of one block."""
+        return len(self.x0)
 
     @property
     def spacing(self) -> float:
@@ -94,7 +100,7 @@ class Case:
 
     @property
     def N(self) -> int:
-        return 2 * self.n_blocks
+        return self.n * self.n_blocks
 
     @property
     def input_delays(self):
@@ -108,7 +114,7 @@ class Case:
 
     @property
     def state_delays(self):
-        ds = [self.delta, self.spacing]
+        ds = ([self.delta] if self.delta > 0 else []) + [self.spacing]
         if self.kind == "output":
             ds.append(self.tau)
         return sorted({_clean(v) for v in ds})
@@ -129,7 +135,15 @@ CASES = {
     "S1": Case("S1", "state", d=2.0, delta=1.0, m=4, gain=1.3),
     "S2": Case("S2", "state", d=4.0, delta=2.0, m=8, gain=1.3),
     "O1": Case("O1", "output", d=1.0, delta=2.0, m=20, gain=3.1, tau=1.0, L=(1.0, 1.5)),
+    # scalar-cubic: x' = sin(x^5)/(1 + x^4) + u^3, alpha = -x, d = 0.25, m = 10, gain 6 (get_example("scalar-cubic"))
+    "CUBIC": Case("CUBIC", "state", d=0.25, delta=0.0, m=10, gain=6.0, x0=(1.0,), z0=(0.0,), plant="cubic"),
+    # seqpred_verify.control.plain.cubic_chain(): d = 0.5, m = 10, gain 2, delta = 0.5
+    "CHAIN": Case(
+        "CHAIN", "state", d=0.5, delta=0.5, m=10, gain=2.0, x0=(0.5, 0.0, 0.0), z0=(0.0, 0.0, 0.0), plant="chain"
+    ),
 }
+#: The chain's controller gain (seqpred_verify.control.plain.CHAIN_K).
+CHAIN_K = (-1.0, -2.414213562373095, -2.414213562373095)
 
 
 def alpha_np(z1, z2):
@@ -141,25 +155,39 @@ def alpha_np(z1, z2):
 
 def _equations(case: Case, smooth: bool = False, smooth_width: float = 1e-5):
     """Right-hand side as a list of symengine expressions (jitcdde syntax)."""
-    nb = case.n_blocks
-    im = 2 * (nb - 1)  # index of z_m (resp. zhat_m), first component
+    nb, n = case.n_blocks, case.n
+    im = n * (nb - 1)  # index of z_m (resp. zhat_m), first component
+
+    def alpha(z):
+        """The controller on z_m (pendulum: -25 (z1 + z2); cubic: -z; chain: g^-1(K z - z1 z2), as in plain.py)."""
+        if case.plant == "pendulum":
+            return -25 * (z[0] + z[1])
+        if case.plant == "cubic":
+            return -z[0]
+        v = sum(k * zi for k, zi in zip(CHAIN_K, z, strict=True)) - z[0] * z[1]
+        a = v**3 / 27 + v / 2 + v * symengine.sqrt(symengine.Rational(1, 4) + v**2 / 27)
+        c = symengine.sign(a) * symengine.Abs(a) ** symengine.Rational(1, 3)
+        return v / 3 + c + v**2 / (9 * symengine.Piecewise((1, symengine.Eq(c, 0)), (c, True)))
 
     def u_delayed(D):
         D = _clean(D)
         if D == 0.0:
-            return -25 * (y(im) + y(im + 1))
-        val = -25 * (y(im, t - D) + y(im + 1, t - D))
+            return alpha([y(im + c) for c in range(n)])
+        val = alpha([y(im + c, t - D) for c in range(n)])
         if smooth:
             # conditional(obs, thr, if_below, else): u = 0 for t-D < 0
             return conditional(t - D, 0, 0, val, width=smooth_width)
         return symengine.Piecewise((val, t >= D - SHARP_EPS), (0, True))
 
     def f(b, ud):
-        """pendulum f for block b (states 2b, 2b+1) with state delay delta."""
-        return [
-            y(2 * b + 1),
-            0.1 * ud - 0.05 * y(2 * b + 1, t - case.delta) + 0.98 * symengine.sin(y(2 * b)),
-        ]
+        """The plant's f for block b (states n b .. n b + n - 1) with state delay delta."""
+        x = [y(n * b + c) for c in range(n)]
+        if case.plant == "cubic":
+            return [symengine.sin(x[0] ** 5) / (1 + x[0] ** 4) + ud**3]
+        if case.plant == "chain":
+            x1d = y(n * b, t - case.delta)
+            return [x[1] + 0.1 * symengine.sin(x1d) * x[2], x[2], ud**3 / (1 + ud**2) + x[0] * x[1]]
+        return [x[1], 0.1 * ud - 0.05 * y(2 * b + 1, t - case.delta) + 0.98 * symengine.sin(x[0])]
 
     eqs = []
     if case.kind == "state":
@@ -167,9 +195,9 @@ def _equations(case: Case, smooth: bool = False, smooth_width: float = 1e-5):
         eqs += f(0, u_delayed(case.d))
         for i in range(1, case.m + 1):
             fi = f(i, u_delayed(case.d - i * hp))
-            for c in range(2):
-                prev = 2 * (i - 1) + c
-                fi[c] = fi[c] - case.gain * (y(2 * i + c, t - hp) - y(prev))
+            for c in range(n):
+                prev = n * (i - 1) + c
+                fi[c] = fi[c] - case.gain * (y(n * i + c, t - hp) - y(prev))
             eqs += fi
     else:
         H = case.spacing

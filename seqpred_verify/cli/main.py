@@ -2,8 +2,9 @@
 
 Subcommands: ``examples``; ``check NAME|package.module:factory`` (every assumption and certificate of a
 design); ``simulate NAME [--T seconds]``; ``report NAME [--out DIR]``; ``reproduce`` (the paper's reports
-into ``reports/<name>/``); ``proofs`` (``proofs.run.main``); ``sweep NAME --m ...`` (the empirical minimal m
-against the theorems' bounds, resumable: :mod:`seqpred_verify.verify.sweep`). ``--json`` prints one JSON document.
+into ``reports/<name>/``); ``proofs`` (``proofs.run.main``); ``warmup`` (compile the examples' kernels into
+the on-disk cache); ``sweep NAME --m ...`` (the empirical minimal m against the theorems' bounds, resumable:
+:mod:`seqpred_verify.verify.sweep`). ``--json`` prints one JSON document.
 
 Exit codes: 0 success (every verdict holds, every simulation converged), 1 a check was violated or a
 simulation failed, 2 bad usage or input, 3 inconclusive checks only (nothing violated). ``report`` and
@@ -62,6 +63,7 @@ def _simulate_record(name: str, T: float | None, h_max: float) -> dict[str, obje
         "title": ex.title,
         "T": float(r.t[-1]),
         "h": r.raw.h,
+        "engine": r.engine,
         "status": "converged" if gas.passed else ("blew up" if not ok else "not converged"),
         "failures": list(gas.failures),
         "message": r.message,
@@ -173,6 +175,18 @@ def _print_reports(reports: dict[str, Any], paths: dict[str, dict[str, str]], as
     return 0 if ok else 1
 
 
+def _cmd_warmup(args: argparse.Namespace) -> int:
+    from ..control.simulate import warmup
+
+    rows = [{"example": n, "engine": e, "seconds": round(s, 3)} for n, e, s in warmup(args.only)]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        for r in rows:
+            print(f"{r['example']:<14} {r['engine']:<9} {r['seconds']:.2f} s")
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     import os
 
@@ -264,6 +278,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--h-max", type=float, default=0.01, help="largest integration step (default 0.01)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=_cmd_simulate)
+    w = sub.add_parser("warmup", help="compile the built-in examples' kernels into the on-disk cache (for CI)")
+    w.add_argument("--only", nargs="+", choices=sorted(EXAMPLES), help="only these examples")
+    w.add_argument("--json", action="store_true")
+    w.set_defaults(func=_cmd_warmup)
     c = sub.add_parser("check", help="check every assumption and certificate of a design")
     c.add_argument("design", help="an example name or package.module:factory (returns a design)")
     c.add_argument("--seed", type=int, default=0, help="seed of the sampled bounds (default 0)")

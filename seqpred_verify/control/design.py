@@ -134,6 +134,35 @@ def _check_controller(system: RetardedSystem, controller: Controller) -> None:
         )
 
 
+def _check_observer(system: RetardedSystem, observer: Observer) -> None:
+    """The observer map must be callable and map this system's shapes: (..., n), (..., k, n), (..., p), (..., q)."""
+    if not callable(observer.F):
+        raise InputError(
+            "observer.F",
+            observer.F,
+            "must be callable as F(x, xd, u, y)",
+            "pass a function or use luenberger(system, L)",
+        )
+    n, k, p, q = system.n, system.k, system.p, system.q
+    args = (np.zeros((2, n)), np.zeros((2, k, n)), np.zeros((2, p)), np.zeros((2, q)))
+    try:
+        shape = np.shape(observer.F(*args))
+    except Exception as exc:  # the user's map failed on this system's shapes: say so
+        shape, why = None, f"raised {type(exc).__name__}: {exc}"
+    else:
+        why = f"returned shape {shape}"
+    if shape != (2, n) or (observer.L is not None and np.shape(observer.L) != (n, q)):
+        if shape == (2, n):
+            why = f"has a gain L of shape {np.shape(observer.L)}"
+        raise InputError(
+            "observer",
+            observer.name,
+            f"must be an observer of system {system.name!r}: F(x (2, {n}), xd (2, {k}, {n}), u (2, {p}), y (2, {q})) "
+            f"must return shape (2, {n}); it {why}",
+            "build the observer for this system (luenberger(system, L) or Observer(F) with its shapes)",
+        )
+
+
 def _basis(basis: object) -> None:
     if basis not in ("stated", "corrected"):
         raise InputError("basis", basis, "must be 'stated' or 'corrected'", "pick the bound that sets the default m")
@@ -315,6 +344,7 @@ def output_feedback(
         )
     if not isinstance(observer, Observer):
         raise InputError("observer", observer, "must be an Observer", "use luenberger(system, L) or Observer(F)")
+    _check_observer(system, observer)
     d, tau = positive("d", d), positive("tau", tau)
     L_F, L_h = nonnegative("L_F", L_F), nonnegative("L_h", L_h)
     eps = _resolve_eps(eps, gain, L_F + L_F * L_h, "L_F + L_F L_h")

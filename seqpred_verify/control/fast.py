@@ -303,7 +303,8 @@ def simulate_compiled(
         _announce(kern, label)
     back2 = kp.L - 3
     shared, varying, col = _history_values(hist, np.arange(-back2, 1) * (plan.h / 2))
-    y, dy, blown, t_blow = _lanes.run(kern, shared, varying, col, hist.batch, save_derivative, kp, model)
+    args = (shared, varying, col, hist.batch, save_derivative, kp, model)
+    y, dy, blown, t_blow = _lanes.run(kern, *args, lanes=engine == "lure")
     status = Status.BLOWUP if blown.any() else Status.SUCCESS
     message = f"{status.message} Step h = {plan.h:.6g}; every delay is a multiple of h ({engine} engine)."
     if blown.any():

@@ -4,14 +4,17 @@ compiled one (:mod:`.fast`)."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..errors import InputError
+from ..model.history import ConstantHistory
 from . import fast
 from .closedloop import simulate_numpy
 from .design import OutputFeedbackDesign, StateFeedbackDesign
 from .loop import loop_plan
 from .result import ClosedLoopResult, initial_histories
 
-__all__ = ["simulate", "simulate_fast", "ENGINES"]
+__all__ = ["simulate", "simulate_fast", "warmup", "ENGINES"]
 
 #: ``engine`` values: ``"auto"`` (a compiled engine when one applies, else numpy), ``"numpy"`` (the
 #: reference), ``"compiled"`` (the user's traced functions), ``"lure"`` (the Lur'e specialisation) and
@@ -115,3 +118,26 @@ def simulate_fast(
 ) -> ClosedLoopResult:
     """:func:`simulate` with ``engine="fast"``: a compiled engine, or an InputError saying why none applies."""
     return simulate(design, x_history, z_history, engine="fast", **kwargs)  # type: ignore[arg-type]
+
+
+def warmup(names: list[str] | None = None) -> list[tuple[str, str, float]]:
+    """Compile (or load from the on-disk cache) the kernels of the built-in examples, for CI caches.
+
+    For each example: the traced kernel of its functions and, for a Lur'e design, the 16-lane Lur'e kernel.
+    Returns ``(example, engine, seconds)`` per kernel.
+    """
+    import time
+
+    from .examples import EXAMPLES, get_example
+
+    out = []
+    for name in names or list(EXAMPLES):
+        ex = get_example(name)
+        x0 = ex.x_history
+        batches = [(1, "compiled")] + ([(LURE_MIN_BATCH, "lure")] if fast.supports(ex.design)[0] == "lure" else [])
+        for batch, engine in batches:
+            xs = ConstantHistory(np.broadcast_to(x0(np.zeros(1))[:1, 0], (batch, ex.design.system.n)).copy())
+            start = time.perf_counter()
+            simulate(ex.design, xs, ex.z_history, T=min(ex.T, 2 * ex.design.window), engine=engine)
+            out.append((name, engine, time.perf_counter() - start))
+    return out

@@ -471,7 +471,7 @@ def _build(lanes: int, user: str, key: str) -> Any:
     jit(f"_scratch{model}", "_scratch")
     jit(f"_rhs{model}", "_rhs", cache=True)
     jit("_chunk", cache=True)
-    return jit("_integrate", cache=True, parallel=lanes > 1 or bool(user))
+    return jit("_integrate", cache=True, parallel=lanes > 1)  # a user kernel: one thread (compiles in a third less)
 
 
 def cache_state(kernel: Any) -> tuple[bool, str]:
@@ -509,10 +509,10 @@ def kernel(lanes: int, user: str = "", key: str = "") -> Any:
     return _KERNELS[lanes, key]
 
 
-def run(kern: Any, *args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def run(kern: Any, *args: Any, lanes: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Call a kernel on :func:`_integrate`'s arguments; a first call compiles it (or loads it from numba's
-    cache) with the SLP vectoriser on."""
-    if kern.signatures:
+    cache), for a lane kernel (``lanes``) with the SLP vectoriser on."""
+    if kern.signatures or not lanes:
         return kern(*args)  # type: ignore[no-any-return]
     with _slp():
         return kern(*args)  # type: ignore[no-any-return]

@@ -130,8 +130,9 @@ class Traced(np.ndarray):
         if name == "clip":
             return np.asarray(apply_all("minimum", apply_all("maximum", arrays[0], arrays[1]), arrays[2])).view(Traced)
         scalar = np.frompyfunc(lambda *a: apply(name, *a), ufunc.nin, 1)
-        if kwargs.get("dtype") is not None:
-            kwargs.pop("dtype")
+        kwargs.pop("dtype", None)
+        if method == "reduce":
+            return _reduce(scalar, arrays[0], kwargs.get("axis", 0), bool(kwargs.get("keepdims", False)))
         return np.asarray(getattr(scalar, method)(*arrays, **kwargs), dtype=object).view(Traced)
 
     def __array_function__(self, func: Any, types: Any, args: Any, kwargs: Any) -> Any:
@@ -141,6 +142,15 @@ class Traced(np.ndarray):
             raise TraceBlocked(f"np.linalg.{func.__name__} (not elementwise arithmetic)")
         result = super().__array_function__(func, (np.ndarray,), args, kwargs)
         return result.view(Traced) if isinstance(result, np.ndarray) and result.dtype == object else result
+
+
+def _reduce(scalar: Any, arr: np.ndarray, axis: Any, keepdims: bool) -> Traced:
+    """A reduction over one axis, several or all (numpy's object reductions take one axis at a time)."""
+    axes = tuple(range(arr.ndim)) if axis is None else tuple(np.atleast_1d(axis) % max(arr.ndim, 1))
+    rest = [s for i, s in enumerate(arr.shape) if i not in axes]
+    moved = np.moveaxis(arr, axes, tuple(range(-len(axes), 0))).reshape(*rest, -1)
+    out = np.asarray(scalar.reduce(moved, axis=-1), dtype=object)
+    return (np.expand_dims(out, axes) if keepdims else out).view(Traced)
 
 
 def apply_all(op: str, *arrays: Any) -> np.ndarray:

@@ -1,0 +1,193 @@
+"""The engines side by side: the traced compiled engine against the numpy reference on the benchmark systems,
+what blocks a trace (and the fallback that names it), per-call checks of user functions, and hostile sizes.
+
+The numpy engine (:func:`seqpred_verify.control.closedloop.simulate_numpy`) is the reference: same method and
+schedule, so the engines agree to rounding (1e-10 asked, about 1e-14 measured).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from seqpred_verify import (
+    ConstantHistory,
+    Controller,
+    InputError,
+    Observer,
+    RetardedSystem,
+    get_example,
+    linear_controller,
+    output_feedback,
+    simulate,
+    state_feedback,
+)
+from seqpred_verify.control import fast
+from seqpred_verify.control.plain import cubic_chain, pendulum_plain
+
+pytest.importorskip("numba")
+
+_RNG = np.random.default_rng(42)
+
+
+def _diff(a, b) -> float:
+    out = [np.abs(a.x - b.x).max(), np.abs(a.z - b.z).max(), np.abs(a.u - b.u).max()]
+    if a.dy is not None:
+        out.append(np.abs(a.dy - b.dy).max())
+    return float(max(out))
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: get_example("scalar-cubic").design,
+        lambda: pendulum_plain("s1"),
+        lambda: pendulum_plain("o1"),
+        cubic_chain,
+    ],
+    ids=["scalar-cubic", "pendulum-s1-plain", "pendulum-o1-plain", "cubic-chain"],
+)
+def test_compiled_engine_matches_numpy_on_benchmark_systems(make):
+    design = make()
+    n = design.system.n
+    x0 = 0.5 * _RNG.standard_normal((3, n))
+    ref = simulate(design, x0, 0.1, T=10.0, engine="numpy")
+    got = simulate(design, x0, 0.1, T=10.0)
+    assert (ref.engine, got.engine) == ("numpy", "compiled") and fast.supports(design) == ("compiled", "")
+    np.testing.assert_array_equal(ref.t, got.t)
+    assert np.abs(ref.x).max() > 0.1 and _diff(ref, got) <= 1e-10, _diff(ref, got)
+
+
+@pytest.mark.parametrize("batch", [2, 8])  # 2: the traced kernel; 8: the Lur'e kernel's 16 lanes
+def test_derivatives_and_delay_mismatch_in_compiled_engines(batch):
+    """save_derivative, plant_d and plant_tau no longer force the numpy engine; both compiled engines agree."""
+    ex = get_example("pendulum-o1")
+    x0 = 0.5 * _RNG.standard_normal((batch, 2))
+    kw = dict(T=6.0, save_derivative=True, plant_d=1.2, plant_tau=1.5)
+    ref = simulate(ex.design, x0, ex.z_history, engine="numpy", **kw)
+    got = simulate(ex.design, x0, ex.z_history, **kw)
+    assert got.engine == ("compiled" if batch < 8 else "lure")
+    assert got.dy is not None and got.dy.shape == ref.dy.shape
+    assert _diff(ref, got) <= 1e-10 and np.abs(got.y - ref.y).max() <= 1e-10
+
+
+_SCALE = {0.25: 2.0}
+
+
+def _dict_keyed_f(x, xd, u):
+    scale = np.array([_SCALE.get(v, 1.0) for v in x.ravel()]).reshape(x.shape)  # a dict lookup keyed by the state
+    return -x * scale + u
+
+
+def _branching_f(x, xd, u):
+    if np.all(x > 0):  # a Python branch on the state
+        return -x + u
+    return -2 * x + u
+
+
+def _random_f(x, xd, u):
+    return -x + u + 1e-3 * np.random.default_rng().standard_normal(x.shape)
+
+
+@pytest.mark.parametrize(
+    "f, construct, line",
+    [
+        (_dict_keyed_f, "a Python dict lookup or set keyed by a state value", "test_engines.py:73"),
+        (_branching_f, "a branch on a state value", "test_engines.py:78"),
+        (_random_f, "f depends on something besides its arguments", ""),
+    ],
+)
+def test_untraceable_function_falls_back_and_names_the_construct(f, construct, line):
+    design = state_feedback(RetardedSystem(f=f, n=1, p=1), linear_controller([[-1.0]]), d=0.5, L_f=1.0, m=2)
+    engine, why = fast.supports(design)
+    assert engine == "" and why.startswith("f: ") and construct in why and line in why, why
+    r = simulate(design, [0.3], 0.0, T=1.0)
+    assert r.engine == "numpy" and r.success
+    with pytest.raises(InputError, match="must be an engine that applies") as info:
+        simulate(design, [0.3], 0.0, T=1.0, engine="compiled")
+    assert construct in str(info.value)
+
+
+def test_user_function_sees_read_only_state():
+    def mutating(x, xd, u):
+        x[..., 0] += 1.0  # would corrupt the integrator's state
+        return -x + u
+
+    design = state_feedback(RetardedSystem(f=mutating, n=1, p=1), linear_controller([[-1.0]]), d=0.5, L_f=1.0, m=2)
+    assert "writing into an array" in fast.supports(design)[1] or "read-only" in fast.supports(design)[1]
+    with pytest.raises(ValueError, match="read-only"):
+        simulate(design, [0.3], 0.0, T=1.0)
+
+
+def test_user_function_outputs_are_checked_on_every_call():
+    calls = []
+
+    def late_complex(x, xd, u):  # right on the probe, complex from the third call on
+        calls.append(1)
+        return (-x + u) * (1.0 if len(calls) < 3 else 1.0 + 0j)
+
+    sysc = RetardedSystem(f=late_complex, n=1, p=1)
+    design = state_feedback(sysc, linear_controller([[-1.0]]), d=0.5, L_f=1.0, m=2)
+    with pytest.raises(InputError, match=r"^f=.*must return real numbers of shape \(1, 3, 1\).*complex"):
+        simulate(design, [0.3], 0.0, T=1.0, engine="numpy")
+    ints = state_feedback(
+        RetardedSystem(f=lambda x, xd, u: np.zeros(x.shape, dtype=int), n=1, p=1),
+        Controller(lambda x: [[0.0]] * 0 + np.zeros(x.shape).tolist()),
+        d=0.5,
+        L_f=1.0,
+        m=2,
+    )
+    r = simulate(ints, [0.3], 0.0, T=1.0, engine="numpy")  # int and list outputs are converted
+    assert r.success and np.all(r.x == 0.3)
+
+
+@pytest.mark.parametrize(
+    "kwargs, argument, condition",
+    [
+        ({"h": 1e-12}, "h", "steps to reach"),
+        ({"h": 0.0}, "h", "must be finite and > 0"),
+        ({"T": 1e9}, "h", "steps to reach"),  # the automatic step: 1e11 steps
+        ({"T": 1e6, "save_dt": 0.01}, "t_end", "GiB"),
+    ],
+)
+def test_hostile_sizes_fail_at_once(kwargs, argument, condition):
+    ex = get_example("pendulum-s1")
+    with pytest.raises(InputError, match=condition) as info:
+        simulate(ex.design, ex.x_history, ex.z_history, **{"T": 1.0, **kwargs})
+    assert info.value.argument == argument
+
+
+def test_hostile_batch_and_predictor_count():
+    ex = get_example("pendulum-s1")
+    with pytest.raises(InputError, match="GiB") as info:  # 10^6 trajectories: 96 GB of saved states
+        simulate(ex.design, ConstantHistory(np.zeros((10**6, 2))), 0.0, T=30.0)
+    assert "split the batch" in info.value.fix
+    big = state_feedback(ex.design.system, ex.design.controller, d=2.0, L_f=1.0, gain=1.3, m=10**7)
+    with pytest.raises(InputError, match="at most 10000") as info:
+        simulate(big, ex.x_history, 0.0, T=1.0)
+    assert info.value.argument == "m"
+
+
+def test_observer_of_another_system_is_refused():
+    ex = get_example("pendulum-o1")
+    sys_, ctl = ex.design.system, ex.design.controller
+    kw = dict(d=1.0, tau=1.0, L_F=1.5, L_h=1.0, gain=3.1, m=20)
+    with pytest.raises(InputError, match=r"observer.F=3: must be callable"):
+        output_feedback(sys_, ctl, Observer(F=3), **kw)
+    other = get_example("chain-3").design.observer  # n = 3
+    with pytest.raises(InputError, match=r"must be an observer of system 'pendulum \(delta = 2\)'"):
+        output_feedback(sys_, ctl, other, **kw)
+
+
+def test_non_commensurate_closed_loop_runs_at_order_four():
+    """d = 1.2345678, m = 3 with the pendulum's delta = 1: no step aligns both; the step aligns d/m, delta is read
+    between grid points and its breaking points split steps. Halving h moves the result by the order-4 amount
+    (measured 3.4 then 4.0: the first halving, from h = 0.04, is not yet asymptotic)."""
+    ex = get_example("pendulum-s1")
+    des = state_feedback(ex.design.system, ex.design.controller, d=1.2345678, L_f=1.0, gain=1.3, m=3)
+    runs = [simulate(des, ex.x_history, ex.z_history, T=6.0, h_max=0.04 / 2**i, save_dt=des.spacing) for i in range(4)]
+    assert all(r.engine == "numpy" and not r.raw.aligned for r in runs)
+    assert "split at breaking points" in runs[0].message
+    diffs = [np.abs(a.x - b.x).max() for a, b in zip(runs[:-1], runs[1:], strict=True)]
+    orders = np.log2(np.array(diffs[:-1]) / np.array(diffs[1:]))
+    assert orders[-1] >= 3.7 and orders.min() >= 3.0, (diffs, orders)
