@@ -28,24 +28,24 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
 _FIRST_CALL = """
-import time
-t0 = time.perf_counter()
-from seqpred_verify import get_example
-from seqpred_verify.control.simulate import simulate_fast
+import sys, time
+from seqpred_verify import get_example, simulate
 ex = get_example("pendulum-o1")
+engine = sys.argv[1]
+xs = [[1.0, 0.0]] * (1 if engine == "compiled" else 8)
 t1 = time.perf_counter()
-simulate_fast(ex.design, ex.x_history, ex.z_history, T=1.0)
+simulate(ex.design, xs, ex.z_history, T=1.0, engine=engine)
 print(time.perf_counter() - t1)
 """
 
 
-def first_call_seconds(cache_dir: str | None) -> float:
-    """Seconds of the first simulate_fast call in a fresh process (cold: an empty numba cache directory)."""
+def first_call_seconds(cache_dir: str | None, engine: str = "lure") -> float:
+    """Seconds of the first simulate call of ``engine`` on O1 in a fresh process (cold: an empty numba cache)."""
     env = dict(os.environ, PYTHONPATH=ROOT, OPENBLAS_NUM_THREADS="1")
     if cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = cache_dir
     out = subprocess.run(
-        [sys.executable, "-c", _FIRST_CALL], env=env, cwd=ROOT, capture_output=True, text=True, check=True
+        [sys.executable, "-c", _FIRST_CALL, engine], env=env, cwd=ROOT, capture_output=True, text=True, check=True
     )
     return float(out.stdout.strip().splitlines()[-1])
 
@@ -80,10 +80,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     header = machine()
-    with tempfile.TemporaryDirectory() as cold:
-        t_cold = first_call_seconds(cold)
-    t_warm = first_call_seconds(None)
-    print(f"first call: cold {t_cold:.1f} s, cached {t_warm:.2f} s", flush=True)
+    first = {}
+    for engine in ("lure", "compiled"):
+        with tempfile.TemporaryDirectory() as cold:
+            first[engine] = (first_call_seconds(cold, engine), first_call_seconds(cold, engine))
+        print(f"first call ({engine}): cold {first[engine][0]:.1f} s, cached {first[engine][1]:.2f} s", flush=True)
     print("integrator throughput", flush=True)
     integ = bench_integrator.run(args.quick)
     print("closed loops", flush=True)
@@ -100,17 +101,20 @@ def main(argv: Sequence[str] | None = None) -> None:
 - command: `{command}` ({time.perf_counter() - t0:.0f} s; load average at the end {os.getloadavg()[0]:.2f})
 {header}
 
-## Compile time of the fast path
+## Compile time of the compiled engines (cold and warm)
 
-First `simulate_fast` call in a fresh process: {t_cold:.1f} s with an empty numba cache (compiling the
-kernel), {t_warm:.2f} s with the kernel cached on disk (`cache=True`; loading). Later calls in the same
-process pay neither.
+First `simulate` call on O1 in a fresh process, with an empty numba cache (compiling; the call prints
+"compiling the closed-loop kernel for ... once, cached in ...") and again in a second fresh process
+with that cache (loading): Lur'e kernel (16 lanes, batch of 8) {first["lure"][0]:.1f} s cold,
+{first["lure"][1]:.2f} s warm; the traced kernel of the user's functions (one trajectory)
+{first["compiled"][0]:.1f} s cold, {first["compiled"][1]:.2f} s warm. Later calls in the same process pay
+neither; `seqpred-verify warmup` fills the cache for every built-in example (for CI caches).
 
 ## Goals (issue): speed-up over JiTCDDE at matched accuracy
 
 {goals_section(goals, batch)}
 
-## Closed loops at matched accuracy (S1, S2, O1; T = 30)
+## Closed loops at matched accuracy (T = 30): Lur'e kernel (S1, S2, O1), traced (S1-plain, O1-plain, CUBIC, CHAIN)
 
 {loops}
 

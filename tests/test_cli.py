@@ -115,7 +115,7 @@ def test_exit_code_rule():
 def test_simulate_json_with_stage_rates(capsys):
     code, out, _ = run(capsys, "simulate", "linear-scalar", "--T", "20", "--json")
     doc = json.loads(out)
-    assert code == 0 and doc["status"] == "converged"
+    assert code == 0 and doc["status"] == "converged" and doc["engine"] in ("numpy", "compiled", "lure")
     assert doc["T"] == pytest.approx(20.0)
     assert 0 <= doc["final_state_norm"] < 1e-3 * doc["max_state_norm"]
     assert [s["index"] for s in doc["stages"]] == [1, 2, 3, 4, 5]

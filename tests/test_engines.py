@@ -191,3 +191,14 @@ def test_non_commensurate_closed_loop_runs_at_order_four():
     diffs = [np.abs(a.x - b.x).max() for a, b in zip(runs[:-1], runs[1:], strict=True)]
     orders = np.log2(np.array(diffs[:-1]) / np.array(diffs[1:]))
     assert orders[-1] >= 3.7 and orders.min() >= 3.0, (diffs, orders)
+
+
+def test_warmup_command_compiles_the_examples_kernels(capsys):
+    """``seqpred-verify warmup`` runs the traced kernel and, for a Lur'e design, the 16-lane kernel of each example."""
+    import json
+
+    from seqpred_verify.cli import main
+
+    assert main(["warmup", "--only", "linear-scalar", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [(r["example"], r["engine"]) for r in rows] == [("linear-scalar", "compiled"), ("linear-scalar", "lure")]

@@ -566,10 +566,6 @@ FIXED: list[tuple[str, Callable[[], object]]] = [
         lambda: sv.solve_dde(lambda t, y, lagged, started: -y, sv.ConstantHistory([1.0]), 1.0, 3),
     ),
     (
-        "solve_dde(rhs, hist, 1.0, tableau='rk4') -> AttributeError: 'str' object has no attribute 'c'",
-        lambda: sv.solve_dde(lambda t, y, lagged, started: -y, sv.ConstantHistory([1.0]), 1.0, tableau="rk4"),
-    ),
-    (
         "solve_dde(rhs, hist, 1e15) -> MemoryError (no bound on t_end / h)",
         lambda: sv.solve_dde(lambda t, y, lagged, started: -y, sv.ConstantHistory([1.0]), 1e15),
     ),

@@ -139,10 +139,9 @@ def stage_table(
     ex = get_example(example_name)
     horizon = ex.T if T is None else T
     design = ex.design
-    main = simulate(design, ex.x_history, ex.z_history, T=horizon, h_max=h_max, save_dt=h_max, save_derivative=True)
-    ref = simulate(
-        design, ex.x_history, ex.z_history, T=horizon, h=main.raw.h / 2, save_dt=float(main.t[1]), save_derivative=True
-    )
+    kw = dict(T=horizon, save_derivative=True, engine="numpy")  # the reference engine: reports reproduce bytewise
+    main = simulate(design, ex.x_history, ex.z_history, h_max=h_max, save_dt=h_max, **kw)  # type: ignore[arg-type]
+    ref = simulate(design, ex.x_history, ex.z_history, h=main.raw.h / 2, save_dt=float(main.t[1]), **kw)  # type: ignore[arg-type]
     errors = stage_errors(main, ref)
     rates = exact_stage_rates(design)
     checks = tuple(

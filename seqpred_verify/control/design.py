@@ -153,7 +153,7 @@ def _check_observer(system: RetardedSystem, observer: Observer) -> None:
         why = f"returned shape {shape}"
     if shape != (2, n) or (observer.L is not None and np.shape(observer.L) != (n, q)):
         if shape == (2, n):
-            why = f"has a gain L of shape {np.shape(observer.L)}"
+            why = f"has a gain L of shape {np.shape(np.asarray(observer.L))}"
         raise InputError(
             "observer",
             observer.name,

@@ -10,7 +10,8 @@ request, the stage-1 slopes (``save_derivative``). One stepper (:func:`seqpred_v
 takes one of two right-hand sides:
 
 * ``engine="compiled"``: the user's own ``f``, ``alpha`` (and ``h``, ``F``), traced into scalar code
-  (:mod:`seqpred_verify.integrate.trace`) and compiled into the kernel; one trajectory per thread.
+  (:mod:`seqpred_verify.integrate.trace`) and compiled into the kernel; the batch runs one trajectory
+  after another on one thread (threads cost a third more compile time: benchmarks/RESULTS.md).
 * ``engine="lure"``, its specialisation for a :func:`~seqpred_verify.model.system.lure_system` plant
   with sin/tanh/sat channels, a linear controller and a Luenberger observer: the matrices are kernel
   arguments and 16 trajectories run side by side in SIMD lanes (measured faster than the traced

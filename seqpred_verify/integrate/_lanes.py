@@ -61,12 +61,12 @@ def _slp() -> Iterator[None]:
     """
     if "+avx512f" in llvm.get_host_cpu_features().flatten():
         llvm.set_option("", "-slp-max-reg-size=512")
-    saved = numba.config.SLP_VECTORIZE
-    numba.config.SLP_VECTORIZE = 1
+    saved = numba.config.SLP_VECTORIZE  # type: ignore[attr-defined]
+    numba.config.SLP_VECTORIZE = 1  # type: ignore[attr-defined]
     try:
         yield
     finally:
-        numba.config.SLP_VECTORIZE = saved
+        numba.config.SLP_VECTORIZE = saved  # type: ignore[attr-defined]
 
 
 def _sin1(x: float) -> float:
@@ -192,76 +192,68 @@ def _rhs_lure(
     pendulum's matrices are two-thirds zeros).
     """
     A, Bm, E, C, phic, Kc, Hm, Lg = model
-    Kin, n, c0, gain, obs_blk = kp.Kin, kp.n, kp.c0, kp.gain, kp.obs_blk
+    Kin, n = kp.Kin, kp.n
     u, v, innov = scratch
     nb, k = Kin.shape[0], A.shape[0] - 1
-    p, r, q = Bm.shape[1], E.shape[1], Hm.shape[0]
     zs = (nb - 1) * n  # the input schedule reads the last block (z_m, resp. zhat_m)
-    ps, pt = pos[nb + k], pos[nb + k + 1]
-    zero = _zero()
     for b in range(nb):
         base = b * n
-        pu = pos[b]
-        for c in range(p):
-            acc = zero
-            if Kin[b] == 0:
-                for i in range(n):
-                    if Kc[c, i] != 0.0:
-                        acc = _axpy(acc, Kc[c, i], st, 1, zs + i)
-            elif pu >= 0:
-                for i in range(n):
-                    if Kc[c, i] != 0.0:
-                        acc = _axpy(acc, Kc[c, i], ring, pu, zs + i)
-            _store(u, 0, c, acc)
-        for ri in range(r):
-            acc = zero
-            for i in range(n):
-                if C[0, ri, i] != 0.0:
-                    acc = _axpy(acc, C[0, ri, i], st, 1, base + i)
+        if Kin[b] == 0:
+            _lure_input(u, Kc, st, 1, zs)
+        elif pos[b] >= 0:
+            _lure_input(u, Kc, ring, pos[b], zs)
+        else:
+            for c in range(Kc.shape[0]):
+                _store(u, 0, c, _zero())
+        for ri in range(E.shape[1]):
+            acc = _lure_row(_zero(), C[0, ri], st, 1, base)
             for j in range(k):
-                for i in range(n):
-                    if C[j + 1, ri, i] != 0.0:
-                        acc = _axpy(acc, C[j + 1, ri, i], ring, pos[nb + j], base + i)
+                acc = _lure_row(acc, C[j + 1, ri], ring, pos[nb + j], base)
             _store(v, 0, ri, _phi(phic[ri], acc))
-        if b == obs_blk:
-            for qq in range(q):
-                acc, acc2 = zero, zero
+        if b == kp.obs_blk:
+            for qq in range(Hm.shape[0]):
+                acc, acc2 = _zero(), _zero()
                 for i in range(n):
                     if Hm[qq, i] != 0.0:
-                        acc = _axpy(acc, Hm[qq, i], ring, pt, i)
+                        acc = _axpy(acc, Hm[qq, i], ring, pos[nb + k + 1], i)
                         acc2 = _axpy(acc2, -Hm[qq, i], st, 1, base + i)  # -(H X_b), summed exactly as H X_b
                 _store(innov, 0, qq, _add(acc, acc2))
         for i in range(n):
-            acc = zero
-            for c in range(n):
-                if A[0, i, c] != 0.0:
-                    acc = _axpy(acc, A[0, i, c], st, 1, base + c)
-            acc2 = zero
-            for c in range(p):
-                if Bm[i, c] != 0.0:
-                    acc2 = _axpy(acc2, Bm[i, c], u, 0, c)
-            acc = _add(acc, acc2)
-            for j in range(k):
-                acc2 = zero
-                for c in range(n):
-                    if A[j + 1, i, c] != 0.0:
-                        acc2 = _axpy(acc2, A[j + 1, i, c], ring, pos[nb + j], base + c)
-                acc = _add(acc, acc2)
-            if r:
-                acc2 = zero
-                for ri in range(r):
-                    if E[i, ri] != 0.0:
-                        acc2 = _axpy(acc2, E[i, ri], v, 0, ri)
-                acc = _add(acc, acc2)
-            if b == obs_blk:
-                acc2 = zero
-                for qq in range(q):
-                    if Lg[i, qq] != 0.0:
-                        acc2 = _axpy(acc2, Lg[i, qq], innov, 0, qq)
-                acc = _add(acc, acc2)
-            if b >= c0:
-                acc = _coupling(acc, gain, _load(ring, ps, base + i), _load(st, 1, base - n + i))
-            _store(st, slot, base + i, acc)
+            _store(st, slot, base + i, _lure_derivative(i, b, st, ring, pos, kp, model, scratch))
+
+
+def _lure_input(u: np.ndarray, Kc: np.ndarray, arr: np.ndarray, slot: int, zs: int) -> None:
+    """``u = K z`` lane-wise with ``z = arr[slot, zs:zs + n]`` (the last block, now or at a delayed read)."""
+    for c in range(Kc.shape[0]):
+        _store(u, 0, c, _lure_row(_zero(), Kc[c], arr, slot, zs))
+
+
+def _lure_row(acc: tuple[float, ...], row: np.ndarray, arr: np.ndarray, slot: int, base: int) -> tuple[float, ...]:
+    """``acc + row . arr[slot, base:base + len(row)]`` lane-wise, skipping zero coefficients, in the numpy order."""
+    for i in range(row.shape[0]):
+        if row[i] != 0.0:
+            acc = _axpy(acc, row[i], arr, slot, base + i)
+    return acc
+
+
+def _lure_derivative(
+    i: int, b: int, st: np.ndarray, ring: np.ndarray, pos: np.ndarray, kp: KernelPlan, model: LureModel, scratch: Any
+) -> tuple[float, ...]:
+    """Component ``i`` of block ``b``'s slope: ``A_0 x + B u + sum_j A_j x_j + E phi [+ L innov] [- coupling]``."""
+    A, Bm, E, C, phic, Kc, Hm, Lg = model
+    u, v, innov = scratch
+    n, nb, k = kp.n, kp.Kin.shape[0], A.shape[0] - 1
+    base = b * n
+    acc = _add(_lure_row(_zero(), A[0, i], st, 1, base), _lure_row(_zero(), Bm[i], u, 0, 0))
+    for j in range(k):
+        acc = _add(acc, _lure_row(_zero(), A[j + 1, i], ring, pos[nb + j], base))
+    if E.shape[1]:
+        acc = _add(acc, _lure_row(_zero(), E[i], v, 0, 0))
+    if b == kp.obs_blk:
+        acc = _add(acc, _lure_row(_zero(), Lg[i], innov, 0, 0))
+    if b >= kp.c0:
+        acc = _coupling(acc, kp.gain, _load(ring, pos[nb + k], base + i), _load(st, 1, base - n + i))
+    return acc
 
 
 def _scratch_lure(kp: KernelPlan, model: LureModel) -> Any:
@@ -296,73 +288,115 @@ def _chunk(
     is zeroed and carried on, ignored.
     """
     B, N = y_out.shape[0], kp.Kin.shape[0] * kp.n
-    nsteps, save_every, h, L = kp.nsteps, kp.save_every, kp.h, kp.L
+    nsteps, save_every = kp.nsteps, kp.save_every
     save_dy = dy_out.shape[0] > 0
-    back2 = shared.shape[1] - 1
-    ring = np.empty((L, N, LANES))
+    ring = np.empty((kp.L, N, LANES))
     st = np.empty((6, N, LANES))  # y, the stage value, k1, k2, k3, k4
     scratch = _scratch(kp, model)  # type: ignore[name-defined]  # noqa: F821 (the model's, set by _build)
     pos = np.empty(kp.Kin.shape[0] + kp.Kd.shape[0] + 2, dtype=np.int64)
     live = np.zeros(LANES, dtype=np.bool_)
     for w in range(LANES):
         live[w] = first + w < B
+    _fill_ring(ring, st, first, B, shared, varying, col)
+    cur = 0  # the ring slot of t = step h: 2 step mod L
+    for step in range(nsteps + 1):
+        saving = step % save_every == 0
+        if saving:
+            _save(y_out, step // save_every, st, 0, first, live)
+        if step == nsteps:
+            if save_dy:  # the slope at the last saved point: one more stage
+                _positions(cur, step, kp, pos)
+                _rhs(st, 2, ring, pos, kp, model, scratch)  # type: ignore[name-defined]  # noqa: F821
+                _save(dy_out, step // save_every, st, 2, first, live)
+            break
+        _stages(st, ring, pos, cur, step, kp, model, scratch)
+        if save_dy and saving:
+            _save(dy_out, step // save_every, st, 2, first, live)
+        cur = _advance(st, ring, cur, kp)
+        _blowups(st, ring, live, step, first, y_out, dy_out, blown, t_blow, kp)
+        if not live.any():
+            break
+
+
+def _fill_ring(
+    ring: np.ndarray, st: np.ndarray, first: int, B: int, shared: np.ndarray, varying: np.ndarray, col: np.ndarray
+) -> None:
+    """The history at the half-step times ``-K_max h .. 0`` into the ring, and ``y(0)`` into ``st[0]``, ``st[1]``."""
+    L, N = ring.shape[0], ring.shape[1]
+    back2 = shared.shape[1] - 1
+    for w in range(LANES):
         hb = min(first + w, B - 1) if varying.shape[0] > 1 else 0
         for s in range(back2 + 1):
             for c in range(N):
                 ring[(s - back2) % L, c, w] = shared[0, s, col[c]] if col[c] >= 0 else varying[hb, s, -1 - col[c]]
     st[0] = ring[0]
     st[1] = ring[0]
-    ha1, ha2, ha3 = h * kp.a[0], h * kp.a[1], h * kp.a[2]
-    cur = 0  # the ring slot of t = step h: 2 step mod L
-    for step in range(nsteps + 1):
-        saving = step % save_every == 0
-        if saving:
-            for w in range(LANES):
-                if live[w]:
-                    for c in range(N):
-                        y_out[first + w, step // save_every, c] = st[0, c, w]
-        if step == nsteps and not save_dy:
-            break
-        for stage in range(4):  # RK4 stages at c = 0, 1/2, 1/2, 1: ring nodes 0, 1, 1, 2
-            if stage != 2:
-                _positions(_ahead(cur, (stage + 1) // 2, L), step, kp, pos)
-            _rhs(st, 2 + stage, ring, pos, kp, model, scratch)  # type: ignore[name-defined]  # noqa: F821 (the model's, set by _build)
-            if stage == 0 and save_dy and saving:
-                for w in range(LANES):
-                    if live[w]:
-                        for c in range(N):
-                            dy_out[first + w, step // save_every, c] = st[2, c, w]
-            if step == nsteps:
-                break
-            if stage < 3:
-                hs = ha1 if stage == 0 else (ha2 if stage == 1 else ha3)
-                for i in range(N):
-                    _store(st, 1, i, _axpy(_load(st, 0, i), hs, st, 2 + stage, i))
-        if step == nsteps:
-            break
-        pm, pe = _ahead(cur, 1, L), _ahead(cur, 2, L)
-        for i in range(N):
-            y0, s1, s2, s3, s4 = _load(st, 0, i), _load(st, 2, i), _load(st, 3, i), _load(st, 4, i), _load(st, 5, i)
-            _store(ring, pm, i, _combine(y0, h, kp.mw, s1, s2, s3, s4))
-            y1 = _combine(y0, h, kp.bw, s1, s2, s3, s4)
-            _store(st, 0, i, y1)
-            _store(st, 1, i, y1)
-            _store(ring, pe, i, y1)
-        cur = pe
-        for w in range(LANES):
-            if live[w]:
-                bad = False
-                for i in range(N):
-                    bad = bad or not abs(st[0, i, w]) <= kp.threshold  # as ~(max|y| <= threshold): NaN counts as bad
-                if bad:
-                    live[w], blown[first + w], t_blow[first + w] = False, True, (step + 1) * h
-                    y_out[first + w, (step + save_every) // save_every :, :] = np.nan
-                    if save_dy:
-                        dy_out[first + w, (step + save_every) // save_every :, :] = np.nan
-                    ring[:, :, w] = 0.0
-                    st[:, :, w] = 0.0
-        if not live.any():
-            break
+
+
+def _save(out: np.ndarray, row: int, st: np.ndarray, slot: int, first: int, live: np.ndarray) -> None:
+    """``st[slot]`` of the live lanes into ``out[first + w, row]``."""
+    for w in range(LANES):
+        if live[w]:
+            for c in range(st.shape[1]):
+                out[first + w, row, c] = st[slot, c, w]
+
+
+def _stages(
+    st: np.ndarray, ring: np.ndarray, pos: np.ndarray, cur: int, step: int, kp: KernelPlan, model: Any, scratch: Any
+) -> None:
+    """The four RK4 stages of ``step`` (nodes c = 0, 1/2, 1/2, 1: ring slots ``cur``, ``cur + 1``, ``cur + 2``)."""
+    h = kp.h
+    for stage in range(4):
+        if stage != 2:
+            _positions(_ahead(cur, (stage + 1) // 2, kp.L), step, kp, pos)
+        _rhs(st, 2 + stage, ring, pos, kp, model, scratch)  # type: ignore[name-defined]  # noqa: F821
+        if stage < 3:
+            hs = h * kp.a[stage]
+            for i in range(st.shape[1]):
+                _store(st, 1, i, _axpy(_load(st, 0, i), hs, st, 2 + stage, i))
+
+
+def _advance(st: np.ndarray, ring: np.ndarray, cur: int, kp: KernelPlan) -> int:
+    """The step's end (weights ``bw``) into ``st[0]``, ``st[1]`` and the ring, its midpoint (``mw``) into the ring;
+    returns the ring slot of the new step start."""
+    L, h = kp.L, kp.h
+    pm, pe = _ahead(cur, 1, L), _ahead(cur, 2, L)
+    for i in range(st.shape[1]):
+        y0, s1, s2, s3, s4 = _load(st, 0, i), _load(st, 2, i), _load(st, 3, i), _load(st, 4, i), _load(st, 5, i)
+        _store(ring, pm, i, _combine(y0, h, kp.mw, s1, s2, s3, s4))
+        y1 = _combine(y0, h, kp.bw, s1, s2, s3, s4)
+        _store(st, 0, i, y1)
+        _store(st, 1, i, y1)
+        _store(ring, pe, i, y1)
+    return pe
+
+
+def _blowups(
+    st: np.ndarray,
+    ring: np.ndarray,
+    live: np.ndarray,
+    step: int,
+    first: int,
+    y_out: np.ndarray,
+    dy_out: np.ndarray,
+    blown: np.ndarray,
+    t_blow: np.ndarray,
+    kp: KernelPlan,
+) -> None:
+    """Lanes whose new state is non-finite or beyond the threshold: flagged, NaN from their next save, zeroed."""
+    every = kp.save_every
+    for w in range(LANES):
+        if live[w]:
+            bad = False
+            for i in range(st.shape[1]):
+                bad = bad or not abs(st[0, i, w]) <= kp.threshold  # as ~(max|y| <= threshold): NaN counts as bad
+            if bad:
+                live[w], blown[first + w], t_blow[first + w] = False, True, (step + 1) * kp.h
+                y_out[first + w, (step + every) // every :, :] = np.nan
+                if dy_out.shape[0] > 0:
+                    dy_out[first + w, (step + every) // every :, :] = np.nan
+                ring[:, :, w] = 0.0
+                st[:, :, w] = 0.0
 
 
 def _integrate(
@@ -381,7 +415,8 @@ def _integrate(
     blown = np.zeros(B, dtype=np.bool_)
     t_blow = np.full(B, np.nan)
     for chunk in numba.prange((B + LANES - 1) // LANES):
-        _chunk(np.int64(chunk) * LANES, y_out, dy_out, blown, t_blow, shared, varying, col, kp, model)
+        first = np.int64(chunk) * LANES
+        _chunk(first, y_out, dy_out, blown, t_blow, shared, varying, col, kp, model)  # type: ignore[arg-type]
     return y_out, dy_out, blown, t_blow
 
 
@@ -448,7 +483,7 @@ def _build(lanes: int, user: str, key: str) -> Any:
     """
     space = dict(globals(), LANES=lanes)
     suffix = f"{lanes}_{key}" if user else f"{lanes}"
-    options = {"error_model": "numpy"} if user else {}
+    options: dict[str, Any] = {"error_model": "numpy"} if user else {}
 
     def jit(name: str, alias: str | None = None, **extra: Any) -> Any:
         func = space[name]
@@ -465,11 +500,14 @@ def _build(lanes: int, user: str, key: str) -> Any:
         exec(compile(user, f"<seqpred_verify traced model {key}>", "exec"), space, made)
         for name, func in made.items():
             space[name] = numba.njit(**options)(func)
-    for name in ("_phi", "_back", "_ahead", "_positions"):
+    names = ("_phi", "_back", "_ahead", "_positions", "_fill_ring", "_save", "_advance", "_lure_row", "_lure_input")
+    for name in (*names, "_lure_derivative"):
         jit(name)
     model = "_user" if user else "_lure"
     jit(f"_scratch{model}", "_scratch")
     jit(f"_rhs{model}", "_rhs", cache=True)
+    jit("_stages")
+    jit("_blowups")
     jit("_chunk", cache=True)
     return jit("_integrate", cache=True, parallel=lanes > 1)  # a user kernel: one thread (compiles in a third less)
 
@@ -493,8 +531,9 @@ def _fork_safe_threads() -> None:
     """
     from numba.np.ufunc import parallel
 
-    if not getattr(parallel, "_is_initialized", False) and numba.config.THREADING_LAYER == "default":
-        numba.config.THREADING_LAYER = "forksafe"
+    layer = numba.config.THREADING_LAYER  # type: ignore[attr-defined]
+    if not getattr(parallel, "_is_initialized", False) and layer == "default":
+        numba.config.THREADING_LAYER = "forksafe"  # type: ignore[attr-defined]
 
 
 #: Kernels by (lanes, model key), built on first use.

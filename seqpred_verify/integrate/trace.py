@@ -68,6 +68,15 @@ class Sym:
     def __hash__(self) -> int:
         raise TraceBlocked("a Python dict lookup or set keyed by a state value")
 
+    def __neg__(self) -> Any:
+        return apply("negative", self)
+
+    def __pos__(self) -> Any:
+        return self
+
+    def __abs__(self) -> Any:
+        return apply("absolute", self)
+
 
 def _binary(name: str) -> tuple[Callable[..., Any], Callable[..., Any]]:
     return (lambda a, b: apply(name, a, b)), (lambda a, b: apply(name, b, a))
@@ -80,9 +89,6 @@ for _name, _dunder in [("add", "add"), ("subtract", "sub"), ("multiply", "mul"),
     setattr(Sym, f"__r{_dunder}__", _r)
 for _name, _dunder in [("greater", "gt"), ("greater_equal", "ge"), ("less", "lt"), ("less_equal", "le")]:
     setattr(Sym, f"__{_dunder}__", _binary(_name)[0])
-Sym.__neg__ = lambda a: apply("negative", a)
-Sym.__pos__ = lambda a: a
-Sym.__abs__ = lambda a: apply("absolute", a)
 for _name in _UNARY_METHODS + ["arctan2", "hypot", "maximum", "minimum", "fmax", "fmin"]:
     setattr(Sym, _name, (lambda name: lambda *a: apply(name, *a))(_name))  # what numpy's object loops call
 

@@ -493,6 +493,7 @@ def _gas(
         final_ratio=_FINAL_RATIO[exponential],
         h_max=h_max,
         save_derivative=True,
+        engine="numpy",  # reports: the reference engine, so that the committed bytes reproduce on every machine
     )
 
 
