@@ -7,6 +7,8 @@ schedule, so the engines agree to rounding (1e-10 asked, about 1e-14 measured).
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import pytest
 
@@ -90,14 +92,16 @@ def _random_f(x, xd, u):
 
 
 @pytest.mark.parametrize(
-    "f, construct, line",
+    "f, construct, at_line",
     [
-        (_dict_keyed_f, "a Python dict lookup or set keyed by a state value", "test_engines.py:73"),
-        (_branching_f, "a branch on a state value", "test_engines.py:78"),
-        (_random_f, "f depends on something besides its arguments", ""),
+        (_dict_keyed_f, "a Python dict lookup or set keyed by a state value", True),
+        (_branching_f, "a branch on a state value", True),
+        (_random_f, "f depends on something besides its arguments", False),
     ],
 )
-def test_untraceable_function_falls_back_and_names_the_construct(f, construct, line):
+def test_untraceable_function_falls_back_and_names_the_construct(f, construct, at_line):
+    """The reason names the function, the construct and (when the trace stopped on one) the source line."""
+    line = f"test_engines.py:{inspect.getsourcelines(f)[1] + 1}" if at_line else ""  # the body's first line
     design = state_feedback(RetardedSystem(f=f, n=1, p=1), linear_controller([[-1.0]]), d=0.5, L_f=1.0, m=2)
     engine, why = fast.supports(design)
     assert engine == "" and why.startswith("f: ") and construct in why and line in why, why
