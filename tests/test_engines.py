@@ -60,15 +60,18 @@ def test_compiled_engine_matches_numpy_on_benchmark_systems(make):
     assert np.abs(ref.x).max() > 0.1 and _diff(ref, got) <= 1e-10, _diff(ref, got)
 
 
-@pytest.mark.parametrize("batch", [2, 8])  # 2: the traced kernel; 8: the Lur'e kernel's 16 lanes
-def test_derivatives_and_delay_mismatch_in_compiled_engines(batch):
+@pytest.mark.parametrize(
+    "batch, engine",
+    [(2, "auto"), (8, "auto"), (2, "compiled")],  # the Lur'e kernel's one lane and 16 lanes; the traced kernel
+)
+def test_derivatives_and_delay_mismatch_in_compiled_engines(batch, engine):
     """save_derivative, plant_d and plant_tau no longer force the numpy engine; both compiled engines agree."""
     ex = get_example("pendulum-o1")
     x0 = 0.5 * _RNG.standard_normal((batch, 2))
     kw = dict(T=6.0, save_derivative=True, plant_d=1.2, plant_tau=1.5)
     ref = simulate(ex.design, x0, ex.z_history, engine="numpy", **kw)
-    got = simulate(ex.design, x0, ex.z_history, **kw)
-    assert got.engine == ("compiled" if batch < 8 else "lure")
+    got = simulate(ex.design, x0, ex.z_history, engine=engine, **kw)
+    assert got.engine == ("lure" if engine == "auto" else "compiled")
     assert got.dy is not None and got.dy.shape == ref.dy.shape
     assert _diff(ref, got) <= 1e-10 and np.abs(got.y - ref.y).max() <= 1e-10
 
@@ -198,11 +201,13 @@ def test_non_commensurate_closed_loop_runs_at_order_four():
 
 
 def test_warmup_command_compiles_the_examples_kernels(capsys):
-    """``seqpred-verify warmup`` runs the traced kernel and, for a Lur'e design, the 16-lane kernel of each example."""
+    """``seqpred-verify warmup`` compiles the kernels of each example (a Lur'e one: the Lur'e kernel's two widths)."""
     import json
 
     from seqpred_verify.cli import main
 
     assert main(["warmup", "--only", "linear-scalar", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert [(r["example"], r["engine"]) for r in rows] == [("linear-scalar", "compiled"), ("linear-scalar", "lure")]
+    assert [(r["example"], r["engine"]) for r in rows] == [("linear-scalar", "lure")] * 2
+    assert main(["warmup", "--only", "scalar-cubic"]) == 0
+    assert capsys.readouterr().out.split()[:2] == ["scalar-cubic", "compiled"]

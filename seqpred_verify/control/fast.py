@@ -14,8 +14,8 @@ takes one of two right-hand sides:
   after another on one thread (threads cost a third more compile time: benchmarks/RESULTS.md).
 * ``engine="lure"``, its specialisation for a :func:`~seqpred_verify.model.system.lure_system` plant
   with sin/tanh/sat channels, a linear controller and a Luenberger observer: the matrices are kernel
-  arguments and 16 trajectories run side by side in SIMD lanes (measured faster than the traced
-  kernel on the pendulum loops: ``benchmarks/RESULTS.md``).
+  arguments, so one compilation per width serves every Lur'e system, and batches of 8 or more run 16
+  trajectories side by side in SIMD lanes (``benchmarks/RESULTS.md``, "Engines").
 
 :func:`supports` says which applies, or exactly which construct of which function blocked the trace
 (the numpy engine then runs). Kernels are compiled once per model and cached on disk by numba,

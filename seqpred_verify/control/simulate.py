@@ -49,8 +49,9 @@ def simulate(
         Final time.
     engine : {"auto", "numpy", "compiled", "lure", "fast"}
         ``"auto"`` runs a compiled engine when :func:`.fast.supports` finds one for the design, every delay
-        is a multiple of the step and numba imports, else the numpy engine (``result.engine`` says which
-        ran). An explicit compiled engine that does not apply raises :class:`InputError` with the reason.
+        is a multiple of the step and numba imports (the Lur'e kernel for a Lur'e design, else the traced
+        kernel), else the numpy engine (``result.engine`` says which ran). An explicit compiled engine that
+        does not apply raises :class:`InputError` with the reason.
     h_max, h, save_dt, save_derivative, blowup_threshold, plant_d, plant_tau
         As in :func:`~seqpred_verify.control.closedloop.simulate_output_feedback` (``plant_tau`` for output
         feedback only).
@@ -75,7 +76,7 @@ def simulate(
         design, T=T, h=h, h_max=h_max, save_dt=save_dt, batch=hist.batch, save_derivative=save_derivative,
         plant_d=plant_d, plant_tau=plant_tau,
     )  # fmt: skip
-    kind = "numpy" if engine == "numpy" else _compiled_engine(design, plan, engine, hist.batch)
+    kind = "numpy" if engine == "numpy" else _compiled_engine(design, plan, engine)
     if kind == "numpy":
         return simulate_numpy(
             design, plan, hist, x_history, save_derivative=save_derivative, blowup_threshold=blowup_threshold
@@ -85,15 +86,15 @@ def simulate(
     )
 
 
-#: Batches below this size run the traced kernel even for a Lur'e design: one trajectory at a time it is as
-#: fast or faster than the Lur'e kernel's single lane (measured: benchmarks/RESULTS.md, "engines").
-LURE_MIN_BATCH = 8
+def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: object, engine: str) -> str:
+    """The compiled engine that runs ``design`` ("lure" or "compiled"), "numpy" for "auto" when none applies.
 
-
-def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: object, engine: str, batch: int) -> str:
-    """The compiled engine that runs ``design`` ("lure" or "compiled"), "numpy" for "auto" when none applies."""
+    A Lur'e design runs on the Lur'e kernel unless ``engine="compiled"``: its two widths are compiled once for
+    every Lur'e system (the matrices are arguments), while a traced kernel is compiled per system (about
+    20 s; one trajectory on the traced kernel is 0.8x to 4x as fast: benchmarks/RESULTS.md).
+    """
     found, why = fast.supports(design)
-    if found == "lure" and (engine == "compiled" or (engine != "lure" and batch < LURE_MIN_BATCH)):
+    if found == "lure" and engine == "compiled":
         found = "compiled"
     if engine == "lure" and found == "compiled":
         found, why = "", f"the Lur'e kernel does not apply: {fast.lure_reason(design)}"
@@ -123,7 +124,8 @@ def simulate_fast(
 def warmup(names: list[str] | None = None) -> list[tuple[str, str, float]]:
     """Compile (or load from the on-disk cache) the kernels of the built-in examples, for CI caches.
 
-    For each example: the traced kernel of its functions and, for a Lur'e design, the 16-lane Lur'e kernel.
+    For a Lur'e example the Lur'e kernel in both widths (one trajectory, and 16 lanes for batches of 8 or more),
+    for any other the traced kernel of its functions.
     Returns ``(example, engine, seconds)`` per kernel.
     """
     import time
@@ -134,7 +136,8 @@ def warmup(names: list[str] | None = None) -> list[tuple[str, str, float]]:
     for name in names or list(EXAMPLES):
         ex = get_example(name)
         x0 = ex.x_history
-        batches = [(1, "compiled")] + ([(LURE_MIN_BATCH, "lure")] if fast.supports(ex.design)[0] == "lure" else [])
+        lure = fast.supports(ex.design)[0] == "lure"
+        batches = [(1, "lure"), (8, "lure")] if lure else [(1, "compiled")]
         for batch, engine in batches:
             xs = ConstantHistory(np.broadcast_to(x0(np.zeros(1))[:1, 0], (batch, ex.design.system.n)).copy())
             start = time.perf_counter()
