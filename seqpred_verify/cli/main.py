@@ -59,6 +59,7 @@ _RULES = {
     "the reports).",
     "sweep": "exit 0 when every grid point was run and every (d, delta, eps) column has an empirical minimal m in "
     "the grid, else 1.",
+    "warmup": "exit 0 when every kernel compiled (or loaded from the cache).",
     "proofs": "exit 0 when every obligation ran, whatever its verdict (a refuted step of the paper is a finding, "
     "not a failure); 1 when an obligation raised an error; 2 for an unknown obligation id.",
 }
@@ -209,6 +210,7 @@ def _simulate_record(example: Example, T: float | None, h_max: float) -> dict[st
         "title": example.title,
         "T": float(r.t[-1]),
         "h": r.raw.h,
+        "engine": r.engine,
         "status": "converged" if gas.passed else ("blew up" if not ok else "not converged"),
         "failures": list(gas.failures),
         "message": r.message,
@@ -316,6 +318,18 @@ def _print_reports(reports: dict[str, Any], paths: dict[str, dict[str, str]], as
                 f"{v['inconclusive']} inconclusive -> {paths[name]['html']}"
             )
     return 0 if ok else 1
+
+
+def _cmd_warmup(args: argparse.Namespace) -> int:
+    from ..control.simulate import warmup
+
+    rows = [{"example": n, "engine": e, "seconds": round(s, 3)} for n, e, s in warmup(args.only)]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        for r in rows:
+            print(f"{r['example']:<14} {r['engine']:<9} {r['seconds']:.2f} s")
+    return 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -545,6 +559,17 @@ def _parser() -> argparse.ArgumentParser:
         "--figure", default=None, help="write the stability maps to this image (any format Matplotlib writes)"
     )
     sw.add_argument("--json", action="store_true", help=_JSON_HELP)
+
+    w = _sub(
+        sub,
+        "warmup",
+        "compile the built-in examples' kernels into the on-disk cache",
+        "Compile the closed-loop kernels of the built-in examples into numba's on-disk cache (once per machine; a "
+        "CI cache of that folder makes later runs start warm).",
+        _cmd_warmup,
+    )
+    w.add_argument("--only", nargs="+", choices=sorted(EXAMPLES), metavar="NAME", help="only these examples")
+    w.add_argument("--json", action="store_true", help=_JSON_HELP)
 
     pr = _sub(
         sub,

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..integrate import DDEResult
+from ..integrate import DDEResult, Status
 from ..model.history import History, as_history, concat_histories
 from ..model.system import RetardedSystem
 from .design import Controller
@@ -48,6 +48,9 @@ class ClosedLoopResult:
     m : int
     system : RetardedSystem or None
         The simulated plant (its names and units label figures and tables).
+    engine : {"numpy", "compiled", "lure"}
+        Which engine integrated the loop: the numpy reference path, the compiled kernel of the user's
+        functions, or its Lur'e specialisation (:mod:`seqpred_verify.control.fast`).
     """
 
     kind: str
@@ -66,10 +69,11 @@ class ClosedLoopResult:
     spacing: float
     m: int
     system: RetardedSystem | None = None
+    engine: str = "numpy"
 
     @property
-    def status(self) -> int:
-        """0 when every trajectory reached the end, 1 when one blew up."""
+    def status(self) -> Status:
+        """``Status.SUCCESS`` (0) when every trajectory reached the end, ``Status.BLOWUP`` (-1) when one blew up."""
         return self.raw.status
 
     @property
@@ -104,7 +108,10 @@ def save_stride(h: float, save_dt: float, spans: list[float]) -> int:
     g = 0
     for s in spans:
         g = math.gcd(g, int(round(s / h)))
-    return max(d for d in range(1, min(want, g) + 1) if g % d == 0) if g else want
+    if not g:
+        return want
+    divisors = {q for i in range(1, math.isqrt(g) + 1) if g % i == 0 for q in (i, g // i)}
+    return max(q for q in divisors if q <= want)
 
 
 def initial_histories(system: RetardedSystem, x_history: object, z_history: object, blocks: int) -> History:
@@ -128,6 +135,7 @@ def finish(
     m: int,
     keep_dy: bool,
     y_delay: float | None = None,
+    engine: str = "numpy",
 ) -> ClosedLoopResult:
     """Build the :class:`ClosedLoopResult` from the integrated state ``[x, z...]`` (used by every backend).
 
@@ -169,4 +177,5 @@ def finish(
         spacing=spacing,
         m=m,
         system=system,
+        engine=engine,
     )
