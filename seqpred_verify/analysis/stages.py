@@ -50,9 +50,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
+from .._dataset import DatasetIO, Layout
 from ..certificates import SpectralResult, halanay_rate, spectral_abscissa
 from ..control.design import OutputFeedbackDesign, StateFeedbackDesign
 from ..control.result import ClosedLoopResult
@@ -84,8 +86,11 @@ _JACOBIAN_STEP = 1e-6  # central differences at the origin: error O(step^2) for 
 
 
 @dataclass(frozen=True, eq=False)
-class StageErrors:
+class StageErrors(DatasetIO):
     """Stage errors of one simulated closed loop (batch axis first).
+
+    :meth:`save` writes them to a NetCDF file that :meth:`load` reads back; :meth:`to_xarray` and
+    :meth:`to_pandas` (rows ``(member, t)``, columns ``e_<stage>_<component>``, ...) convert them.
 
     Attributes
     ----------
@@ -135,6 +140,26 @@ class StageErrors:
     derivative_error_estimate: np.ndarray
     identity_residual: np.ndarray
     identity: Check
+
+    _layout: ClassVar[Layout] = Layout(
+        dims={
+            "t": ("t",),
+            "e": ("member", "t", "stage", "state"),
+            "de": ("member", "t", "stage", "state"),
+            "prediction_t": ("prediction_t",),
+            "prediction_error": ("member", "prediction_t", "state"),
+            "prediction_error_estimate": ("member", "prediction_t"),
+            "error_estimate": ("member", "t", "stage"),
+            "derivative_error_estimate": ("member", "t", "stage"),
+            "identity_residual": ("member",),
+        },
+        coords=lambda r: {
+            "member": np.arange(r.e.shape[0]),
+            "stage": np.arange(r.first, r.first + r.e.shape[2]),
+            "state": np.arange(1, r.e.shape[3] + 1),
+        },
+        index=("member", "t"),
+    )
 
     @property
     def stages(self) -> range:

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
+from .._dataset import DatasetIO, Layout
 from ..integrate import DDEResult, Status
 from ..model.history import History, as_history, concat_histories
 from ..model.system import RetardedSystem
@@ -20,8 +22,11 @@ __all__ = ["ClosedLoopResult", "finish", "initial_histories", "save_stride"]
 
 
 @dataclass(frozen=True)
-class ClosedLoopResult:
+class ClosedLoopResult(DatasetIO):
     """Simulated closed loop (batch axis first).
+
+    :meth:`save` writes it to a NetCDF file (MATLAB ``ncread``, xarray) that :meth:`load` reads back;
+    :meth:`to_xarray` and :meth:`to_pandas` (rows ``(member, t)``) convert it for analysis.
 
     Attributes
     ----------
@@ -70,6 +75,38 @@ class ClosedLoopResult:
     m: int
     system: RetardedSystem | None = None
     engine: str = "numpy"
+
+    _layout: ClassVar[Layout] = Layout(
+        dims={
+            "t": ("t",),
+            "x": ("member", "t", "state"),
+            "z": ("member", "t", "block", "state"),
+            "u": ("member", "t", "input"),
+            "y": ("member", "t", "output"),
+            "prediction_t": ("prediction_t",),
+            "prediction": ("member", "prediction_t", "state"),
+            "x_ahead": ("member", "prediction_t", "state"),
+            "dy": ("member", "t", "component"),
+            "raw.t": ("t",),
+            "raw.y": ("member", "t", "component"),
+            "raw.dy": ("member", "t", "component"),
+            "raw.blown_up": ("member",),
+            "raw.t_blowup": ("member",),
+        },
+        derived={  # the integrator's arrays are the result's: stored once
+            "raw.t": lambda v: v["t"],
+            "raw.y": lambda v: np.concatenate([v["x"][:, :, None], v["z"]], axis=2).reshape(*v["x"].shape[:2], -1),
+            "raw.dy": lambda v: v["dy"],
+        },
+        coords=lambda r: {
+            "member": np.arange(r.x.shape[0]),
+            "state": np.arange(1, r.x.shape[2] + 1),
+            "block": np.arange(r.z.shape[2]) + (1 if r.kind == "state" else 0),
+            "input": np.arange(1, r.u.shape[2] + 1),
+            **({} if r.y is None else {"output": np.arange(1, r.y.shape[2] + 1)}),
+        },
+        index=("member", "t"),
+    )
 
     @property
     def status(self) -> Status:

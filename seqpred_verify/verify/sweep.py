@@ -39,10 +39,11 @@ import pickle
 import time
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, TextIO
+from typing import Any, ClassVar, Literal, Self, TextIO
 
 import numpy as np
 
+from .._dataset import DatasetIO, Layout
 from .._progress import Progress
 from .._validate import positive, positive_int
 from ..control.design import (
@@ -669,8 +670,11 @@ class MinimalM:
 
 
 @dataclass(frozen=True, eq=False)
-class SweepResult:
+class SweepResult(DatasetIO):
     """The records of a sweep and what follows from them.
+
+    :meth:`save` writes the spec and the records (one variable per record field on the dimension
+    ``records``) to a NetCDF file that :meth:`load` reads back; :meth:`to_pandas` gives one row per record.
 
     Attributes
     ----------
@@ -687,6 +691,21 @@ class SweepResult:
     path: str
     records: tuple[PointRecord, ...]
     computed: int
+
+    _layout: ClassVar[Layout] = Layout(dims={}, index=("records",))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], design: DesignFactory | None = None) -> Self:
+        """Read a sweep written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+        design : DesignFactory, optional
+            The factory of a sweep over one (a file names a function but cannot hold it); it must be the
+            function the file names.
+        """
+        return cls._load(path, {} if design is None else {"spec.design": design})
 
     @property
     def complete(self) -> bool:
