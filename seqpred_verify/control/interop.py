@@ -179,9 +179,7 @@ def lqr_controller(plant: Any, Q: object, R: object, *, name: str = "LQR u = K x
     """
     ss = _statespace("plant", plant)
     n, p = ss.A.shape[0], ss.B.shape[1]
-    Qm = as_array("Q", Q, shape=(n, n))
-    Rm = as_array("R", R, shape=(p, p)) if np.ndim(R) else as_array("R", [[R]], shape=(p, p))
-    K, _, _ = _control().lqr(ss.A, ss.B, Qm, Rm)
+    K, _, _ = _control().lqr(ss.A, ss.B, _weight("Q", Q, n), _weight("R", R, p))
     return linear_controller(-np.asarray(K, dtype=float), name=name)
 
 
@@ -229,9 +227,7 @@ def lqe_observer(
     Gm = np.eye(n) if G is None else as_array("G", G, ndim=2)
     if Gm.shape[0] != n:
         raise InputError("G", G, f"must have shape ({n}, g)", "pass one row per state")
-    QNm = as_array("QN", QN, shape=(Gm.shape[1], Gm.shape[1]))
-    RNm = as_array("RN", RN, shape=(q, q)) if np.ndim(RN) else as_array("RN", [[RN]], shape=(q, q))
-    L, _, _ = _control().lqe(ss.A, Gm, ss.C, QNm, RNm)
+    L, _, _ = _control().lqe(ss.A, Gm, ss.C, _weight("QN", QN, Gm.shape[1]), _weight("RN", RN, q))
     return luenberger(system, np.asarray(L, dtype=float))
 
 
@@ -240,6 +236,12 @@ def place_observer(system: RetardedSystem, poles: object, *, plant: Any = None) 
     ss = _observer_model(system, plant)
     L = np.asarray(_control().place(ss.A.T, ss.C.T, _poles(poles, system.n)), dtype=float).T
     return luenberger(system, L)
+
+
+def _weight(name: str, value: object, k: int) -> np.ndarray:
+    """A ``(k, k)`` weight or covariance matrix (a number for ``k = 1``)."""
+    arr = as_array(name, value)
+    return as_array(name, arr.reshape(1, 1) if arr.ndim == 0 else arr, shape=(k, k))
 
 
 def _poles(poles: object, n: int) -> np.ndarray:
