@@ -39,7 +39,7 @@ The increment estimates that feed these inequalities, (e1cs) / (eics) / (ine1) /
 Window maxima are those of the cubic Hermite interpolant of ``(V, V')`` on each sample interval (a
 sampled maximum would under-estimate the right-hand side and report spurious violations); a
 window that is not a whole number of samples is widened to one (which can only hide, not invent, a
-violation). A stage error is a difference of O(|x|) quantities, so its numerical error follows
+violation). A stage error is a difference of ``O(|x|)`` quantities, so its numerical error follows
 ``|x|``, not ``|e_i|``: with a reference run at half the step (``stage_errors(result, reference)``)
 that error is estimated and propagated. A violation is an excess ``lhs - rhs > rtol * (|lhs| + |rhs
 terms|) + propagated numerical error``: a simulation finding, never a certificate.
@@ -113,7 +113,7 @@ class StageErrors(DatasetIO):
     error_estimate, derivative_error_estimate : ndarray (B, S_e, n_stages)
         Estimated numerical error of ``|e_i|`` and ``|e_i'|``: ``SAFETY`` times the difference from a
         reference simulation with a smaller step (zeros without a reference: then only rounding is
-        allowed for). A stage error is a difference of O(|x|) quantities, so its numerical error
+        allowed for). A stage error is a difference of ``O(|x|)`` quantities, so its numerical error
         follows ``|x|``, not ``|e_i|``: without it, a decayed error's discretisation floor would be
         read as data.
     identity_residual : ndarray (B,)

@@ -3,28 +3,28 @@
 :func:`check_assumptions` takes a design (or a system with a controller and/or an observer) and
 returns one :class:`~seqpred_verify.verdict.Check` per claim, with stable ids:
 
-==================  ===========================================================================
-id                  claim
-==================  ===========================================================================
-``zero.f``          ``f(0, 0) = 0`` (Section II); likewise ``zero.h``, ``zero.alpha``, ``zero.F``
-``lipschitz.f``     (Lf), claimed ``design.L_f``: sampled lower bound on ``f`` itself (witness pair);
-                    certified upper bound (LipSDP / slope vertices) for the structured form
+=====================  ===========================================================================
+id                     claim
+=====================  ===========================================================================
+``zero.f``             ``f(0, 0) = 0`` (Section II); likewise ``zero.h``, ``zero.alpha``, ``zero.F``
+``lipschitz.f``        (Lf), claimed ``design.L_f``: sampled lower bound on ``f`` itself (witness pair);
+                       certified upper bound (LipSDP / slope vertices) for the structured form
 ``lipschitz.f_state``  (Lff), Assumption 3's norm
-``lipschitz.alpha`` ``alpha`` globally Lipschitz (Assumption 1); exact for a linear gain
-``lipschitz.h``     (Lh), claimed ``design.L_h``
-``lipschitz.F``     (LF'), claimed ``design.L_F`` (observer map; Assumptions 2 and 5)
-``assumption1``     (s2) GES: Lyapunov-Krasovskii / Halanay certificate (structured, linear K),
-                    else simulation evidence (at best "inconclusive", supported; ``certified=False``)
-``assumption2``     (obs) a global exponential observer: certificate (Luenberger, linear H), else
-                    simulation evidence (likewise)
-``assumption3``     (Lff) holds with a finite certified constant
-``assumption4``     (s3) ISS w.r.t. a measurement error: an explicit gain (Krasovskii LMI at half the
-                    Assumption 1 rate), else from the strict Assumption 1 certificate
-``assumption5``     a global asymptotic observer with (LF'): from ``assumption2`` and ``lipschitz.F``
-``gain``            the design's gain exceeds the Lipschitz constant (so ``eps`` in (0, 1] exists)
-``bound.stated``    the theorem's condition on m as printed, with certified constants
-``bound.corrected`` the corrected condition (:mod:`seqpred_verify.control.theorems`)
-==================  ===========================================================================
+``lipschitz.alpha``    ``alpha`` globally Lipschitz (Assumption 1); exact for a linear gain
+``lipschitz.h``        (Lh), claimed ``design.L_h``
+``lipschitz.F``        (LF'), claimed ``design.L_F`` (observer map; Assumptions 2 and 5)
+``assumption1``        (s2) GES: Lyapunov-Krasovskii / Halanay certificate (structured, linear K),
+                       else simulation evidence (at best "inconclusive", supported; ``certified=False``)
+``assumption2``        (obs) a global exponential observer: certificate (Luenberger, linear H), else
+                       simulation evidence (likewise)
+``assumption3``        (Lff) holds with a finite certified constant
+``assumption4``        (s3) ISS w.r.t. a measurement error: an explicit gain (Krasovskii LMI at half the
+                       Assumption 1 rate), else from the strict Assumption 1 certificate
+``assumption5``        a global asymptotic observer with (LF'): from ``assumption2`` and ``lipschitz.F``
+``gain``               the design's gain exceeds the Lipschitz constant (so ``eps`` in (0, 1] exists)
+``bound.stated``       the theorem's condition on m as printed, with certified constants
+``bound.corrected``    the corrected condition (:mod:`seqpred_verify.control.theorems`)
+=====================  ===========================================================================
 
 The bound checks use the certified constants: since any upper bound of a Lipschitz constant is a
 Lipschitz constant too, the design's fixed gain ``k`` can be read with any valid ``L`` in
