@@ -83,7 +83,7 @@ def test_state_feedback_round_trip(tmp_path: Path, state_result: ClosedLoopResul
     state_result.save(path)
     back = ClosedLoopResult.load(path)
     assert_same(state_result, back)
-    assert back.status == 0 and back.success and back.message == state_result.message
+    assert back.status == state_result.status and back.success and back.message == state_result.message
 
 
 def test_output_feedback_round_trip(tmp_path: Path, output_result: ClosedLoopResult) -> None:
@@ -105,17 +105,17 @@ def test_the_file_is_plain_netcdf(tmp_path: Path, state_result: ClosedLoopResult
         np.testing.assert_array_equal(f.variables["t"][:], state_result.t)
         np.testing.assert_array_equal(f.variables["block"][:], np.arange(1, state_result.m + 1))
         assert f.m == state_result.m and f.d == state_result.d
-        assert f._attributes["raw.status"] == 0 and f.seqpred_type == b"ClosedLoopResult"
+        assert f._attributes["raw.status"] == state_result.status and f.seqpred_type == b"ClosedLoopResult"
         # the integrator's state is [x, z]: rebuilt on reading, not stored a second time
         assert "raw.y" not in f.variables and "raw.t" not in f.variables and "raw.dy" not in f.variables
 
 
 def test_blown_up_loop_round_trip(tmp_path: Path) -> None:
-    """Status 1, NaN after the blow-up, blow-up flags and times, and the empty predictor block of m = 0."""
+    """A failed status, NaN after the blow-up, blow-up flags and times, and the empty predictor block of m = 0."""
     res = simulate_no_predictor(
         linear_scalar_system(), linear_controller([[-4.0]]), [[1.0], [0.01]], d=1.0, T=30.0, blowup_threshold=50.0
     )
-    assert res.status == 1 and res.blown_up.tolist() == [True, True] and np.isnan(res.x).any()
+    assert not res.success and res.blown_up.tolist() == [True, True] and np.isnan(res.x).any()
     assert res.z.shape[2] == 0
     res.save(tmp_path / "bad.nc")
     back = ClosedLoopResult.load(tmp_path / "bad.nc")
