@@ -13,8 +13,8 @@ dataclass fields are then stored by what they hold:
 
 * an array -> a variable with the dimensions the layout names (``x`` on ``(member, t, state)``);
 * a number or a string -> a global attribute of that name; anything else (``None``, a bool, a tuple,
-  a dict such as a check's evidence, an array inside it, a non-finite float, a dataclass of this
-  package) -> an attribute holding JSON that reads back to the same Python value (arrays, non-finite
+  a dict such as a check's evidence, an array inside it, a non-finite float, a dataclass or an enum of
+  this package) -> an attribute holding JSON that reads back to the same Python value (arrays, non-finite
   floats and dataclasses as tagged objects such as ``{"__float__": "nan"}``; a list is read back as a
   tuple where the field's type is one); its name is listed in the attribute ``seqpred_json``;
 * a nested dataclass (``raw``, a ``DDEResult``) -> its fields under dotted names (``raw.status``);
@@ -37,6 +37,7 @@ MATLAB reads arrays in column-major order, so ``ncread("run.nc", "x")`` of an ``
 from __future__ import annotations
 
 import dataclasses
+import enum
 import importlib
 import json
 import math
@@ -123,6 +124,11 @@ class Layout:
 # --------------------------------------------------------------------------------------------- tagged JSON
 def _to_json(value: Any, where: str) -> Any:
     """A JSON-able image of ``value`` that :func:`_from_json` turns back into an equal value."""
+    if isinstance(value, enum.Enum):
+        kind = type(value)
+        if not kind.__module__.startswith("seqpred_verify."):
+            raise InputError(where, value, "is an enum from outside seqpred_verify", "store its value")
+        return {"__enum__": f"{kind.__module__}:{kind.__qualname__}", "name": value.name}
     if value is None or isinstance(value, (bool, str)):
         return value
     if isinstance(value, np.bool_):
@@ -154,7 +160,7 @@ def _to_json(value: Any, where: str) -> Any:
     raise InputError(where, value, f"is a {type(value).__name__}, which a file cannot hold", "store plain values")
 
 
-def _seqpred_class(ref: str, where: str) -> type:
+def _seqpred_class(ref: str, where: str, kind: str = "dataclass") -> type:
     """The class ``module:qualname`` of this package (nothing outside it is imported from a file)."""
     module, _, qualname = ref.partition(":")
     if not module.startswith("seqpred_verify."):
@@ -162,8 +168,9 @@ def _seqpred_class(ref: str, where: str) -> type:
     obj: Any = importlib.import_module(module)
     for part in qualname.split("."):
         obj = getattr(obj, part, None)
-    if not (isinstance(obj, type) and dataclasses.is_dataclass(obj)):
-        raise InputError(where, ref, "names no dataclass of this version of seqpred_verify", "upgrade the package")
+    ok = dataclasses.is_dataclass(obj) if kind == "dataclass" else issubclass(obj, enum.Enum)
+    if not (isinstance(obj, type) and ok):
+        raise InputError(where, ref, f"names no {kind} of this version of seqpred_verify", "upgrade the package")
     return obj
 
 
@@ -183,6 +190,8 @@ def _from_json(value: Any, where: str) -> Any:
         fields = {k: _from_json(v, f"{where}.{k}") for k, v in value["fields"].items()}
         hints = _hints(cls)
         return cls(**{k: tuple(v) if isinstance(v, list) and _is_tuple(hints.get(k)) else v for k, v in fields.items()})
+    if keys == {"__enum__", "name"}:
+        return _seqpred_class(value["__enum__"], where, "enum")[value["name"]]  # type: ignore[index]
     if keys == {"__callable__"}:
         return CallableRef(value["__callable__"])
     return {k: _from_json(v, f"{where}[{k!r}]") for k, v in value.items()}
@@ -207,6 +216,8 @@ def loads(text: str, where: str = "value") -> Any:
 
 # ---------------------------------------------------------------------------------------- NetCDF-3 files
 def _native_attr(value: Any) -> bool:
+    if isinstance(value, enum.Enum):
+        return False
     if isinstance(value, str):
         return True
     if isinstance(value, (bool, np.bool_)):

@@ -7,6 +7,7 @@ read the same file; the arrays they return are compared with the result's own ar
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import sys
 from pathlib import Path
@@ -309,3 +310,17 @@ def test_missing_xarray_says_how_to_install(monkeypatch: pytest.MonkeyPatch, sta
     monkeypatch.setitem(sys.modules, "xarray", None)
     with pytest.raises(ImportError, match=r"seqpred-verify\[io\]"):
         state_result.to_xarray()
+
+
+def test_enums_of_the_package_round_trip() -> None:
+    """A status enum (the integrator's status codes may become one) reads back as the same member."""
+    from seqpred_verify.verify import sweep
+
+    Kind = enum.Enum("Kind", "A B", module=sweep.__name__, qualname="Kind")  # a package enum, as a file names it
+    sweep.Kind = Kind  # type: ignore[attr-defined]
+    try:
+        assert loads(dumps({"status": Kind.B, "codes": (Kind.A,)})) == {"status": Kind.B, "codes": [Kind.A]}
+    finally:
+        del sweep.Kind  # type: ignore[attr-defined]
+    with pytest.raises(InputError, match="enum from outside seqpred_verify"):
+        dumps(enum.Enum("Other", "X").X)
