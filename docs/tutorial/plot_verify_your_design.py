@@ -94,6 +94,13 @@ for c in design_checks:
         print(f"{c.verdict:12s} {c.id:16s} {c.message}")
 
 # %%
+# Here Assumption 1 holds with a re-checked certificate (a GES delay-free loop, with ``f`` globally
+# Lipschitz with the certified ``L_f``) and ``m`` meets the corrected bound: the hypotheses of Theorem 2
+# with its corrected condition are met, and that is what the proof of global asymptotic stability
+# rests on (the corrected proof and the refuted printed bound: :doc:`/errata`). When a check is
+# ``inconclusive`` instead, its message says which hypothesis was not certified; a simulation cannot
+# stand in for it.
+#
 # 5. Simulate
 # -----------
 # :func:`~seqpred_verify.simulate` integrates a batch of closed loops at once (batch axis first). Here
