@@ -458,7 +458,9 @@ def encode(obj: Any, layout: Layout) -> Dataset:
     for name, value in ((k, v) for k, v in arrays.items() if k in layout.derived):
         try:
             rebuilt = layout.derived[name](stored)
-            same = rebuilt.shape == value.shape and np.array_equal(rebuilt, value, equal_nan=True)
+            same = (rebuilt.shape, rebuilt.dtype) == (value.shape, value.dtype) and np.array_equal(
+                rebuilt, value, equal_nan=value.dtype.kind in "fc"
+            )
         except (KeyError, ValueError, IndexError):
             same = False
         if same:
