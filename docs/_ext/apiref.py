@@ -136,6 +136,14 @@ def _layer(module: str) -> str:
     return parts[1] if hasattr(top, "__path__") else "foundation"
 
 
+def _summary(entry: Entry) -> str:
+    """The first line of a class's or function's docstring (data: empty)."""
+    if entry.directive == "autodata":
+        return ""
+    doc = inspect.getdoc(getattr(importlib.import_module(entry.module), entry.name)) or ""
+    return doc.strip().split("\n")[0]
+
+
 def _underline(text: str, char: str) -> str:
     return f"{text}\n{char * len(text)}\n"
 
@@ -163,47 +171,60 @@ def _directives(entries: list[Entry], order: dict[str, int]) -> list[str]:
     return out
 
 
+def _root_page(entries: dict[str, Entry], canonical: dict[str, Entry], names: tuple[str, ...]) -> str:
+    """The package root: its docstring, a table of the root names, and the names documented here."""
+    lines = [
+        _underline(PACKAGE, "="),
+        f".. automodule:: {PACKAGE}\n   :no-members:\n",
+        "Names importable from the package root (``from seqpred_verify import ...``), each documented where it is",
+        "defined:\n",
+        ".. list-table::",
+        "   :header-rows: 1",
+        "   :widths: 25 50 25\n",
+        "   * - name\n     - what\n     - defined in",
+    ]
+    for name in sorted(names, key=str.lower):
+        e = entries.get(f"{PACKAGE}.{name}")
+        if e is not None:
+            lines.append(f"   * - :py:obj:`~{e.target}`\n     - {_summary(e)}\n     - ``{e.module}``")
+    lines.append(f"\nVersion: ``{importlib.import_module(PACKAGE).__version__}``.\n")
+    lines += _directives([e for e in canonical.values() if e.module == PACKAGE], {})
+    return "\n".join(lines)
+
+
+def _layer_page(layer: str, title: str, entries: dict[str, Entry], canonical: dict[str, Entry]) -> str:
+    """One pipeline layer: per module its docstring, the names it defines, links to those it re-exports."""
+    listed = public_names()
+    heading = f"{PACKAGE}.{layer}: {title}" if layer != "foundation" else f"Foundation: {title}"
+    text = [_underline(heading, "="), ""]
+    for mod in (m for m in public_modules() if _layer(m) == layer):
+        text += ["", _underline(mod, "-"), f".. automodule:: {mod}\n   :no-members:\n"]
+        here = [e for e in canonical.values() if e.module == mod]
+        text += _directives(here, {n: i for i, n in enumerate(listed.get(mod, ()))})
+        elsewhere = [entries[f"{mod}.{n}"] for n in listed.get(mod, ()) if f"{mod}.{n}" in entries]
+        links = ", ".join(f":py:obj:`~{e.target}`" for e in elsewhere if e.module != mod)
+        if links:
+            text.append(f"Also importable from ``{mod}``: {links}.\n")
+    return "\n".join(text)
+
+
 def write_pages(folder: Path) -> list[str]:
     """Write ``folder/index.rst`` and one page per layer; returns the page names."""
     entries = plan()
     canonical = {e.target: e for e in entries.values()}
-    listed = public_names()
+    pages = {"root": _root_page(entries, canonical, public_names()[PACKAGE])}
+    pages.update({layer: _layer_page(layer, title, entries, canonical) for layer, title in LAYERS})
+    index = "\n".join(
+        [
+            _underline("API reference", "="),
+            "Generated from the package when the site builds: every name in the ``__all__`` of every public module",
+            "(the build fails when one is missing).\n",
+            ".. toctree::\n   :maxdepth: 2\n",
+            *(f"   {name}" for name in pages),
+            "",
+        ]
+    )
     folder.mkdir(parents=True, exist_ok=True)
-    pages = {}
-    root_rows = [
-        f"   * - :py:obj:`~{entries[f'{PACKAGE}.{n}'].target}`\n     - ``{entries[f'{PACKAGE}.{n}'].module}``\n"
-        for n in listed[PACKAGE]
-        if f"{PACKAGE}.{n}" in entries
-    ]
-    root_module = importlib.import_module(PACKAGE)
-    pages["root"] = (
-        _underline("seqpred_verify", "=")
-        + f"\n.. automodule:: {PACKAGE}\n   :no-members:\n\n"
-        + "Names importable from the package root (``from seqpred_verify import ...``), each documented where it is"
-        " defined:\n\n.. list-table::\n   :header-rows: 1\n\n   * - name\n     - defined in\n"
-        + "".join(root_rows)
-        + f"\nVersion: ``{root_module.__version__}``.\n\n"
-        + "\n".join(_directives([e for e in canonical.values() if e.module == PACKAGE], {}))
-    )
-    for layer, title in LAYERS:
-        mods = [m for m in public_modules() if _layer(m) == layer]
-        heading = f"{PACKAGE}.{layer}: {title}" if layer != "foundation" else f"Foundation: {title}"
-        text = [_underline(heading, "="), ""]
-        for mod in mods:
-            text += ["", _underline(mod, "-"), f".. automodule:: {mod}\n   :no-members:\n"]
-            here = [e for e in canonical.values() if e.module == mod]
-            text += _directives(here, {n: i for i, n in enumerate(listed.get(mod, ()))})
-            elsewhere = [entries[f"{mod}.{n}"] for n in listed.get(mod, ()) if f"{mod}.{n}" in entries]
-            elsewhere = [e for e in elsewhere if e.module != mod]
-            if elsewhere:
-                links = ", ".join(f":py:obj:`~{e.target}`" for e in elsewhere)
-                text.append(f"Also importable from ``{mod}``: {links}.\n")
-        pages[layer] = "\n".join(text)
-    index = _underline("API reference", "=") + (
-        "\nGenerated from the package when the site builds: every name in the ``__all__`` of every public module"
-        " (the build fails when one is missing).\n\n.. toctree::\n   :maxdepth: 2\n\n"
-        + "".join(f"   {name}\n" for name in pages)
-    )
     for name, body in {"index": index, **pages}.items():
         path = folder / f"{name}.rst"
         if not path.exists() or path.read_text() != body:  # unchanged pages keep their mtime: no rebuild
