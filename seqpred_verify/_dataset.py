@@ -12,7 +12,8 @@ A result type opts in by deriving from :class:`DatasetIO` and declaring a :class
 dataclass fields are then stored by what they hold:
 
 * an array -> a variable with the dimensions the layout names (``x`` on ``(member, t, state)``);
-* a number or a string -> a global attribute of that name; anything else (``None``, a bool, a tuple,
+* a number or a string -> a global attribute of that name (an enum field, such as a status code, by its
+  value; the field's type makes it the member again); anything else (``None``, a bool, a tuple,
   a dict such as a check's evidence, an array inside it, a non-finite float, a dataclass or an enum of
   this package) -> an attribute holding JSON that reads back to the same Python value (arrays, non-finite
   floats and dataclasses as tagged objects such as ``{"__float__": "nan"}``; a list is read back as a
@@ -385,6 +386,13 @@ def _dataclass_in(hint: Any) -> type | None:
     return None
 
 
+def _enum_in(hint: Any) -> type[enum.Enum] | None:
+    """The enum a field's type names (``Status``, ``Status | None``), if any."""
+    options = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+    found = [a for a in options if isinstance(a, type) and issubclass(a, enum.Enum)]
+    return found[0] if len(found) == 1 else None
+
+
 def _records_in(hint: Any) -> type | None:
     """The record class of a ``tuple[Record, ...]`` field, if that is its type."""
     args = typing.get_args(hint)
@@ -447,6 +455,8 @@ def encode(obj: Any, layout: Layout) -> Dataset:
             elif records is not None and isinstance(v, tuple):
                 for rf in dataclasses.fields(records):
                     columns[f"{name}.{rf.name}"] = _column([getattr(r, rf.name) for r in v], name, name)
+            elif isinstance(v, enum.Enum) and isinstance(v.value, (int, str)) and _enum_in(hints[f.name]):
+                attrs[name] = v.value  # a status code reads as its number; the field's type restores the member
             else:
                 attrs[name] = v
 
@@ -496,6 +506,9 @@ def decode(cls: type, ds: Dataset, layout: Layout, overrides: Mapping[str, Any] 
             attr = ds.attrs[name]
             if isinstance(attr, list) and _is_tuple(hint):
                 attr = tuple(attr)
+            members = _enum_in(hint)
+            if members is not None and not isinstance(attr, enum.Enum) and attr is not None:
+                attr = members(attr)
             return _function(name, attr, overrides.pop(name, None))
         nested, records = _dataclass_in(hint), _records_in(hint)
         if records is not None:

@@ -29,7 +29,7 @@ from seqpred_verify import (
     simulate_no_predictor,
     state_feedback,
 )
-from seqpred_verify._dataset import dumps, loads
+from seqpred_verify._dataset import DatasetIO, Layout, dumps, loads
 from seqpred_verify.analysis import StageErrors, stage_errors
 from seqpred_verify.control.examples import linear_scalar_system
 from seqpred_verify.verify.sweep import SweepResult, SweepSpec, run_sweep
@@ -324,3 +324,24 @@ def test_enums_of_the_package_round_trip() -> None:
         del sweep.Kind  # type: ignore[attr-defined]
     with pytest.raises(InputError, match="enum from outside seqpred_verify"):
         dumps(enum.Enum("Other", "X").X)
+
+
+class _Code(enum.IntEnum):
+    OK = 0
+    FAILED = -1
+
+
+@dataclasses.dataclass(frozen=True)
+class _Coded(DatasetIO):
+    code: _Code
+    values: np.ndarray
+    _layout = Layout(dims={"values": ("i",)})
+
+
+def test_enum_fields_are_stored_as_their_values(tmp_path: Path) -> None:
+    """A status-code field is the plain number in the file (MATLAB, xarray) and the enum member again on loading."""
+    _Coded(_Code.FAILED, np.arange(3.0)).save(tmp_path / "c.nc")
+    with scipy.io.netcdf_file(tmp_path / "c.nc", "r", mmap=False) as f:
+        assert f.code == -1
+    back = _Coded.load(tmp_path / "c.nc")
+    assert back.code is _Code.FAILED
