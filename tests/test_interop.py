@@ -140,8 +140,10 @@ def test_bad_plants_are_input_errors() -> None:
         from_statespace(ct.ss(A, B, C, np.ones((1, 2))))
     with pytest.raises(InputError, match="must be continuous-time"):
         from_statespace(ct.ss(A, B, C, 0, 0.1))
-    with pytest.raises(InputError, match="must be a control.StateSpace"):
+    with pytest.raises(InputError, match="must be a control.StateSpace or a lure_system"):
         lqr_controller(A, np.eye(3), np.eye(2))
+    with pytest.raises(InputError, match=r"must be a control.StateSpace\. Fix"):
+        from_statespace(pendulum(1.0))
     with pytest.raises(InputError, match="must be a structured plant"):
         to_statespace("pendulum")  # type: ignore[arg-type]
     with pytest.raises(InputError, match="E"):

@@ -58,17 +58,18 @@ def _control() -> Any:
         ) from None
 
 
-def _statespace(name: str, plant: object) -> Any:
-    """``plant`` as a continuous-time ``control.StateSpace`` (a structured RetardedSystem is linearised)."""
-    if isinstance(plant, RetardedSystem):
+def _statespace(name: str, plant: object, systems: bool = True) -> Any:
+    """``plant`` as a continuous-time ``control.StateSpace`` (a structured RetardedSystem, when ``systems``,
+    linearised by :func:`to_statespace`)."""
+    if systems and isinstance(plant, RetardedSystem):
         return to_statespace(plant)
     ct = _control()
     if not isinstance(plant, ct.StateSpace):
         raise InputError(
             name,
             plant,
-            "must be a control.StateSpace or a lure_system",
-            "build it with control.ss(A, B, C, D) or seqpred_verify.lure_system(...)",
+            "must be a control.StateSpace" + (" or a lure_system" if systems else ""),
+            "build it with control.ss(A, B, C, D)" + (" or seqpred_verify.lure_system(...)" if systems else ""),
         )
     if plant.dt not in (0, None):
         raise InputError(
@@ -114,7 +115,7 @@ def from_statespace(
     RetardedSystem
         With its :class:`~seqpred_verify.model.system.LureStructure`.
     """
-    ss = _statespace("plant", plant)
+    ss = _statespace("plant", plant, systems=False)
     D = np.asarray(ss.D, dtype=float)
     if D.size and np.any(D != 0):
         raise InputError(
