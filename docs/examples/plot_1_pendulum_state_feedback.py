@@ -26,7 +26,7 @@ for name in ("pendulum-s1", "pendulum-s2"):
 fig, axes = plt.subplots(2, 2, figsize=(9, 5.5), sharex="col")
 for col, (name, T) in enumerate((("pendulum-s1", 20.0), ("pendulum-s2", 30.0))):
     ex = get_example(name)
-    res = simulate(ex.design, ex.x_history, ex.z_history, T=T)
+    res = simulate(ex.design, ex.x_history, ex.z_history, T=T, engine="numpy")
     axes[0, col].plot(res.t, res.x[0, :, 0], label="x_1 = theta")
     axes[0, col].plot(res.t, res.x[0, :, 1], label="x_2 = theta'")
     axes[0, col].set_title(f"{name}: d = {ex.design.d:g}, m = {ex.design.m}")
@@ -42,7 +42,7 @@ fig.tight_layout()
 # %%
 # The prediction error ``z_m(t) - x(t + d)`` decays once the predictors have caught up:
 ex = get_example("pendulum-s1")
-res = simulate(ex.design, ex.x_history, ex.z_history, T=20.0)
+res = simulate(ex.design, ex.x_history, ex.z_history, T=20.0, engine="numpy")
 err = np.linalg.norm(res.prediction_error[0], axis=-1)
 fig, ax = plt.subplots(figsize=(5, 3))
 ax.semilogy(res.prediction_t, err)

@@ -24,7 +24,7 @@ for note in ex.notes:
 # %%
 # 30 s of the transient (the paper's Figs. 5-6); the loop is still oscillating there and settles by
 # about 60 s (the report of this case runs it that long).
-res = simulate(design, ex.x_history, ex.z_history, T=30.0)
+res = simulate(design, ex.x_history, ex.z_history, T=30.0, engine="numpy")
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.4))
 ax1.plot(res.t, res.x[0, :, 0], label="x_1")
 ax1.plot(res.t, res.x[0, :, 1], label="x_2")

@@ -16,7 +16,7 @@ import numpy as np
 from seqpred_verify import get_example, simulate
 
 ex = get_example("scalar-cubic")
-res = simulate(ex.design, ex.x_history, ex.z_history, T=20.0)
+res = simulate(ex.design, ex.x_history, ex.z_history, T=20.0, engine="numpy")
 t, x = res.t, np.abs(res.x[0, :, 0])
 
 # %%

@@ -34,7 +34,7 @@ print(f"spectral abscissa of the error dynamics: {spec.abscissa:+.4f}")
 # In the simulated loop ``|e_1|`` grows at that rate. The second stage is driven by the first through
 # the same dynamics (a double root of the cascade), and so is the plant: their norms grow like
 # ``t exp(0.0654 t)``, whose log-slope ``0.0654 + 1/t`` approaches the abscissa from above.
-res = simulate(design, ConstantHistory([1.0, 0.0]), 0.0, T=40.0, save_derivative=True)
+res = simulate(design, ConstantHistory([1.0, 0.0]), 0.0, T=40.0, save_derivative=True, engine="numpy")
 se = stage_errors(res)
 fig, ax = plt.subplots(figsize=(5.5, 3.6))
 window = (se.t >= 10.0) & (se.t <= 38.0)

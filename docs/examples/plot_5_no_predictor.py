@@ -24,7 +24,7 @@ linearised = spectral_abscissa(s.A[0] + s.E @ s.C[0], [(1.0, s.A[1]), (design.d,
 print(f"no predictor, linearised at the origin: spectral abscissa {linearised.abscissa:+.4f}")
 
 bare = simulate_no_predictor(design.system, design.controller, ex.x_history, d=design.d, T=30.0)
-with_predictors = simulate(design, ex.x_history, ex.z_history, T=30.0)
+with_predictors = simulate(design, ex.x_history, ex.z_history, T=30.0, engine="numpy")
 print(f"no predictor: success {bare.success}, blow-up at t = {bare.raw.t_blowup[0]:.3g}")
 print(f"m = 4 predictors: success {with_predictors.success}, |x(30)| = {with_predictors.state_norm[0, -1]:.3g}")
 

@@ -104,13 +104,14 @@ for c in design_checks:
 # 5. Simulate
 # -----------
 # :func:`~seqpred_verify.simulate` integrates a batch of closed loops at once (batch axis first). Here
-# four constant plant histories and zero predictor histories, over 20 s:
+# four constant plant histories and zero predictor histories, over 20 s, on the numpy reference engine
+# (it starts at once; a compiled engine pays a one-off compilation that large batches repay):
 import matplotlib.pyplot as plt
 
 from seqpred_verify import ConstantHistory, simulate
 
 x0 = np.array([[1.0, 0.0], [-1.0, 0.5], [2.0, -1.0], [0.2, 1.5]])
-res = simulate(design, ConstantHistory(x0), 0.0, T=20.0)
+res = simulate(design, ConstantHistory(x0), 0.0, T=20.0, engine="numpy")
 print(res.status, res.message)
 print("final |x|:", res.state_norm[:, -1])
 
@@ -143,7 +144,7 @@ from seqpred_verify.verify.strategies import histories, predictor_histories
 @settings(max_examples=3, deadline=None, derandomize=True, database=None)
 @given(xs=histories(n=2, r=design.window, batch=2, max_amplitude=2.0), zs=predictor_histories(design, batch=2))
 def test_my_design_is_gas(xs, zs):
-    assert_gas(design, xs, zs, T=20.0)
+    assert_gas(design, xs, zs, T=20.0, engine="numpy")
 
 
 test_my_design_is_gas()
