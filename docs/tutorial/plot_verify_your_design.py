@@ -66,6 +66,15 @@ checks = check_assumptions(plant, controller=controller)
 print(summarize(checks))
 
 # %%
+# A certificate is a theorem about the *declared* model (the matrices, the slope bounds of ``tanh``, the
+# gain ``K``); each check lists the hypotheses that tie it to your functions, with their status
+# (:mod:`seqpred_verify.verify.hypotheses`). A verdict resting on a hypothesis that was only sampled is
+# not "holds":
+assumption1 = next(c for c in checks if c.id == "assumption1")
+for h in assumption1.evidence["hypotheses"]:
+    print(f"{h['status']:10s} {h['id']:16s} {h['statement']}")
+
+# %%
 # The design needs the Lipschitz constant ``L_f`` of (Lf). Take the certified upper bound (a sampled
 # value is only a lower bound, never "the constant"):
 lipschitz = next(c for c in checks if c.id == "lipschitz.f")
