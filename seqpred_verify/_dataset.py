@@ -114,12 +114,25 @@ class Layout:
         own (``member = 0..B-1``, ``state = 1..n``); they label the arrays in xarray and the columns in pandas.
     index : tuple of str
         The dimensions that index the rows of :meth:`DatasetIO.to_pandas`.
+    external : tuple of str
+        Fields holding objects with functions (a result's ``system``): the file describes them by their plain
+        fields (name, dimensions, delays, names and units) and :meth:`DatasetIO.load` restores the field's
+        default, or the object passed to it, checked against that description.
+    given : mapping of str to str
+        Keywords of :meth:`DatasetIO.load` and the dotted fields they supply (``design`` -> ``spec.design``).
+    rebuild : mapping of str to callable
+        For an external field that no keyword supplies: ``rebuild(description)`` -> the object, or ``None``
+        when it cannot be rebuilt safely (a sweep's built-in example is rebuilt from its name; a user's
+        ``module:factory`` is never imported from a file).
     """
 
     dims: Mapping[str, tuple[str, ...]]
     derived: Mapping[str, Callable[[Mapping[str, np.ndarray]], np.ndarray]] = field(default_factory=dict)
     coords: Callable[[Any], Mapping[str, np.ndarray]] | None = None
     index: tuple[str, ...] = ()
+    external: tuple[str, ...] = ()
+    given: Mapping[str, str] = field(default_factory=dict)
+    rebuild: Mapping[str, Callable[[Mapping[str, Any]], Any]] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------------------------- tagged JSON
@@ -448,7 +461,9 @@ def encode(obj: Any, layout: Layout) -> Dataset:
         for f in dataclasses.fields(owner):
             name, v = f"{prefix}{f.name}", getattr(owner, f.name)
             records = _records_in(hints[f.name])
-            if isinstance(v, np.ndarray):
+            if name in layout.external:
+                attrs[name] = None if v is None else _description(v)
+            elif isinstance(v, np.ndarray):
                 arrays[name] = v
             elif dataclasses.is_dataclass(v) and not isinstance(v, type):
                 put(f"{name}.", v)
@@ -498,6 +513,9 @@ def decode(cls: type, ds: Dataset, layout: Layout, overrides: Mapping[str, Any] 
     derived = set(ds.attrs.get("seqpred_derived", ()))
 
     def value(name: str, hint: Any, default: Any) -> Any:
+        if name in layout.external:
+            keyword = next((k for k, v in layout.given.items() if v == name), name)
+            return _external(name, ds.attrs.get(name), overrides.pop(name, None), default, layout, keyword)
         if name in ds.variables:
             return _readonly(stored[name])
         if name in derived:
@@ -537,6 +555,49 @@ def decode(cls: type, ds: Dataset, layout: Layout, overrides: Mapping[str, Any] 
     if overrides:
         raise InputError(next(iter(overrides)), overrides, "names no field of the file", "pass only what load lists")
     return out
+
+
+def _description(obj: Any) -> dict[str, Any]:
+    """The plain fields of a dataclass (strings, numbers, tuples of them), or a function's name: what a file
+    keeps of an object it cannot hold."""
+    if not dataclasses.is_dataclass(obj):
+        return {"function": f"{getattr(obj, '__module__', '?')}:{getattr(obj, '__qualname__', '?')}"}
+    plain = (str, int, float, bool, type(None))
+    out = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if isinstance(v, plain) or (isinstance(v, (tuple, list)) and all(isinstance(x, plain) for x in v)):
+            out[f.name] = tuple(v) if isinstance(v, list) else v
+    return out
+
+
+def _external(name: str, stored: Any, given: Any, default: Any, layout: Layout, keyword: str) -> Any:
+    """An object the file only describes: the one passed to ``load`` if it fits the description, else the one
+    the layout rebuilds, else the field's default."""
+    if given is None:
+        rebuilt = layout.rebuild[name](stored or {}) if name in layout.rebuild else None
+        if rebuilt is not None:
+            return rebuilt
+        if default is dataclasses.MISSING:
+            raise InputError(
+                name,
+                stored,
+                "is an object with functions, which a file describes but cannot hold",
+                f"pass it to load ({keyword}=...)",
+            )
+        return default
+    described = _description(given)
+    differ = sorted(k for k, v in (stored or {}).items() if k in described and described[k] != _tuple_or(v))
+    if differ:
+        raise InputError(
+            name, given, f"differs from the file's {name} in {', '.join(differ)}", f"pass the {name} that was saved"
+        )
+    return given
+
+
+def _tuple_or(value: Any) -> Any:
+    """Lists read from JSON compare with tuples."""
+    return tuple(value) if isinstance(value, list) else value
 
 
 def _function(name: str, stored: Any, given: Any) -> Any:
@@ -640,18 +701,25 @@ class DatasetIO:
         write_netcdf(path, encode(self, self._layout))
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> Self:
+    def load(cls, path: str | os.PathLike[str], **given: Any) -> Self:
         """Read a result written by :meth:`save`: every field equal to the saved one.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+        **given
+            What a file names or describes but cannot hold, for the fields the class lists: a closed loop's
+            ``system`` (else ``None``), a sweep's design factory ``design``; each is checked against the file.
 
         Raises
         ------
         InputError
-            The file is missing, not NetCDF, or holds another type of result.
+            The file is missing, not NetCDF, holds another type of result, or ``given`` does not fit it.
         """
-        return cls._load(path, {})
-
-    @classmethod
-    def _load(cls, path: str | os.PathLike[str], overrides: Mapping[str, Any]) -> Self:
+        unknown = sorted(set(given) - set(cls._layout.given))
+        if unknown:
+            raise InputError(unknown[0], given[unknown[0]], f"is not a keyword of {cls.__name__}.load", "drop it")
+        overrides = {cls._layout.given[k]: v for k, v in given.items() if v is not None}
         return typing.cast(Self, decode(cls, read_netcdf(path), cls._layout, overrides))
 
     def to_xarray(self) -> Any:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import json
 import math
 import sys
 from pathlib import Path
@@ -31,7 +32,7 @@ from seqpred_verify import (
 )
 from seqpred_verify._dataset import DatasetIO, Layout, dumps, loads
 from seqpred_verify.analysis import StageErrors, stage_errors
-from seqpred_verify.control.examples import linear_scalar_system
+from seqpred_verify.control.examples import linear_scalar_system, pendulum
 from seqpred_verify.verify.sweep import SweepResult, SweepSpec, run_sweep
 
 
@@ -82,7 +83,7 @@ def output_result() -> ClosedLoopResult:
 def test_state_feedback_round_trip(tmp_path: Path, state_result: ClosedLoopResult) -> None:
     path = tmp_path / "s1.nc"
     state_result.save(path)
-    back = ClosedLoopResult.load(path)
+    back = ClosedLoopResult.load(path, system=state_result.system)
     assert_same(state_result, back)
     assert back.status == state_result.status and back.success and back.message == state_result.message
 
@@ -90,7 +91,7 @@ def test_state_feedback_round_trip(tmp_path: Path, state_result: ClosedLoopResul
 def test_output_feedback_round_trip(tmp_path: Path, output_result: ClosedLoopResult) -> None:
     assert output_result.y is not None and output_result.dy is None
     output_result.save(tmp_path / "o1.nc")
-    back = ClosedLoopResult.load(tmp_path / "o1.nc")
+    back = ClosedLoopResult.load(tmp_path / "o1.nc", system=output_result.system)
     assert_same(output_result, back)
     assert back.kind == "output" and back.y is not None and back.dy is None
 
@@ -111,6 +112,24 @@ def test_the_file_is_plain_netcdf(tmp_path: Path, state_result: ClosedLoopResult
         assert "raw.y" not in f.variables and "raw.t" not in f.variables and "raw.dy" not in f.variables
 
 
+def test_the_plant_is_described_not_stored(tmp_path: Path, output_result: ClosedLoopResult) -> None:
+    """A result's system holds functions: the file keeps its name, sizes, delays, names and units, and load
+    restores None, or the plant passed to it when it fits that description."""
+    system = output_result.system
+    assert system is not None
+    output_result.save(tmp_path / "o1.nc")
+    with scipy.io.netcdf_file(tmp_path / "o1.nc", "r", mmap=False) as f:
+        described = json.loads(f._attributes["system"].decode())
+    assert described["name"] == system.name and described["n"] == system.n
+    assert described["delays"] == list(system.delays) and described["state_names"] == list(system.state_names)
+    assert ClosedLoopResult.load(tmp_path / "o1.nc").system is None
+    assert ClosedLoopResult.load(tmp_path / "o1.nc", system=system).system is system
+    with pytest.raises(InputError, match="differs from the file's system in delays, name"):
+        ClosedLoopResult.load(tmp_path / "o1.nc", system=pendulum(0.5))
+    with pytest.raises(InputError, match="is not a keyword of ClosedLoopResult.load"):
+        ClosedLoopResult.load(tmp_path / "o1.nc", design=system)
+
+
 def test_blown_up_loop_round_trip(tmp_path: Path) -> None:
     """A failed status, NaN after the blow-up, blow-up flags and times, and the empty predictor block of m = 0."""
     res = simulate_no_predictor(
@@ -119,7 +138,7 @@ def test_blown_up_loop_round_trip(tmp_path: Path) -> None:
     assert not res.success and res.blown_up.tolist() == [True, True] and np.isnan(res.x).any()
     assert res.z.shape[2] == 0
     res.save(tmp_path / "bad.nc")
-    back = ClosedLoopResult.load(tmp_path / "bad.nc")
+    back = ClosedLoopResult.load(tmp_path / "bad.nc", system=res.system)
     assert_same(res, back)
     assert not back.success and np.isfinite(back.raw.t_blowup).all()
 
@@ -133,7 +152,7 @@ def test_fields_that_are_not_derived_are_stored(tmp_path: Path, output_result: C
     odd.save(tmp_path / "odd.nc")
     with scipy.io.netcdf_file(tmp_path / "odd.nc", "r", mmap=False) as f:
         assert "raw.y" in f.variables
-    assert_same(odd, ClosedLoopResult.load(tmp_path / "odd.nc"))
+    assert_same(odd, ClosedLoopResult.load(tmp_path / "odd.nc", system=odd.system))
 
 
 def test_stage_errors_round_trip(tmp_path: Path, state_result: ClosedLoopResult) -> None:
@@ -183,8 +202,11 @@ def test_sweep_round_trip(tmp_path: Path, sweeps: tuple[SweepResult, SweepResult
     assert any(r.delta is None for r in named.records)  # optional floats: None, not NaN, after reading
     named.save(tmp_path / "a.nc")
     back = SweepResult.load(tmp_path / "a.nc")
-    assert_same(named, back)
-    assert back.spec == named.spec and back.records == named.records
+    # the built-in example is rebuilt from its name (an Example holds functions: compared by what it is)
+    assert back.spec.design.source == named.spec.design.source == "linear-scalar"
+    assert back.spec.fingerprint() == named.spec.fingerprint()
+    assert_same(dataclasses.replace(named, spec=dataclasses.replace(named.spec, design=back.spec.design)), back)
+    assert back.records == named.records
     assert back.table() == named.table() and [c.to_json() for c in back.checks()] == [
         c.to_json() for c in named.checks()
     ]
@@ -194,9 +216,9 @@ def test_sweep_over_a_factory_needs_the_factory(tmp_path: Path, sweeps: tuple[Sw
     """A file names a function but never imports it: load asks for it, and refuses another one."""
     _, made = sweeps
     made.save(tmp_path / "b.nc")
-    with pytest.raises(InputError, match=r"spec\.design.*test_export:_factory.*a file names but cannot hold"):
+    with pytest.raises(InputError, match=r"spec\.design.*test_export:_factory.*describes but cannot hold.*design="):
         SweepResult.load(tmp_path / "b.nc")
-    with pytest.raises(InputError, match="must be the function the file names"):
+    with pytest.raises(InputError, match="differs from the file's spec.design in function"):
         SweepResult.load(tmp_path / "b.nc", design=_other_factory)
     back = SweepResult.load(tmp_path / "b.nc", design=_factory)
     assert_same(made, back)
@@ -207,7 +229,7 @@ def test_sweep_without_records(tmp_path: Path, sweeps: tuple[SweepResult, SweepR
     empty = dataclasses.replace(sweeps[0], records=(), computed=0)
     empty.save(tmp_path / "e.nc")
     back = SweepResult.load(tmp_path / "e.nc")
-    assert back.records == () and back.spec == empty.spec
+    assert back.records == () and back.spec.fingerprint() == empty.spec.fingerprint()
 
 
 def test_wrong_files_are_input_errors(tmp_path: Path, state_result: ClosedLoopResult) -> None:

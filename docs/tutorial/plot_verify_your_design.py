@@ -24,7 +24,8 @@ with an input delay ``d = 1`` to compensate.
 # ``A0 x + sum_j A_j x(t - delta_j) + B u + E phi(C0 x + ...)`` and keeps the matrices: the
 # certificates need them (a plain :class:`~seqpred_verify.RetardedSystem` with a Python ``f`` gets
 # sampled, uncertified bounds only). A ``control.StateSpace`` plus ``E``, ``C0`` and ``phi`` gives
-# the same plant through :func:`~seqpred_verify.control.interop.from_statespace`.
+# the same plant through :func:`~seqpred_verify.control.interop.from_statespace`. Names and units of the
+# states and inputs label the figures, tables and messages.
 import numpy as np
 
 from seqpred_verify import TANH, lure_system
@@ -37,8 +38,12 @@ plant = lure_system(
     C0=[[1.0, 0.0]],
     phi=TANH,
     name="delayed oscillator",
+    state_names=("position", "velocity"),
+    state_units=("m", "m/s"),
+    input_names=("force",),
+    input_units=("N",),
 )
-print(plant.n, plant.p, plant.delays)
+print(plant.n, plant.p, plant.delays, [plant.state_label(i) for i in range(plant.n)])
 
 # %%
 # 2. The delay-free controller
@@ -160,8 +165,8 @@ test_my_design_is_gas()
 print("property held on every drawn batch")
 
 # %%
-# 7. Save the evidence
-# --------------------
+# 7. Save the evidence and write a report
+# ---------------------------------------
 # The result goes to a NetCDF file (:doc:`/results`): MATLAB reads it with ``ncread``, Python with
 # xarray, and :meth:`~seqpred_verify.ClosedLoopResult.load` reads back every field. The checks go to
 # JSON with :func:`~seqpred_verify.checks_to_json`.
@@ -176,6 +181,27 @@ print(np.array_equal(back.x, res.x), back.m, back.message == res.message)
 print(res.to_pandas().loc[0, ["x_1", "x_2", "u_1"]].tail(3))
 
 # %%
-# From the command line, ``seqpred-verify check mymod:factory`` runs the same checks on a design that
-# a function ``factory()`` in ``mymod.py`` returns, with exit code 0 (every check holds), 1 (one is
-# violated), 2 (bad input) or 3 (only inconclusive verdicts) for CI.
+# A stability report puts the checks, the simulations from your initial data and from random
+# histories, and the figures into one folder (``report.md``, a self-contained ``report.html``, the PNG
+# figures, ``data.json``). An :class:`~seqpred_verify.control.examples.Example` carries the design with
+# its initial data and the words the report uses; here a short horizon and no search over ``m``:
+from seqpred_verify.control.examples import Example
+from seqpred_verify.report import build_report
+
+case = Example(
+    design,
+    x_history=ConstantHistory([1.0, 0.0]),
+    T=20.0,
+    description="A damped oscillator with a delayed spring and a tanh coupling, input delay 1 s.",
+    reference="tutorial",
+)
+report, files = build_report(case, "my_report", T=20.0, m_search=False, n_random=2)
+print("the simulation from your data converged:", report.ok)
+print("\n".join(Path(files["markdown"]).read_text().splitlines()[:12]))
+
+# %%
+# From the command line the same design goes through every command when a function returns it
+# (``def factory(): return case`` in ``mydesign.py``): ``seqpred-verify check mydesign.py:factory``,
+# ``seqpred-verify report mydesign.py:factory --out my_report``, ``seqpred-verify simulate ...``. The
+# exit code of ``check`` is 0 (every check holds), 1 (one is violated), 2 (bad input) or 3 (only
+# inconclusive verdicts besides those that hold), for CI.

@@ -106,6 +106,8 @@ class ClosedLoopResult(DatasetIO):
             **({} if r.y is None else {"output": np.arange(1, r.y.shape[2] + 1)}),
         },
         index=("member", "t"),
+        external=("system",),  # its functions stay out of the file: load(path, system=plant) puts it back
+        given={"system": "system"},
     )
 
     @property

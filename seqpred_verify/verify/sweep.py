@@ -39,7 +39,7 @@ import pickle
 import time
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal, Self, TextIO
+from typing import Any, ClassVar, Literal, TextIO
 
 import numpy as np
 
@@ -54,7 +54,7 @@ from ..control.design import (
     output_feedback,
     state_feedback,
 )
-from ..control.examples import Example, load_example
+from ..control.examples import EXAMPLES, Example, load_example
 from ..control.simulate import simulate
 from ..errors import InputError
 from ..model.history import concat_histories, random_histories
@@ -674,7 +674,9 @@ class SweepResult(DatasetIO):
     """The records of a sweep and what follows from them.
 
     :meth:`save` writes the spec and the records (one variable per record field on the dimension
-    ``records``) to a NetCDF file that :meth:`load` reads back; :meth:`to_pandas` gives one row per record.
+    ``records``) to a NetCDF file that :meth:`load` reads back (a sweep over a design factory:
+    ``load(path, design=factory)``, checked to be the factory the file names); :meth:`to_pandas` gives one
+    row per record.
 
     Attributes
     ----------
@@ -692,20 +694,13 @@ class SweepResult(DatasetIO):
     records: tuple[PointRecord, ...]
     computed: int
 
-    _layout: ClassVar[Layout] = Layout(dims={}, index=("records",))
-
-    @classmethod
-    def load(cls, path: str | os.PathLike[str], design: DesignFactory | None = None) -> Self:
-        """Read a sweep written by :meth:`save`.
-
-        Parameters
-        ----------
-        path : str or os.PathLike
-        design : DesignFactory, optional
-            The factory of a sweep over one (a file names a function but cannot hold it); it must be the
-            function the file names.
-        """
-        return cls._load(path, {} if design is None else {"spec.design": design})
+    _layout: ClassVar[Layout] = Layout(
+        dims={},
+        index=("records",),
+        external=("spec.design",),  # an Example or a factory: described in the file, never imported from it
+        given={"design": "spec.design"},
+        rebuild={"spec.design": lambda d: d["source"] if d.get("source") in EXAMPLES else None},
+    )
 
     @property
     def complete(self) -> bool:
