@@ -39,10 +39,11 @@ import pickle
 import time
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, TextIO
+from typing import Any, ClassVar, Literal, TextIO
 
 import numpy as np
 
+from .._dataset import DatasetIO, Layout
 from .._progress import Progress
 from .._validate import positive, positive_int
 from ..control.design import (
@@ -53,7 +54,7 @@ from ..control.design import (
     output_feedback,
     state_feedback,
 )
-from ..control.examples import Example, load_example
+from ..control.examples import EXAMPLES, Example, load_example
 from ..control.simulate import simulate
 from ..errors import InputError
 from ..model.history import concat_histories, random_histories
@@ -669,8 +670,13 @@ class MinimalM:
 
 
 @dataclass(frozen=True, eq=False)
-class SweepResult:
+class SweepResult(DatasetIO):
     """The records of a sweep and what follows from them.
+
+    :meth:`save` writes the spec and the records (one variable per record field on the dimension
+    ``records``) to a NetCDF file that :meth:`load` reads back (a sweep over a design factory:
+    ``load(path, design=factory)``, checked to be the factory the file names); :meth:`to_pandas` gives one
+    row per record.
 
     Attributes
     ----------
@@ -687,6 +693,14 @@ class SweepResult:
     path: str
     records: tuple[PointRecord, ...]
     computed: int
+
+    _layout: ClassVar[Layout] = Layout(
+        dims={},
+        index=("records",),
+        external=("spec.design",),  # an Example or a factory: described in the file, never imported from it
+        given={"design": "spec.design"},
+        rebuild={"spec.design": lambda d: d["source"] if d.get("source") in EXAMPLES else None},
+    )
 
     @property
     def complete(self) -> bool:
