@@ -9,9 +9,17 @@ of diffrax::
 
 Verdict-producing code never raises on a failed numerical check: it returns an ``inconclusive``
 or ``violated`` verdict with its evidence instead.
+
+Every exception here pickles, so that it crosses process boundaries unchanged (a process-pool sweep
+re-raises a worker's :class:`InputError` in the caller as that :class:`InputError`): it travels as its
+class, its message and its attributes. An attribute that does not pickle (``value`` may be a lambda or a
+local class) travels as its :func:`describe` text.
 """
 
 from __future__ import annotations
+
+import pickle
+from typing import Any
 
 import numpy as np
 
@@ -32,8 +40,33 @@ def describe(value: object, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def _picklable(value: object) -> object:
+    """``value`` if it pickles, else its :func:`describe` text."""
+    try:
+        pickle.dumps(value)
+    except Exception:  # noqa: BLE001  (any failure of pickling: PicklingError, TypeError, AttributeError, ...)
+        return describe(value)
+    return value
+
+
+def _rebuild(cls: type[SeqpredError], args: tuple[Any, ...], state: dict[str, Any]) -> SeqpredError:
+    """Unpickle an exception of ``cls`` without calling its ``__init__`` (whose signature may differ)."""
+    exc = cls.__new__(cls)
+    Exception.__init__(exc, *args)
+    exc.__dict__.update(state)
+    return exc
+
+
 class SeqpredError(Exception):
-    """Base class of every exception raised on purpose by seqpred_verify."""
+    """Base class of every exception raised on purpose by seqpred_verify.
+
+    Subclasses pickle whatever their ``__init__`` signature: the message (``args``) and the attributes are
+    restored without calling ``__init__`` again.
+    """
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        state = {key: _picklable(value) for key, value in self.__dict__.items()}
+        return (_rebuild, (type(self), tuple(_picklable(a) for a in self.args), state))
 
 
 class InputError(SeqpredError, ValueError):
