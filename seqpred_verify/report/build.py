@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from .._atomic import replace_folder
 from .._progress import Progress
 from .._validate import positive, positive_int
 from .._version import __version__
@@ -772,25 +773,31 @@ def collect(
 # ------------------------------------------------------------------------------------------------ writing
 
 
+def _report_file(name: str) -> bool:
+    """A file name of a report (``data.json``, ``report.md``, ``report.html``, ``fig_*.png``)."""
+    return name in ("data.json", "report.md", "report.html") or (name.startswith("fig_") and name.endswith(".png"))
+
+
 def write_report(report: Report, out_dir: str | os.PathLike[str]) -> dict[str, str]:
-    """Write ``data.json``, the PNGs, ``report.md`` and ``report.html`` into ``out_dir``; returns their paths."""
-    os.makedirs(out_dir, exist_ok=True)
+    """Write ``data.json``, the PNGs, ``report.md`` and ``report.html`` into ``out_dir``; returns their paths.
+
+    Atomic (:func:`seqpred_verify._atomic.replace_folder`): the files are written into a temporary folder
+    beside ``out_dir``, which then replaces ``out_dir`` in one step, so an interrupt or a full disk leaves
+    either the complete old report or the complete new one. An existing ``out_dir`` may hold only report
+    files (an :class:`~seqpred_verify.errors.InputError` names any other entry: replacing it would delete it).
+    """
+    files = {"data.json": canonical_json(report.data).encode()}
+    files.update((f.file, f.png) for f in report.figures)
+    files["report.md"] = render_markdown(report).encode()
+    files["report.html"] = render_html(report).encode()
+    replace_folder(out_dir, files, lambda name: name in files or _report_file(name), "out_dir")
     paths = {
-        "data": os.path.join(out_dir, "data.json"),
-        "markdown": os.path.join(out_dir, "report.md"),
-        "html": os.path.join(out_dir, "report.html"),
+        "data": "data.json",
+        **{f.id: f.file for f in report.figures},
+        "markdown": "report.md",
+        "html": "report.html",
     }
-    with open(paths["data"], "w", encoding="utf-8") as fh:
-        fh.write(canonical_json(report.data))
-    for f in report.figures:
-        paths[f.id] = os.path.join(out_dir, f.file)
-        with open(paths[f.id], "wb") as fh:
-            fh.write(f.png)
-    with open(paths["markdown"], "w", encoding="utf-8") as fh:
-        fh.write(render_markdown(report))
-    with open(paths["html"], "w", encoding="utf-8") as fh:
-        fh.write(render_html(report))
-    return paths
+    return {key: os.path.join(out_dir, name) for key, name in paths.items()}
 
 
 def build_report(name: str, out_dir: str | os.PathLike[str], **options: Any) -> tuple[Report, dict[str, str]]:
