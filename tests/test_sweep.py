@@ -25,6 +25,8 @@ from seqpred_verify.cli.main import main
 from seqpred_verify.control.design import StateFeedbackDesign, linear_controller, state_feedback
 from seqpred_verify.control.examples import linear_scalar_system, pendulum
 from seqpred_verify.errors import InputError
+from seqpred_verify.model.system import RetardedSystem
+from seqpred_verify.verify import sweep_file
 from seqpred_verify.verify.sweep import PointRecord, SweepResult, SweepSpec, _with_delta, load_records, run_sweep
 
 GRID = {"m": (1, 2, 3, 4), "d": (0.5, 1.0, 1.5)}
@@ -67,6 +69,11 @@ def test_minimal_m_matches_exact_stability(serial: SweepResult) -> None:
         # converged iff exactly stable; the unstable points are judged diverging, not merely inconclusive
         assert rec.converged == (a < 0), rec
         assert rec.verdict == ("holds" if a < 0 else "violated")
+        assert rec.status == ("converged" if a < 0 else "diverged")
+        # growth certified by the unstable root, or a blow-up within T = 30 (d = 1.5, m = 1: rate 0.6)
+        assert rec.divergence == ("" if a < 0 else "blow-up" if rec.blown_up else "unstable root")
+        # the linearised loop: plant x' = -x (root -1) and the stage's rightmost root
+        assert rec.abscissa == pytest.approx(max(a, -1.0), abs=1e-9)
         assert rec.members_converged == (N if a < 0 else 0) and (a > 0 or rec.blown_up == 0)
         if rec.m == 1:  # one stage: its fitted envelope rate (over members not blown up) is exactly -abscissa
             assert rec.stage_rate == pytest.approx(-a, rel=2e-2, abs=5e-3)
@@ -95,7 +102,7 @@ def test_bound_checks_and_table(serial: SweepResult) -> None:
     assert not any(c.certified for c in checks.values())
     table = serial.table().splitlines()
     assert len(table) == 2 + 3
-    assert table[3].startswith("| 1 | own | 1 | 3 | 1..4 (4) | 2, 3, 4 | 2 | yes | (m) m > 4 (m >= 5) | m > 6")
+    assert table[3].startswith("| 1 | own | 1 | 3 | 1..4 (4) | 2, 3, 4 | 1 | - | 2 | yes | (m) m > 4 (m >= 5) | m > 6")
 
 
 def test_not_monotone_is_reported(serial: SweepResult) -> None:
@@ -128,14 +135,14 @@ def test_resume_after_interruption(tmp_path: Path, serial: SweepResult) -> None:
     FAIL_AFTER[:] = [5]
     with pytest.raises(RuntimeError, match="interrupted"):
         run_sweep(spec, path, executor="serial", progress=False)
-    assert len(path.read_text().splitlines()) == 5 and len(CALLS) == 5
+    assert len(path.read_text().splitlines()) == 1 + 5 and len(CALLS) == 5  # the header and 5 records
     first = list(CALLS)
     CALLS.clear()
     FAIL_AFTER.clear()
     resumed = run_sweep(spec, path, executor="serial", progress=False)
     assert resumed.computed == 7 and len(CALLS) == 7
     assert not set(first) & set(CALLS)  # no point recomputed
-    assert len(path.read_text().splitlines()) == 12
+    assert len(path.read_text().splitlines()) == 1 + 12
     # the factory builds the same designs as the example: same records as an uninterrupted run
     assert [{k: v for k, v in r.items() if k != "spec"} for r in _strip(resumed.records)] == [
         {k: v for k, v in r.items() if k != "spec"} for r in _strip(serial.records)
@@ -143,23 +150,6 @@ def test_resume_after_interruption(tmp_path: Path, serial: SweepResult) -> None:
     CALLS.clear()
     again = run_sweep(spec, path, executor="serial", progress=False)
     assert again.computed == 0 and not CALLS and _strip(again.records) == _strip(resumed.records)
-
-
-def test_truncated_last_line_is_tolerated(tmp_path: Path, serial: SweepResult) -> None:
-    path = tmp_path / "cut.jsonl"
-    lines = open(serial.path).read().splitlines()
-    path.write_text("\n".join(lines[:-1]) + "\n" + lines[-1][: len(lines[-1]) // 2])
-    assert len(load_records(path)) == 11
-    result = run_sweep(serial.spec, path, executor="serial", progress=False)
-    assert result.computed == 1
-    assert _strip(result.records) == _strip(serial.records)
-    assert [json.loads(line)["key"] for line in path.read_text().splitlines()] == [
-        json.loads(line)["key"] for line in lines
-    ]  # the partial line was replaced, every line parses
-    bad = tmp_path / "bad.jsonl"
-    bad.write_text(lines[0][:20] + "\n" + lines[1] + "\n")
-    with pytest.raises(InputError, match="line 1 is not a sweep record"):
-        load_records(bad)
 
 
 def test_results_of_another_sweep_are_refused(tmp_path: Path, serial: SweepResult) -> None:
@@ -257,11 +247,12 @@ def test_cli_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         str(fig),
         "--json",
     ]
-    assert main(args) == 0
+    assert main(args) == 3  # m = 2 converges, m = 1 diverges; no grid m above the bounds 4 and 6: open
     doc = json.loads(capsys.readouterr().out)
-    assert doc["ok"] and doc["computed"] == 2 and doc["columns"][0]["m_min"] == 2
+    assert not doc["ok"] and doc["computed"] == 2 and doc["columns"][0]["m_min"] == 2 and doc["notes"] == []
+    assert [c["verdict"] for c in doc["checks"]] == ["inconclusive", "inconclusive"]
     assert fig.stat().st_size > 0
-    assert main(args[:-1]) == 0  # resumed: nothing computed
+    assert main(args[:-1]) == 3  # resumed: nothing computed
     assert "0 point(s) computed, 2 read" in capsys.readouterr().out
     assert (
         main(
@@ -282,8 +273,8 @@ def test_cli_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
                 str(tmp_path / "fail.jsonl"),
             ]
         )
-        == 1
-    )  # no converging m in the grid
+        == 3
+    )  # no converging m in the grid: open, not violated (m = 1 lies below the bounds)
     assert main(["sweep", "linear-scalar", "--m", "0", "--out", str(tmp_path / "x.jsonl")]) == 2
     assert math.isfinite(doc["columns"][0]["stated_bound"])
 
@@ -305,3 +296,242 @@ def test_progress_bar_shows_count_and_eta() -> None:
     quiet.step()
     quiet.close()
     assert silent.getvalue() == ""
+
+
+# ------------------------------------------------------------------------------------------------ honest judgement
+# Issue #18 item 3: `sweep linear-scalar --m 1 2 3 4 5 6 --d 0.5 1.0 --N 4` refuted the corrected bound with
+# m = 4, 5, 6 "diverged", exit 0: the horizon T = 10 d = 5 ended mid-transient, although every root of the
+# linearised loop is negative (reference: the spectral abscissa of e' = e - 2 e(t - d/m), Lambert W).
+
+
+@pytest.fixture(scope="module")
+def transient(tmp_path_factory: pytest.TempPathFactory) -> SweepResult:
+    spec = SweepSpec("linear-scalar", m=(4, 5, 6), d=(0.5,), n_histories=4)
+    return run_sweep(spec, tmp_path_factory.mktemp("transient") / "t.jsonl", executor="serial", progress=False)
+
+
+def test_a_long_transient_is_not_divergence(transient: SweepResult) -> None:
+    for rec in transient.records:
+        a = _abscissa(0.5 / rec.m)
+        assert a < 0 and rec.abscissa == pytest.approx(max(a, -1.0), abs=1e-9)
+        assert rec.verdict == "holds" and rec.status == "converged", rec.failure
+        # the first horizon follows the slowest linearised block: m stages at rate -a, so >= d + 4 m / -a
+        assert rec.T >= 0.5 + 4 * rec.m / max(-a, 1.0) and rec.extensions == 0
+    checks = {c.id: c for c in transient.checks()}
+    assert checks["sweep.bound.corrected"].verdict == "holds"  # m > 3: 4, 5, 6 converged
+    assert checks["sweep.bound.stated"].verdict == "holds"  # m > 2
+    assert transient.exit_code == 0 and transient.ok
+
+
+def test_cli_exit_code_follows_the_verdicts(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    base = ["sweep", "linear-scalar", "--N", "4", "--executor", "serial", "--json"]
+    assert main([*base, "--m", "4", "5", "6", "--d", "0.5", "--out", str(tmp_path / "a.jsonl")]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["ok"] and {c["verdict"] for c in doc["checks"]} == {"holds"}
+
+
+def test_an_unsettled_point_is_undecided_not_diverged(tmp_path: Path) -> None:
+    spec = SweepSpec("linear-scalar", m=(6,), d=(0.5,), n_histories=4, T=5.0, extensions=0)
+    result = run_sweep(spec, tmp_path / "short.jsonl", executor="serial", progress=False)
+    (rec,) = result.records
+    assert (rec.verdict, rec.status, rec.divergence, rec.T) == ("inconclusive", "undecided", "", 5.0)
+    assert rec.failure.startswith("undecided at T = 5:")
+    corrected = next(c for c in result.checks() if c.id == "sweep.bound.corrected")
+    assert corrected.verdict == "inconclusive" and "undecided" in corrected.message
+    assert result.exit_code == 3
+    # allowed to extend, the same point settles at a doubled horizon
+    longer = run_sweep(
+        dataclasses.replace(spec, extensions=3), tmp_path / "ext.jsonl", executor="serial", progress=False
+    )
+    (rec,) = longer.records
+    assert rec.verdict == "holds" and rec.extensions >= 1 and rec.T == 5.0 * 2**rec.extensions
+
+
+def unstable_plant_factory(
+    d: float, delta: float | None, eps: float | None, gain: float | None, m: int
+) -> StateFeedbackDesign:
+    """linear-scalar with K = 0: the delay-free loop x' = x is unstable (Assumption 1 fails), whatever m."""
+    return state_feedback(linear_scalar_system(), linear_controller([[0.0]]), d=d, L_f=1.0, eps=eps, gain=gain, m=m)
+
+
+def nan_band_factory(
+    d: float, delta: float | None, eps: float | None, gain: float | None, m: int
+) -> StateFeedbackDesign:
+    """linear-scalar whose f is NaN for 1e-3 < |x| < 2e-3: decaying trajectories meet it (not a growth)."""
+
+    def f(x: np.ndarray, xd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        out = x + 0.5 * u
+        return np.where((np.abs(x) > 1e-3) & (np.abs(x) < 2e-3), np.nan, out)
+
+    system = RetardedSystem(f, 1, 1, name="nan band")
+    return state_feedback(system, linear_controller([[-4.0]]), d=d, L_f=1.0, eps=eps, gain=gain, m=m)
+
+
+def test_divergence_is_certain_or_the_point_is_undecided(tmp_path: Path) -> None:
+    # an unstable root with growth: diverged, and the bound it lies above is refuted (exit 1)
+    spec = SweepSpec(unstable_plant_factory, m=(6,), d=(0.5,), eps=(1.0,), n_histories=2, T=10.0, extensions=0)
+    result = run_sweep(spec, tmp_path / "unstable.jsonl", executor="serial", progress=False)
+    (rec,) = result.records
+    assert (rec.verdict, rec.divergence) == ("violated", "unstable root") and rec.abscissa == pytest.approx(1.0)
+    assert "root 1+0j" in rec.failure
+    assert {c.verdict for c in result.checks()} == {"violated"} and result.exit_code == 1
+    # the same loop run long enough to pass the blow-up threshold: a blow-up after growth
+    blown = run_sweep(dataclasses.replace(spec, T=40.0), tmp_path / "blown.jsonl", executor="serial", progress=False)
+    (rec,) = blown.records
+    assert (rec.verdict, rec.divergence, rec.blown_up) == ("violated", "blow-up", 2) and "blew up" in rec.failure
+    # a stable loop whose f turns NaN on the way to 0 is not a divergence: undecided
+    spec = SweepSpec(nan_band_factory, m=(2,), d=(1.0,), eps=(1.0,), n_histories=2, T=20.0, extensions=1)
+    (rec,) = run_sweep(spec, tmp_path / "nan.jsonl", executor="serial", progress=False).records
+    assert (rec.verdict, rec.divergence, rec.blown_up, rec.extensions) == ("inconclusive", "", 2, 1)
+    assert "non-finite" in rec.failure and "not evidence of growth" in rec.failure
+
+
+# ------------------------------------------------------------------------------------------ errors across processes
+# Issue #18 item 8: an InputError raised in a worker of the default process executor became BrokenProcessPool
+# (exit 1, not 2), because InputError did not pickle.
+
+
+def test_input_error_in_a_worker_reaches_the_caller(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    spec = SweepSpec("linear-scalar", m=(1, 2), delta=(0.5,), n_histories=1, T=5.0)  # build() raises in the worker
+    with pytest.raises(InputError, match="can only be swept for a lure_system") as info:
+        run_sweep(spec, tmp_path / "w.jsonl", executor="process", workers=2, progress=False)
+    assert info.value.argument == "delta" and info.value.value == 0.5
+    out = str(tmp_path / "cli.jsonl")
+    assert main(["sweep", "linear-scalar", "--m", "1", "--delta", "0.5", "--executor", "process", "--out", out]) == 2
+    assert "error: delta=0.5: can only be swept" in capsys.readouterr().err
+
+
+def test_a_factory_that_does_not_pickle_is_refused_before_any_work(tmp_path: Path) -> None:
+    def local_factory(
+        d: float, delta: float | None, eps: float | None, gain: float | None, m: int
+    ) -> StateFeedbackDesign:
+        return counting_factory(d, delta, eps, gain, m)
+
+    spec = SweepSpec(local_factory, m=(1,), d=(1.0,), eps=(1.0,), n_histories=1)
+    with pytest.raises(InputError, match="must pickle for executor='process'"):
+        run_sweep(spec, tmp_path / "p.jsonl", executor="process", progress=False)
+    assert not (tmp_path / "p.jsonl").exists()
+
+
+# ------------------------------------------------------------------------------------------------ the results file
+# Issue #18 item 6: `sweep --out` on an existing file whose last line lacks a newline cut that line as a
+# "truncated record" (a user's note, a minified JSON file, or the last record of a complete results file).
+# Item 7: tampered or duplicated records changed the reported minimal m and verdicts while the run said ok.
+
+
+def _cli(path: Path, *extra: str) -> int:
+    return main(
+        [
+            "sweep",
+            "linear-scalar",
+            "--m",
+            "1",
+            "2",
+            "3",
+            "4",
+            "--d",
+            "0.5",
+            "1.0",
+            "1.5",
+            "--N",
+            str(N),
+            "--T",
+            str(T),
+            "--executor",
+            "serial",
+            "--out",
+            str(path),
+            *extra,
+        ]
+    )
+
+
+@pytest.mark.parametrize("text", ["remember to rerun with N = 16", '{"a":1,"b":[1,2]}', "\n\n", "x\ny\n"])
+def test_a_foreign_file_is_refused_and_left_untouched(
+    tmp_path: Path, text: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "notes.txt"
+    path.write_text(text)
+    assert _cli(path) == 2
+    assert "is not a seqpred-verify sweep results file" in capsys.readouterr().err
+    assert path.read_text() == text
+
+
+def test_a_complete_last_record_without_newline_is_kept(tmp_path: Path, serial: SweepResult) -> None:
+    lines = Path(serial.path).read_bytes().splitlines(keepends=True)
+    assert len(lines) == 1 + 12
+    path = tmp_path / "nonl.jsonl"
+    kept = b"".join(lines[:-2]) + lines[-2].rstrip(b"\n")  # the header, 11 records, the 11th without its newline
+    path.write_bytes(kept)
+    assert len(load_records(path, serial.spec)) == 11
+    result = run_sweep(serial.spec, path, executor="serial", progress=False)
+    assert result.computed == 1 and _strip(result.records) == _strip(serial.records)
+    data = path.read_bytes()
+    assert data.startswith(kept) and data[len(kept) : len(kept) + 1] == b"\n"  # nothing cut, the newline added
+    assert len(data.splitlines()) == 13 and data.endswith(b"\n")
+
+
+def test_an_incomplete_last_record_is_refused_with_the_command_that_removes_it(
+    tmp_path: Path, serial: SweepResult
+) -> None:
+    data = Path(serial.path).read_bytes()
+    cut = data[: len(data) - 40]  # the last record cut short (a crash mid-write)
+    path = tmp_path / "cut.jsonl"
+    path.write_bytes(cut)
+    keep = cut.rfind(b"\n") + 1
+    with pytest.raises(InputError, match=rf"ends with an incomplete line 13 .*truncate -s {keep} "):
+        run_sweep(serial.spec, path, executor="serial", progress=False)
+    assert path.read_bytes() == cut
+    path.write_bytes(cut[:keep])  # the user's fix, as the message says
+    assert run_sweep(serial.spec, path, executor="serial", progress=False).computed == 1
+
+
+def test_a_file_of_the_earlier_layout_is_refused(tmp_path: Path, serial: SweepResult) -> None:
+    path = tmp_path / "v1.jsonl"
+    old = "".join(r.to_json() + "\n" for r in serial.records)  # version 1: records only, no header, no checksum
+    path.write_text(old)
+    with pytest.raises(InputError, match="no header"):
+        run_sweep(serial.spec, path, executor="serial", progress=False)
+    assert path.read_text() == old
+
+
+def _edit(line: bytes, recompute: bool, **changes: object) -> bytes:
+    entries = json.loads(line)
+    entries.update(changes)
+    if recompute:
+        entries["checksum"] = sweep_file.checksum(entries)
+    return (json.dumps(entries, sort_keys=True) + "\n").encode()
+
+
+def test_a_tampered_record_is_refused(tmp_path: Path, serial: SweepResult, capsys: pytest.CaptureFixture[str]) -> None:
+    lines = Path(serial.path).read_bytes().splitlines(keepends=True)
+    i = next(i for i, line in enumerate(lines) if json.loads(line).get("key") == "d=1.0|delta=own|eps=1.0|m=1")
+    assert json.loads(lines[i])["verdict"] == "violated"  # d = 1, m = 1: unstable
+    path = tmp_path / "tampered.jsonl"
+    forged = lines[:i] + [_edit(lines[i], False, converged=True, verdict="holds")] + lines[i + 1 :]
+    path.write_bytes(b"".join(forged))
+    assert _cli(path) == 2
+    assert f"line {i + 1} fails its checksum" in capsys.readouterr().err
+    assert path.read_bytes() == b"".join(forged)
+    # a record rewritten with a valid checksum but a key that contradicts its fields is refused too
+    path.write_bytes(b"".join(lines[:i] + [_edit(lines[i], True, m=5)] + lines[i + 1 :]))
+    with pytest.raises(InputError, match=f"line {i + 1} contradicts itself"):
+        load_records(path, serial.spec)
+
+
+def test_duplicated_records_are_reported(
+    tmp_path: Path, serial: SweepResult, capsys: pytest.CaptureFixture[str]
+) -> None:
+    lines = Path(serial.path).read_bytes().splitlines(keepends=True)
+    path = tmp_path / "dup.jsonl"
+    path.write_bytes(b"".join(lines + [_edit(lines[3], True, seconds=99.0)]))  # the same point again (another run)
+    assert _cli(path, "--json") == 3
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["computed"] == 0 and doc["notes"] == [
+        f"line 14 repeats the record of line 4 ({json.loads(lines[3])['key']}); used once"
+    ]
+    assert [c["m_min"] for c in doc["columns"]] == [1, 2, 3]
+    # a second record of a point that differs (here a forged verdict with a recomputed checksum) is refused
+    path.write_bytes(b"".join(lines + [_edit(lines[3], True, converged=False, verdict="violated")]))
+    assert _cli(path) == 2
+    assert "lines 4 and 14 hold different records of the point" in capsys.readouterr().err

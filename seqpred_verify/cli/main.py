@@ -8,8 +8,8 @@ against the theorems' bounds, resumable: :mod:`seqpred_verify.verify.sweep`). ``
 Exit codes: 0 success (every verdict holds, every simulation converged), 1 a check was violated or a
 simulation failed, 2 bad usage or input, 3 inconclusive checks only (nothing violated). ``report`` and
 ``reproduce`` exit 0 when every report was written and the paper's data converged (their verdicts are
-in the reports; ``check`` turns them into an exit code). ``sweep`` exits 0 when every grid point was run and
-every ``(d, delta, eps)`` has an empirical minimal m in the grid, else 1.
+in the reports; ``check`` turns them into an exit code). ``sweep`` exits with ``SweepResult.exit_code``: 1 when
+a point above a bound diverged for certain, else 3 when anything is left open, else 0.
 """
 
 from __future__ import annotations
@@ -227,7 +227,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         dask_address=args.dask_address,
     )
     columns = result.minimal_m()
-    ok = result.complete and all(c.m_min is not None for c in columns)
+    ok = result.ok
     if args.figure:
         fig, _ = result.figure()
         fig.savefig(args.figure, dpi=120)
@@ -239,6 +239,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                         "ok": ok,
                         "results": result.path,
                         "computed": result.computed,
+                        "notes": list(result.notes),
                         "columns": [c.__dict__ for c in columns],
                         "checks": [c.to_json() for c in result.checks()],
                     }
@@ -249,7 +250,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     else:
         print(result.table())
         print(f"\n{result.computed} point(s) computed, {len(result.records) - result.computed} read from {result.path}")
-    return 0 if ok else 1
+        print(*(f"note: {n}" for n in result.notes), sep="\n", end="\n" if result.notes else "")
+    return result.exit_code
 
 
 def _parser() -> argparse.ArgumentParser:
