@@ -4,8 +4,10 @@ Each public constructor and entry point (``seqpred_verify.__all__``, the certifi
 testing helpers and the counterexample search) is called with arbitrary shapes, dtypes, non-finite
 numbers, zero/negative delays and empty batches. A call passes when it returns or raises
 :class:`~seqpred_verify.errors.InputError` (or a subclass) whose message names the argument and has a
-``Fix:``. Anything else -- an exception from deep inside numpy/scipy/cvxpy, or a call slower than the
-deadline -- is a crash.
+``Fix:``. Anything else -- an exception from deep inside numpy/scipy/cvxpy -- is a crash. There is no time
+limit (no wall-clock assertion in the default suite: performance lives in ``benchmarks/``), and the examples are
+derandomised, so CI runs the same calls every time. Misbehaving user functions and histories are the subject of
+``tests/test_hostile.py``.
 
 Open crashes are listed in ``KNOWN_CRASHES`` (entry point, exception type, message): the fuzz tests *reject*
 examples that hit a listed crash (so that new crashes still fail them), and each has an
@@ -16,9 +18,7 @@ holds the crashes found earlier by this suite and fixed since, as regression tes
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
-from datetime import timedelta
 
 import numpy as np
 import pytest
@@ -37,7 +37,8 @@ from seqpred_verify.verify import gas as testing
 
 FUZZ = settings(
     max_examples=40,
-    deadline=timedelta(seconds=5),
+    deadline=None,
+    derandomize=True,
     database=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
@@ -642,7 +643,13 @@ FIXED: list[tuple[str, Callable[[], object]]] = [
 """Crashes found by this suite and since fixed: each reproducer now raises InputError (regressions)."""
 
 
-CRASHES: list[tuple[str, Callable[[], object]]] = []
+CRASHES: list[tuple[str, Callable[[], object]]] = [
+    (
+        "simulate(S1, [1, 0], T=1, h=0.0) -> ZeroDivisionError: float division by zero (h unchecked; issue #18 "
+        "item 10, h/engine)",
+        lambda: sv.simulate(S1, [1.0, 0.0], T=1.0, h=0.0),
+    ),
+]
 """Crashes still present, each with its minimal reproducer (xfail, strict: they flip when fixed)."""
 
 
@@ -653,7 +660,8 @@ SLOW: list[tuple[str, Callable[[], object]]] = [
         lambda: spectral_abscissa(-1e100, [(1.7374734562734755, -1e100)]),
     ),
 ]
-"""Calls that do not crash but exceed the fuzz deadline (5 s) without a converged answer."""
+"""Calls that do not crash but take seconds to tens of seconds (the Chebyshev degree doubles to 2048) without a
+converged answer."""
 
 
 @pytest.mark.slow
@@ -664,12 +672,17 @@ SLOW: list[tuple[str, Callable[[], object]]] = [
         for text, fn in SLOW
     ],
 )
-def test_known_slow_call_converges_within_the_deadline(reproducer: Callable[[], object]) -> None:
-    """Once fixed: a converged result (or InputError) within 5 s (until then: xfail, strict; slow)."""
-    start = time.perf_counter()
+def test_known_slow_call_converges_at_a_small_degree(reproducer: Callable[[], object]) -> None:
+    """Once fixed: a converged result at Chebyshev degree <= 256 (the work, not the wall clock), or InputError
+    (until then: xfail, strict; slow)."""
     result = call("slow call", reproducer)
-    assert time.perf_counter() - start < 5.0
-    assert result is None or result.converged
+    assert result is None or (result.converged and result.N <= 256)
+
+
+def test_fuzzing_is_untimed_and_deterministic() -> None:
+    """Issue #18 item 12: a 5 s deadline failed the default suite under load; CI must replay the same examples."""
+    assert FUZZ.deadline is None and FUZZ.derandomize
+    assert CRASHES and FIXED and SLOW  # no test parametrised over an empty list (it is always skipped)
 
 
 @pytest.mark.parametrize("reproducer", [pytest.param(fn, id=text.split(" -> ")[0]) for text, fn in FIXED])
