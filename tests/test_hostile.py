@@ -114,7 +114,8 @@ class Misbehaviour:
                 out = out.copy()
                 out.flat[-1] = value
                 return out
-            return out * value
+            with np.errstate(invalid="ignore"):  # inf * 0
+                return out * value
 
         return user_function
 

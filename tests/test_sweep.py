@@ -313,8 +313,8 @@ def transient(tmp_path_factory: pytest.TempPathFactory) -> SweepResult:
 def test_a_long_transient_is_not_divergence(transient: SweepResult) -> None:
     for rec in transient.records:
         a = _abscissa(0.5 / rec.m)
-        assert a < 0 and rec.abscissa == pytest.approx(max(a, -1.0), abs=1e-9)
-        assert rec.verdict == "holds" and rec.status == "converged", rec.failure
+        assert a < 0 and rec.verdict == "holds", rec.failure  # main: "violated" at T = 5
+        assert rec.status == "converged" and rec.abscissa == pytest.approx(max(a, -1.0), abs=1e-9)
         # the first horizon follows the slowest linearised block: m stages at rate -a, so >= d + 4 m / -a
         assert rec.T >= 0.5 + 4 * rec.m / max(-a, 1.0) and rec.extensions == 0
     checks = {c.id: c for c in transient.checks()}
@@ -334,7 +334,8 @@ def test_an_unsettled_point_is_undecided_not_diverged(tmp_path: Path) -> None:
     spec = SweepSpec("linear-scalar", m=(6,), d=(0.5,), n_histories=4, T=5.0, extensions=0)
     result = run_sweep(spec, tmp_path / "short.jsonl", executor="serial", progress=False)
     (rec,) = result.records
-    assert (rec.verdict, rec.status, rec.divergence, rec.T) == ("inconclusive", "undecided", "", 5.0)
+    assert rec.verdict == "inconclusive" and rec.T == 5.0  # main: "violated"
+    assert (rec.status, rec.divergence) == ("undecided", "")
     assert rec.failure.startswith("undecided at T = 5:")
     corrected = next(c for c in result.checks() if c.id == "sweep.bound.corrected")
     assert corrected.verdict == "inconclusive" and "undecided" in corrected.message

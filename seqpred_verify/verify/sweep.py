@@ -521,7 +521,9 @@ class _Linearisation:
         for what, _, res in self.blocks:
             if res.converged and res.abscissa > UNSTABLE:
                 root = max(res.rightmost, key=lambda z: z.imag) if res.rightmost.size else complex(res.abscissa)
-                return f"the linearised {what} have the root {root.real:.6g}{root.imag:+.6g}j (spectral abscissa)"
+                return (
+                    f"the linearisation of the {what} has the root {root.real:.6g}{root.imag:+.6g}j (spectral abscissa)"
+                )
         return ""
 
     def settling(self) -> float | None:
@@ -532,6 +534,7 @@ class _Linearisation:
 
 
 def _linearisation(design: Design) -> _Linearisation:
+    """The blocks of the linearised closed loop: plant loop (s2), ``m`` predictor stages, the observer error."""
     stages = exact_stage_rates(design)
     blocks = [("plant loop (s2)", 1, exact_plant_rate(design)), ("predictor stages", design.m, stages.predictor)]
     if stages.observer is not None:
@@ -560,6 +563,8 @@ def _round_up(value: float) -> float:
 
 @dataclass(frozen=True, eq=False)
 class _Judgement:
+    """One simulation of a point and what it shows (``failure``: why it is not converged)."""
+
     result: ClosedLoopResult
     evidence: GasEvidence
     verdict: str
