@@ -335,7 +335,8 @@ KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = [
     ),
     (
         f"solver: an f returning the first member's value for the whole batch from call 150 on is broadcast by "
-        f"solve_dde, and assumption1's simulation evidence turns 'holds' into 'violated' ({ENGINE})",
+        f"solve_dde, and assumption1's simulation evidence becomes 'violated' (its clean twin's: 'inconclusive', "
+        f"decay supported) ({ENGINE})",
         _false("check_assumptions", "kind='shape'", "detail='first'", "'assumption1'"),
         _checks_like_its_twin("f", Misbehaviour("shape", "first", 150)),
     ),
@@ -364,14 +365,14 @@ KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = [
         _linearises_or_refuses,
     ),
     (
-        "checks: one NaN from f during assumption1's simulation evidence turns 'holds' into 'violated' "
-        "(verify/checks.py _simulate_decay counts a non-finite state as growth: h/sound)",
+        "checks: one NaN from f during assumption1's simulation evidence makes it 'violated' (its clean twin's: "
+        "'inconclusive', decay supported): verify/checks.py _simulate_decay counts a non-finite state as growth",
         _false("check_assumptions", "kind='nonfinite'", "'assumption1'"),
         _checks_like_its_twin("f", Misbehaviour("nonfinite", "nan", 400)),
     ),
     (
         "checks: f(0, 0) = NaN gives zero.f 'violated' ('the origin is not an equilibrium') instead of an InputError "
-        "or 'inconclusive' (verify/checks.py _zero: h/sound)",
+        "or 'inconclusive' (verify/checks.py _zero)",
         _false("check_assumptions", "kind='nonfinite'", "'zero.f'"),
         _checks_like_its_twin("f", Misbehaviour("nonfinite", "nan", 2)),
     ),
