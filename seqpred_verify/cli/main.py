@@ -8,7 +8,9 @@ Every command that takes a design takes the same DESIGN argument
 
 Bad input (an unknown or failing design, an unwritable output, an unknown figure format, an unreadable results
 file, a bad number) exits with 2 before any computation starts. Long commands show a progress bar on a terminal
-and plain log lines on stderr otherwise. :data:`EXIT_CODES` lists the exit codes.
+and plain log lines on stderr otherwise. :data:`EXIT_CODES` lists the exit codes; ``sweep`` exits with
+``SweepResult.exit_code``: 1 when a point above a bound diverged for certain, else 3 when anything is left open,
+else 0.
 """
 
 from __future__ import annotations
@@ -57,8 +59,9 @@ _RULES = {
     "are in the report (`check` turns them into an exit code).",
     "reproduce": "exit 0 when every report was written and every paper's case converged, else 1 (verdicts are in "
     "the reports).",
-    "sweep": "exit 0 when every grid point was run and every (d, delta, eps) column has an empirical minimal m in "
-    "the grid, else 1.",
+    "sweep": "exit 1 when a bound is refuted (a grid point above it diverged for certain: a blow-up or an unstable "
+    "root), else 3 when anything is left open (a point missing or undecided, a column without a converged m, an "
+    "inconclusive bound check), else 0.",
     "warmup": "exit 0 when every kernel compiled (or loaded from the cache).",
     "proofs": "exit 0 when every obligation ran, whatever its verdict (a refuted step of the paper is a finding, "
     "not a failure); 1 when an obligation raised an error; 2 for an unknown obligation id.",
@@ -403,7 +406,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         dask_address=args.dask_address,
     )
     columns = result.minimal_m()
-    ok = result.complete and all(c.m_min is not None for c in columns)
+    ok = result.ok
     if figure:
         from ..report.figures import plot_sweep
 
@@ -416,6 +419,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                         "ok": ok,
                         "results": result.path,
                         "computed": result.computed,
+                        "notes": list(result.notes),
                         "columns": [c.__dict__ for c in columns],
                         "checks": [c.to_json() for c in result.checks()],
                     }
@@ -426,7 +430,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     else:
         print(result.table())
         print(f"\n{result.computed} point(s) computed, {len(result.records) - result.computed} read from {result.path}")
-    return 0 if ok else 1
+        print(*(f"note: {n}" for n in result.notes), sep="\n", end="\n" if result.notes else "")
+    return result.exit_code
 
 
 # ------------------------------------------------------------------------------------------------ parser
