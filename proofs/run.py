@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import (
+    cascade,
     corollary1,
     corollary2,
     example_v,
@@ -54,6 +55,7 @@ MODULES = (
     remark2,
     example_v,
     section6,
+    cascade,
 )
 ALL: tuple[Obligation, ...] = tuple(ob for mod in MODULES for ob in mod.OBLIGATIONS)
 REPORT = Path(__file__).with_name("REPORT.md")

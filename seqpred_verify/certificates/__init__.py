@@ -3,8 +3,19 @@
 Lyapunov-Krasovskii stability and ISS certificates for the Lur'e DDEs of :mod:`.lure` (:mod:`.lyapunov`: the
 functionals and their LMIs in :mod:`.lmi`, the rate search in :mod:`.search`, the exact rates of the frozen systems
 in :mod:`.rates`), solved by the package's own conic methods (:mod:`.conic`) or by Clarabel and SCS through cvxpy,
-one after the other (:mod:`.sdp`). The names below are the public interface: import them from here."""
+one after the other (:mod:`.sdp`); the stage-error DDEs of a design (:mod:`.stage_dde`), the whole-loop cascade
+certificate and the certified minimal m (:mod:`.cascade`), and destabilising switching slope signals
+(:mod:`.switching`). The names below are the public interface: import them from here."""
 
+from .cascade import (
+    BlockBound,
+    CascadeCertificate,
+    MScan,
+    ScanRow,
+    cascade_certificate,
+    growth_bound,
+    scan_m,
+)
 from .halanay import HalanayCertificate, halanay_certificate, halanay_rate, halanay_residual
 from .lipschitz import (
     VARIANTS,
@@ -34,6 +45,8 @@ from .lyapunov import (
 )
 from .rates import LinearisationRates, linearisation_rates
 from .spectral import SpectralResult, scalar_roots_lambertw, spectral_abscissa
+from .stage_dde import StageDynamics, open_loop_dde, stage_block, stage_dynamics
+from .switching import SwitchingResult, SwitchingSignal, monodromy, simulate_switched, switching_counterexample
 
 __all__ = [
     "HalanayCertificate",
@@ -72,4 +85,20 @@ __all__ = [
     "SpectralResult",
     "scalar_roots_lambertw",
     "spectral_abscissa",
+    "StageDynamics",
+    "open_loop_dde",
+    "stage_block",
+    "stage_dynamics",
+    "SwitchingResult",
+    "SwitchingSignal",
+    "monodromy",
+    "simulate_switched",
+    "switching_counterexample",
+    "BlockBound",
+    "CascadeCertificate",
+    "MScan",
+    "ScanRow",
+    "cascade_certificate",
+    "growth_bound",
+    "scan_m",
 ]
