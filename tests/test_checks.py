@@ -82,7 +82,10 @@ def test_pendulum_s1():
     assert corrected.evidence["value_certified"] == pytest.approx(1.3 * 2.33 * 2 / 0.27, rel=1e-6)
     text = checks_to_json(tuple(checks.values()))
     assert json.loads(text)[0]["id"] == "zero.f"
-    assert summarize(tuple(checks.values())).splitlines()[-1] == "11 holds, 2 violated, 0 inconclusive"
+    # the cascade (certificates/cascade.py, tests/test_cascade.py): m = 4 is not certified, m = 5 is the smallest
+    assert checks["gas.certificate"].verdict == "inconclusive" and checks["stage.certificate"].verdict == "inconclusive"
+    assert checks["m.certified"].verdict == "holds" and checks["m.certified"].evidence["lower_limit"] == 3
+    assert summarize(tuple(checks.values())).splitlines()[-1] == "12 holds, 2 violated, 2 inconclusive"
 
 
 def test_pendulum_o1():
@@ -111,6 +114,10 @@ def test_pendulum_o1():
     stated = checks["bound.stated"]
     assert stated.verdict == "violated" and stated.evidence["value_design"] == pytest.approx(19.22)
     assert stated.evidence["design_claims_met"]
+    # no theorem applies, yet the cascade certifies the loop at m = 20 (its rate is half the observer's)
+    gas = checks["gas.certificate"]
+    assert gas.verdict == "holds" and gas.certified
+    assert gas.evidence["rate"] == pytest.approx(0.5 * checks["assumption2"].evidence["rate"], rel=1e-12)
 
 
 def lambert_rate(a: float, b: float, r: float) -> float:

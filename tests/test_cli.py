@@ -83,6 +83,9 @@ def test_check_paper_design_is_violated(capsys):
     assert cert["verdict"] == "holds" and 0 < cert["rate"] <= cert["exact_rate_linearised"] * (1 + 1e-9)
     plant = records["linearisation.plant"]
     assert plant["rate"] == pytest.approx(cert["exact_rate_linearised"], rel=1e-6)  # two independent linearisations
+    # the cascade's records: field m of m.certified is the smallest certified m (tests/test_cascade.py)
+    assert records["m.certified"]["m"] == 5 and records["m.certified"]["lower_limit"] == 3
+    assert records["gas.certificate"]["verdict"] == "inconclusive"
 
 
 def test_check_user_factories_exit_codes(capsys, factories):
@@ -94,8 +97,8 @@ def test_check_user_factories_exit_codes(capsys, factories):
     violated = {r["id"] for r in doc["checks"] if r["verdict"] == "violated"}
     assert code == 1 and "lipschitz.f" in violated
     code, out, _ = run(capsys, "check", f"{factories}:example")  # an Example is accepted: its design is checked
-    # linear-scalar has m = 5 <= k (L_f + k) d / eps = 6: only the corrected bound fails
-    assert code == 1 and "14 holds, 1 violated, 0 inconclusive" in out
+    # linear-scalar has m = 5 <= k (L_f + k) d / eps = 6: only the corrected bound fails (the cascade certifies it)
+    assert code == 1 and "17 holds, 1 violated, 0 inconclusive" in out
     assert [line.split()[0] for line in out.splitlines() if "bound.corrected" in line] == ["violated"]
 
 

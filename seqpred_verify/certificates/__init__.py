@@ -13,6 +13,7 @@ from .cascade import (
     MScan,
     ScanRow,
     cascade_certificate,
+    cascade_checks,
     growth_bound,
     scan_m,
 )
@@ -99,6 +100,7 @@ __all__ = [
     "MScan",
     "ScanRow",
     "cascade_certificate",
+    "cascade_checks",
     "growth_bound",
     "scan_m",
 ]

@@ -91,6 +91,7 @@ __all__ = [
     "MScan",
     "ScanRow",
     "cascade_certificate",
+    "cascade_checks",
     "growth_bound",
     "scan_m",
 ]
@@ -756,7 +757,11 @@ class MScan:
     message: str
 
     def to_check(self, design_m: int) -> Check:
-        """The record ``m.certified`` (field ``m``: the smallest certified m, with the lower limit)."""
+        """The record ``m.certified`` (field ``m``: the smallest certified m, with the lower limit).
+
+        It holds when the scan certified an m; its margin is ``design_m - m`` where the design's m is not below it
+        (None where it is: ``gas.certificate`` then says what holds at the design's m).
+        """
         evidence = {
             "m": self.m_certified,
             "lower_limit": self.lower_limit,
@@ -772,12 +777,14 @@ class MScan:
         }
         if self.m_certified is None:
             return Check("m.certified", "inconclusive", self.message, evidence=evidence)
+        below = design_m < self.m_certified
+        where = f"the design's m = {design_m} is below it" if below else f"the design's m = {design_m} is not below it"
         return Check(
             "m.certified",
             "holds",
-            self.message,
+            f"{self.message} ({where})",
             certified=True,
-            margin=float(design_m - self.m_certified),
+            margin=None if below else float(design_m - self.m_certified),  # the claim is m_certified itself
             evidence=evidence,
         )
 
@@ -823,7 +830,7 @@ def scan_m(
     plant, observer : StabilityCertificate, optional
         As in :func:`cascade_certificate`.
     command : str, optional
-        How to reproduce the switching search (for the report).
+        How to reproduce the switching search at ``m`` (a format string with ``{m}``; default a Python call).
     """
     start = time.perf_counter()
     opts = dict(DEFAULT_OPTIONS if options is None else options)
@@ -853,6 +860,8 @@ def scan_m(
         if cert.verdict == "holds":
             found = m
             break
+    if command is None:
+        command = f"switching_counterexample(stage_block(system, {design.gain:g}, {spacing:g} / {{m}}))"
     cascade = None
     if found is not None:
         cascade = cascade_certificate(
@@ -867,8 +876,8 @@ def scan_m(
     limit, counterexample = frozen_limit, None
     if found is not None and lower_limit:
         for m in range(found - 1, (frozen_limit or 0), -1):
-            how = command.format(m=m) if command else None
-            result = switching_counterexample(stage_block(system, design.gain, spacing / m), command=how)
+            block = stage_block(system, design.gain, spacing / m)
+            result = switching_counterexample(block, command=command.format(m=m))
             if result.verdict == "violated":
                 limit, counterexample = m, result
                 break
@@ -890,3 +899,32 @@ def scan_m(
     return MScan(
         found, limit, counterexample, frozen_limit, stated_m, corrected_m, tuple(rows), cascade, seconds, message
     )
+
+
+def cascade_checks(
+    design: Design,
+    *,
+    plant: StabilityCertificate | None = None,
+    observer: StabilityCertificate | None = None,
+    scan: bool = True,
+    command: str | None = None,
+) -> tuple[Check, ...]:
+    """The records ``gas.certificate``, ``stage.certificate`` and (with ``scan``) ``m.certified`` of a design.
+
+    ``gas.certificate``: :func:`cascade_certificate` of the design at its m (the whole loop: verdict, rate ``nu``,
+    ``C``); ``stage.certificate``: its blocks; ``m.certified``: :func:`scan_m` (field ``m``: the smallest m the
+    cascade certifies, with the switching lower limit). ``plant`` / ``observer`` are the Assumption 1 / 2
+    certificates when already computed (``check_assumptions`` passes them).
+    """
+    cert = cascade_certificate(design, plant=plant, observer=observer)
+    out = cert.to_checks()
+    if not scan:
+        return out
+    plant_cert = None if cert.plant is None else cert.plant.certificate
+    if plant_cert is None or cert.stage is None or cert.stage.certificate is None:
+        why = "the m scan needs the structured form with a linear gain (and a Luenberger observer)"
+        return out + (Check("m.certified", "inconclusive", why, evidence={"m": None, "lower_limit": None}),)
+    kwargs: dict[str, Any] = {"plant": plant_cert, "command": command}
+    if cert.observer is not None:
+        kwargs["observer"] = cert.observer.certificate
+    return out + (scan_m(design, **kwargs).to_check(design.m),)

@@ -84,7 +84,18 @@ PAPER_CASES = ("pendulum-s1", "pendulum-s2", "pendulum-o1", "scalar-cubic")
 SIGNIFICANT = 12
 VOLATILE_KEYS = frozenset({"seconds"})
 """Evidence keys holding wall-clock times, left out of ``data.json`` (it must be byte-identical across runs)."""
-FIGURE_KEYS = ("lower", "upper", "claimed", "rate", "exact_rate_linearised", "value_certified", "m_min_certified")
+FIGURE_KEYS = (
+    "lower",
+    "upper",
+    "claimed",
+    "rate",
+    "exact_rate_linearised",
+    "value_certified",
+    "m_min_certified",
+    "m",
+    "lower_limit",
+    "log10_C",
+)
 """Evidence entries copied to the top level of a check record (:func:`check_record`)."""
 _CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
 _FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
@@ -508,7 +519,22 @@ def _empirical_m(
     }
 
 
-def _figures(example: Example, ev: GasEvidence, table: StageTable, *, T: float, seed: int) -> tuple[ReportFigure, ...]:
+def _certified_rates(checks: Sequence[Check], table: StageTable) -> list[float | None]:
+    """Per stage of ``table``, the certified block rate of ``stage.certificate`` (0: the observer block)."""
+    ev = next((c.evidence for c in checks if c.id == "stage.certificate"), {})
+    rate = {name: b["rate"] if isinstance(b, dict) and b.get("verdict") == "holds" else None for name, b in ev.items()}
+    return [rate.get("observer" if r.stage == 0 else "stage") for r in table.rows]
+
+
+def _figures(
+    example: Example,
+    ev: GasEvidence,
+    table: StageTable,
+    *,
+    T: float,
+    seed: int,
+    certified: Sequence[float | None] | None = None,
+) -> tuple[ReportFigure, ...]:
     """The report's figures (member 0 of ``ev.result`` is the case's data, members 1.. the property runs)."""
     result = ev.result
     fig_a, fig_b = example.paper_figures or (None, None)
@@ -541,7 +567,7 @@ def _figures(example: Example, ev: GasEvidence, table: StageTable, *, T: float, 
             "Stage errors (log scale) and decay rates",
             caption,
             None,
-            fg.plot_stage_envelopes(table, title=f"Stage errors and rates, {example.name}"),
+            fg.plot_stage_envelopes(table, title=f"Stage errors and rates, {example.name}", certified=certified),
         ),
         (
             "property",
@@ -690,7 +716,7 @@ def collect(
     )
 
     progress.step("figures")
-    figs = _figures(example, ev, table, T=T, seed=seed)
+    figs = _figures(example, ev, table, T=T, seed=seed, certified=_certified_rates(checks, table))
 
     progress.step("data")
     lipschitz = [check_record(c) for c in checks if c.id.startswith("lipschitz.")]
@@ -698,6 +724,7 @@ def collect(
         check_record(c)
         for c in checks
         if c.id.startswith(("assumption1", "assumption2", "assumption4", "linearisation."))
+        or c.id in ("gas.certificate", "stage.certificate", "m.certified")
     ]
     data = {
         "schema_version": SCHEMA_VERSION,

@@ -58,7 +58,13 @@ __all__ = [
 
 _DPI = 110
 _METADATA = {"Software": None}  # no version string, no date: identical bytes on every run
-_RATE_STYLES = {"fitted": ("o-", "C0"), "exact": ("s--", "C2"), "printed": ("v:", "C3"), "corrected": ("^-.", "C1")}
+_RATE_STYLES = {
+    "fitted": ("o-", "C0"),
+    "exact": ("s--", "C2"),
+    "printed": ("v:", "C3"),
+    "corrected": ("^-.", "C1"),
+    "certified": ("D-", "C4"),
+}
 _STAGE_LEGEND_MAX = 8  # up to this many stages each gets a legend entry; more get a colour bar
 _VERDICT_COLOURS = {"holds": "#2ca02c", "inconclusive": "#ff7f0e", "violated": "#d62728"}
 _VERDICT_WORDS = {"holds": "converged", "inconclusive": "inconclusive", "violated": "diverged (violated)"}
@@ -223,14 +229,20 @@ def _anchor_line(a: Axes, t: np.ndarray, C: float, rate: float, **style: Any) ->
     return a.plot(t, C * np.exp(-rate * t), **style)
 
 
-def plot_stage_envelopes(table: StageTable, *, ax: object = None, title: str | None = None) -> Plot:
+def plot_stage_envelopes(
+    table: StageTable,
+    *,
+    ax: object = None,
+    title: str | None = None,
+    certified: Sequence[float | None] | None = None,
+) -> Plot:
     """Stage errors on a log scale with their fitted envelopes, and the rates per stage.
 
     The top panel draws ``||e_i(t)||`` of every stage (first batch member), each with its fitted envelope
-    ``C exp(-r t)`` dashed in the same colour, and through the first stage's ``C`` lines of its exact and
-    corrected guaranteed slopes. Up to eight stages each have a legend entry; more are keyed by a colour
-    bar of the stage index. The bottom panel plots the fitted, exact (linearised, cascade), printed and
-    corrected rates against the stage index.
+    ``C exp(-r t)`` dashed in the same colour, and through the first stage's ``C`` lines of its exact,
+    corrected guaranteed and certified slopes. Up to eight stages each have a legend entry; more are keyed by a
+    colour bar of the stage index. The bottom panel plots the fitted, exact (linearised, cascade), printed,
+    corrected and certified rates against the stage index.
 
     Parameters
     ----------
@@ -238,6 +250,9 @@ def plot_stage_envelopes(table: StageTable, *, ax: object = None, title: str | N
         :func:`seqpred_verify.analysis.table.stage_table`.
     ax : sequence of 2 Axes, optional
     title : str, optional
+    certified : sequence of float or None, optional
+        Per row of ``table``, the certified block rate of the cascade certificate (``stage.certificate``:
+        :mod:`seqpred_verify.certificates.cascade`), None where there is none.
 
     Returns
     -------
@@ -272,7 +287,8 @@ def plot_stage_envelopes(table: StageTable, *, ax: object = None, title: str | N
     first = rows[0] if rows else None
     if first is not None and np.isfinite(first.rate):
         t = errors.t[np.isfinite(errors.norm(first.stage)[0])]
-        for key, rate, ls in (("exact", first.cascade, (0, (1, 1))), ("corrected", first.guaranteed_corrected, "-.")):
+        lines = [("exact", first.cascade, (0, (1, 1))), ("corrected", first.guaranteed_corrected, "-.")]
+        for key, rate, ls in lines + ([("certified", certified[0], "-")] if certified else []):
             if rate is not None and np.isfinite(rate):
                 drawn[0] += _anchor_line(
                     top,
@@ -326,10 +342,13 @@ def plot_stage_envelopes(table: StageTable, *, ax: object = None, title: str | N
         "printed": [r.guaranteed_stated for r in rows],
         "corrected": [r.guaranteed_corrected for r in rows],
     }
+    if certified is not None:
+        series["certified"] = list(certified)
     words = {
         "exact": "exact (linearised cascade, spectral)",
         "printed": "guaranteed, printed constants",
         "corrected": "guaranteed, corrected constants",
+        "certified": "certified block rate (cascade, every slope)",
     }
     for key, values in series.items():
         vals = np.array([np.nan if v is None else float(v) for v in values])

@@ -216,6 +216,13 @@ def _bounds_section(data: dict[str, Any]) -> list[Block]:
                 + "."
             )
         )
+    cert = next((c for c in data["checks"] if c["id"] == "m.certified"), None)
+    if cert is not None:
+        ev, m = cert["evidence"], data["example"]["parameters"]["m"]
+        condition = f"the cascade certifies it (robust lower limit m = {_num(ev.get('lower_limit'))})"
+        met = _num(m >= ev["m"]) if ev.get("m") is not None else "n/a"
+        rows.append(("certified", "whole-loop cascade certificate", condition, "", _num(ev.get("m")), met))
+        out.append(Paragraph(f"Certified minimal m: {cert['message']}"))
     out.insert(1, Table(("bound", "theorem", "condition", "value", "smallest m", "met by the design"), tuple(rows)))
     return out
 

@@ -24,6 +24,10 @@ id                  claim
 ``gain``            the design's gain exceeds the Lipschitz constant (so ``eps`` in (0, 1] exists)
 ``bound.stated``    the theorem's condition on m as printed, with certified constants
 ``bound.corrected`` the corrected condition (:mod:`seqpred_verify.control.theorems`)
+``gas.certificate`` the whole loop is GES: the cascade certificate (verdict, rate, C;
+                    :mod:`seqpred_verify.certificates.cascade`), designs only
+``stage.certificate`` the stage (and observer) error blocks, certified for every slope signal
+``m.certified``     field ``m``: the smallest m the cascade certifies, with the switching lower limit
 ==================  ===========================================================================
 
 The bound checks use the certified constants: since any upper bound of a Lipschitz constant is a
@@ -66,6 +70,7 @@ from .._validate import positive, positive_int
 from ..certificates import (
     LipschitzBound,
     StabilityCertificate,
+    cascade_checks,
     closed_loop_dde,
     iss_certificate,
     lipschitz_exact_linear,
@@ -591,6 +596,19 @@ def _bound_checks(
     return checks + [conditional(c, rests, own_violation=True) for c in bound_checks]
 
 
+def _cascade(
+    design: StateFeedbackDesign | OutputFeedbackDesign,
+    plant: StabilityCertificate | None,
+    hyps: Mapping[str, Hypothesis],
+) -> list[Check]:
+    """The cascade's records (:func:`~seqpred_verify.certificates.cascade_checks`) on the hypotheses they rest on:
+    ``f``, ``alpha`` (and ``F``, ``h``) equal to their structure, the slope bounds and the sector of ``phi``."""
+    s = design.system.structure
+    names = ("structure.f", "structure.alpha", "structure.F", "structure.h")
+    rests = [hyps[k] for k in names if k in hyps] + ([] if s is None else slope_hypotheses(s) + sector_hypotheses(s))
+    return [conditional(c, rests) for c in cascade_checks(design, plant=plant)]
+
+
 def check_assumptions(
     design_or_system: StateFeedbackDesign | OutputFeedbackDesign | RetardedSystem,
     *,
@@ -600,6 +618,7 @@ def check_assumptions(
     method: Method = "krasovskii",
     n_samples: int = 1024,
     T: float = 30.0,
+    cascade: bool = True,
 ) -> tuple[Check, ...]:
     """Check the standing assumptions and the theorem's condition on m (module docstring for the ids).
 
@@ -618,6 +637,10 @@ def check_assumptions(
         Random pairs of the sampled Lipschitz lower bounds.
     T : float
         Horizon of the simulation evidence (systems without a certificate).
+    cascade : bool
+        For a design, add ``gas.certificate``, ``stage.certificate`` and ``m.certified``: the whole-loop cascade
+        certificate and the smallest certified m (:func:`~seqpred_verify.certificates.cascade_checks`; a few
+        seconds for a Section VI design).
 
     Returns
     -------
@@ -723,6 +746,8 @@ def check_assumptions(
             design.bounds,
             design.m,
         )
+    if cascade and design is not None:
+        checks += _cascade(design, cert1, hyps)
     return tuple(checks)
 
 
