@@ -539,7 +539,7 @@ def compose() -> Finding:
 @functools.cache
 def section6_scan(name: str) -> MScan:
     """:func:`~seqpred_verify.certificates.scan_m` of a Section VI design (cached)."""
-    command = f"python -m seqpred_verify.certificates.switching {name} --m {{m}}"
+    command = f"python -m seqpred_verify.certificates switching {name} --m {{m}}"
     return scan_m(get_example(name).design, command=command)
 
 
@@ -565,7 +565,7 @@ def _section6(name: str) -> Finding:
     if cert.verdict != "holds":
         block = stage_block(design.system, design.gain, design.spacing)
         at_paper = switching_counterexample(
-            block, command=f"python -m seqpred_verify.certificates.switching {name} --m {design.m}"
+            block, command=f"python -m seqpred_verify.certificates switching {name} --m {design.m}"
         )
         ev["switching_at_paper_m"] = at_paper.to_json()
     gap = None if scan.m_certified is None or scan.lower_limit is None else scan.m_certified - scan.lower_limit

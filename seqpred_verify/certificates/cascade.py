@@ -328,7 +328,8 @@ class CascadeCertificate:
 def _certify(dde: LureDDE, options: Mapping[str, Any], independent_first: bool) -> StabilityCertificate:
     """The block's Krasovskii certificate; the delay-independent functional first when asked (smaller ``c``)."""
     if independent_first:
-        cert = krasovskii_certificate(dde, **{**options, "delay_dependent": False})
+        independent = {k: v for k, v in options.items() if k not in ("delay_dependent", "order")}
+        cert = krasovskii_certificate(dde, **independent)
         if cert.verdict == "holds" or not dde.k:
             return cert
         return krasovskii_certificate(dde, rates=cert.rates, **{**options, "delay_dependent": True})

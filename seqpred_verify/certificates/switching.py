@@ -31,8 +31,9 @@ Method
    block is simulated (:func:`simulate_switched`) from a generic history over several periods, an independent
    measurement of the growth factor per period.
 
-Reproduce a reported signal with ``python -m seqpred_verify.certificates.switching EXAMPLE --m M`` (the search)
-or with ``--period T --duty D`` added (the confirmation of that signal only).
+Reproduce a reported signal with ``python -m seqpred_verify.certificates switching EXAMPLE --m M`` (the search;
+:mod:`seqpred_verify.certificates.__main__`) or with ``--period T --duty D`` added (the confirmation of that signal
+only).
 """
 
 from __future__ import annotations
@@ -40,7 +41,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -413,11 +413,11 @@ def _grid_check(dde: LureDDE, signal: SwitchingSignal, step: float) -> float:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m seqpred_verify.certificates.switching EXAMPLE --m M [--period T --duty D]`` (module docstring)."""
+    """``python -m seqpred_verify.certificates switching EXAMPLE --m M [--period T --duty D]`` (module docstring)."""
     from ..control.examples import EXAMPLES, get_example
     from .stage_dde import stage_block
 
-    parser = argparse.ArgumentParser(prog="python -m seqpred_verify.certificates.switching", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m seqpred_verify.certificates switching", description=__doc__)
     parser.add_argument("example", choices=sorted(EXAMPLES))
     parser.add_argument("--m", type=int, required=True, help="number of predictors")
     parser.add_argument("--period", type=float, help="confirm this period only (with --duty)")
@@ -425,7 +425,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     design = get_example(args.example).design
     block = stage_block(design.system, design.gain, (design.d + design.tau) / positive_int("m", args.m))
-    command = f"python -m seqpred_verify.certificates.switching {args.example} --m {args.m}"
+    command = f"python -m seqpred_verify.certificates switching {args.example} --m {args.m}"
     if args.period is None:
         print(switching_counterexample(block, command=command).message)
         return 0
@@ -440,7 +440,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"simulated growth {_grid_check(block, signal, fine):.6g} per period"
     )
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
