@@ -125,31 +125,45 @@ def test_the_cascade_refuses_a_gain_too_low():
     root = float(np.max(scalar_roots_lambertw(1.0, -0.9, 0.2, branches=(-2, -1, 0, 1, 2)).real))
     assert root > 0 and cert.verdict == "violated"
     assert cert.stage.certificate.rates.linearised == pytest.approx(-root, rel=1e-9)
-    # the pendulum with a gain of 1.05 at m = 5: frozen-stable (ceiling 0.157) but not certified
-    weak = state_feedback(pendulum(1.0), linear_controller(PENDULUM_ALPHA), d=2.0, L_f=1.0, gain=1.05, m=5)
-    assert cascade_certificate(weak).verdict == "inconclusive"
+    # the pendulum with gain 0.95 (a declared L_f = 0.9 below the true 1.03): below sqrt(g/l) = 0.99 the stage block
+    # linearised at sin'(0) = 1 has a positive root (spectral abscissa of the hand-built DDE)
+    weak = state_feedback(pendulum(1.0), linear_controller(PENDULUM_ALPHA), d=2.0, L_f=0.9, gain=0.95, m=5)
+    J = 0.1 * 10.0**2
+    A0 = np.array([[0.0, 1.0], [0.98, 0.0]])
+    exact = spectral_abscissa(A0, [(1.0, [[0.0, 0.0], [0.0, -0.5 / J]]), (0.4, -0.95 * np.eye(2))])
+    assert exact.abscissa > 0 and cascade_certificate(weak).verdict == "violated"
+
+
+def _scalar_errors(design, dt: float):
+    """|x(t)|, |e_i(t)| (t in [0, 20]) and the initial norms of e_i of linear-scalar simulated at step dt."""
+    h = 0.2
+    res = simulate(design, ConstantHistory([0.8]), ConstantHistory([-0.5]), T=20.0 + h, h=dt, save_dt=0.01)
+    k = int(round(h / 0.01))
+    Y = np.concatenate([res.x[0, :, None, 0], res.z[0, :, :, 0]], axis=1)  # x, z_1..z_5
+    e = Y[:-k, 1:] - Y[k:, :-1]  # e_i(t) = z_i(t) - z_{i-1}(t + h)
+    # initial segments on [-h, 0]: e_i(s) = z_i(s) - z_{i-1}(s + h) = -0.5 - z_{i-1}(s + h), s + h in [0, h]
+    eps = np.max(np.abs(-0.5 - Y[: k + 1, :-1]), axis=0)
+    return res.t[:-k], res.x[0, :-k, 0], e, eps
 
 
 def test_composed_bound_holds_on_a_simulated_scalar_loop():
-    """The composed bound and the first block's own bound along x' = x + 0.5 u(t - 1) (its e_1 from the run)."""
+    """The composed bound and the first block's own bound along x' = x + 0.5 u(t - 1) (its e_1 from the run).
+
+    A stage error is a difference of O(|x|) quantities: its discretisation error decays with |x| (rate 1), not
+    with e_1 (rate 1.96), so twice the difference from a run at half the step is allowed for (as in
+    seqpred_verify.analysis.stages)."""
     design = get_example("linear-scalar").design
     cert = cascade_certificate(design)
-    dt, h = 0.01, 0.2
-    res = simulate(design, ConstantHistory([0.8]), ConstantHistory([-0.5]), T=20.0 + h, h=dt, save_dt=dt)
-    k = int(round(h / dt))
-    x = np.abs(res.x[0, :, 0])
-    Y = np.concatenate([res.x[0, :, None, 0], res.z[0, :, :, 0]], axis=1)  # x, z_1..z_5
-    e = np.abs(Y[:-k, 1:] - Y[k:, :-1])  # e_i(t) = z_i(t) - z_{i-1}(t + h), t in [0, 20]
-    t = res.t[:-k]
-    # initial segments on [-h, 0]: e_i(s) = z_i(s) - z_{i-1}(s + h) = -0.5 - z_{i-1}(s + h), s + h in [0, h]
-    eps = np.max(np.abs(-0.5 - Y[: k + 1, :-1]), axis=0)
-    lhs = x[: t.size] + e.sum(axis=1)
-    bound = cert.bound(t, 0.8, eps)
-    assert np.all(lhs <= bound)
+    t, x, e, eps = _scalar_errors(design, 0.01)
+    _, x_ref, e_ref, _ = _scalar_errors(design, 0.005)
+    err = 2 * np.abs(e - e_ref)
+    lhs = np.abs(x) + np.abs(e).sum(axis=1)
+    assert np.all(lhs <= cert.bound(t, 0.8, eps) + 2 * np.abs(x - x_ref) + err.sum(axis=1))
     stage_bound = cert.stage.c * np.exp(-cert.stage.rate * t) * eps[0]
-    assert np.all(e[:, 0] <= stage_bound)
-    late = t >= 10.0
-    measured = -np.log(lhs[-1] / lhs[late][0]) / (t[-1] - t[late][0])
+    assert np.all(np.abs(e[:, 0]) <= stage_bound + err[:, 0])
+    assert np.max(err[:, 0]) < 1e-8  # the allowance is at the rounding / step level, far below the bound's scale
+    late = (t >= 10.0) & (t <= 14.0)  # above the numerical floor
+    measured = -np.log(lhs[late][-1] / lhs[late][0]) / (t[late][-1] - t[late][0])
     assert measured > cert.rate
 
 
