@@ -82,10 +82,13 @@ def test_pendulum_s1():
     assert corrected.evidence["value_certified"] == pytest.approx(1.3 * 2.33 * 2 / 0.27, rel=1e-6)
     text = checks_to_json(tuple(checks.values()))
     assert json.loads(text)[0]["id"] == "zero.f"
-    # the cascade (certificates/cascade.py, tests/test_cascade.py): m = 4 is not certified, m = 5 is the smallest
-    assert checks["gas.certificate"].verdict == "inconclusive" and checks["stage.certificate"].verdict == "inconclusive"
-    assert checks["m.certified"].verdict == "holds" and checks["m.certified"].evidence["lower_limit"] == 3
-    assert summarize(tuple(checks.values())).splitlines()[-1] == "12 holds, 2 violated, 2 inconclusive"
+    # the cascade (certificates/cascade.py, tests/test_cascade.py) certifies the paper's m = 4, the smallest: at
+    # m = 3 a switching slope signal makes the stage block grow
+    gas = checks["gas.certificate"]
+    assert gas.verdict == "holds" and gas.certified and checks["stage.certificate"].verdict == "holds"
+    assert 0 < gas.margin == gas.evidence["rate"] < checks["assumption1"].evidence["rate"]
+    assert checks["m.certified"].evidence["m"] == 4 and checks["m.certified"].evidence["lower_limit"] == 3
+    assert summarize(tuple(checks.values())).splitlines()[-1] == "14 holds, 2 violated, 0 inconclusive"
 
 
 def test_pendulum_o1():

@@ -84,8 +84,8 @@ def test_check_paper_design_is_violated(capsys):
     plant = records["linearisation.plant"]
     assert plant["rate"] == pytest.approx(cert["exact_rate_linearised"], rel=1e-6)  # two independent linearisations
     # the cascade's records: field m of m.certified is the smallest certified m (tests/test_cascade.py)
-    assert records["m.certified"]["m"] == 5 and records["m.certified"]["lower_limit"] == 3
-    assert records["gas.certificate"]["verdict"] == "inconclusive"
+    assert records["m.certified"]["m"] == 4 and records["m.certified"]["lower_limit"] == 3
+    assert records["gas.certificate"]["verdict"] == "holds" and records["gas.certificate"]["log10_C"] > 0
 
 
 def test_check_user_factories_exit_codes(capsys, factories):

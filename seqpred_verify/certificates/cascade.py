@@ -100,8 +100,10 @@ Design = StateFeedbackDesign | OutputFeedbackDesign
 BlockName = Literal["stage", "observer", "plant"]
 
 DEFAULT_OPTIONS: Mapping[str, Any] = {"delay_dependent": True}
-"""Options of :func:`~seqpred_verify.certificates.krasovskii_certificate` for the stage block (the plant and the
-observer take the delay-independent functional first: its overshoot ``c`` is far smaller)."""
+"""Options of :func:`~seqpred_verify.certificates.krasovskii_certificate` for every block: the delay-dependent
+functional of order :data:`~seqpred_verify.certificates.DEFAULT_ORDER` (Wirtinger), which the stage blocks need
+(their delayed term ``-k e(t - h)`` stabilises). The plant and the observer take the delay-independent functional
+first: its overshoot ``c`` is far smaller."""
 _MAX_VERTICES = 10  # sector vertices enumerated for the growth bound (2**10); beyond, a norm bound
 _LOG10_MAX = 300.0  # C above 10**300 is reported as inf (log10_C keeps it)
 
@@ -165,7 +167,8 @@ class BlockBound:
         if cert is not None:
             out.update(
                 method=cert.method,
-                delay_dependent=bool(cert.R),
+                order=cert.order,
+                delay_dependent=cert.order is not None,
                 solver_status=cert.solver_status,
                 ceiling=cert.rates.ceiling,
                 exact_rate_linearised=cert.rates.linearised,
