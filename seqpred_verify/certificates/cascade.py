@@ -99,11 +99,12 @@ __all__ = [
 Design = StateFeedbackDesign | OutputFeedbackDesign
 BlockName = Literal["stage", "observer", "plant"]
 
-DEFAULT_OPTIONS: Mapping[str, Any] = {"delay_dependent": True}
+DEFAULT_OPTIONS: Mapping[str, Any] = {"delay_dependent": True, "rtol": 1e-2}
 """Options of :func:`~seqpred_verify.certificates.krasovskii_certificate` for every block: the delay-dependent
 functional of order :data:`~seqpred_verify.certificates.DEFAULT_ORDER` (Wirtinger), which the stage blocks need
-(their delayed term ``-k e(t - h)`` stabilises). The plant and the observer take the delay-independent functional
-first: its overshoot ``c`` is far smaller."""
+(their delayed term ``-k e(t - h)`` stabilises), with the rate searched to 1 % of the frozen ceiling (about 30 %
+fewer solves than 0.1 %; ``nu`` is a fraction of the smallest rate anyway). The plant and the observer take the
+delay-independent functional first: its overshoot ``c`` is far smaller."""
 _MAX_VERTICES = 10  # sector vertices enumerated for the growth bound (2**10); beyond, a norm bound
 _LOG10_MAX = 300.0  # C above 10**300 is reported as inf (log10_C keeps it)
 
