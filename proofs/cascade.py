@@ -543,6 +543,15 @@ def section6_scan(name: str) -> MScan:
     return scan_m(get_example(name).design, command=command)
 
 
+def _timeless(value: object) -> object:
+    """``value`` without its wall-clock entries (key ``seconds``): the report is deterministic."""
+    if isinstance(value, dict):
+        return {k: _timeless(v) for k, v in value.items() if k != "seconds"}
+    if isinstance(value, list):
+        return [_timeless(v) for v in value]
+    return value
+
+
 def _section6(name: str) -> Finding:
     design = get_example(name).design
     cert = cascade_certificate(design)
@@ -557,17 +566,17 @@ def _section6(name: str) -> Finding:
         "frozen_limit": scan.frozen_limit,
         "stated_m": scan.stated_m,
         "corrected_m": scan.corrected_m,
-        "scan": [r.to_json() for r in scan.rows],
+        "scan": _timeless([r.to_json() for r in scan.rows]),
     }
     if scan.counterexample is not None:
-        ev["counterexample"] = scan.counterexample.to_json()
+        ev["counterexample"] = _timeless(scan.counterexample.to_json())
     at_paper = None
     if cert.verdict != "holds":
         block = stage_block(design.system, design.gain, design.spacing)
         at_paper = switching_counterexample(
             block, command=f"python -m seqpred_verify.certificates switching {name} --m {design.m}"
         )
-        ev["switching_at_paper_m"] = at_paper.to_json()
+        ev["switching_at_paper_m"] = _timeless(at_paper.to_json())
     gap = None if scan.m_certified is None or scan.lower_limit is None else scan.m_certified - scan.lower_limit
     ev["gap"] = gap
     tail = (
