@@ -783,7 +783,7 @@ class MScan:
         if self.m_certified is None:
             return Check("m.certified", "inconclusive", self.message, evidence=evidence)
         below = design_m < self.m_certified
-        where = f"the design's m = {design_m} is below it" if below else f"the design's m = {design_m} is not below it"
+        where = f"the design's m = {design_m} is below it" if below else f"the design's m = {design_m} meets it"
         return Check(
             "m.certified",
             "holds",

@@ -520,10 +520,17 @@ def _empirical_m(
 
 
 def _certified_rates(checks: Sequence[Check], table: StageTable) -> list[float | None]:
-    """Per stage of ``table``, the certified block rate of ``stage.certificate`` (0: the observer block)."""
+    """Per stage of ``table``, the rate the cascade certifies for it: the smallest certified block rate of the stages
+    up to it (``stage.certificate``; stage 0 is the observer block), as the exact column is the cascade's."""
     ev = next((c.evidence for c in checks if c.id == "stage.certificate"), {})
     rate = {name: b["rate"] if isinstance(b, dict) and b.get("verdict") == "holds" else None for name, b in ev.items()}
-    return [rate.get("observer" if r.stage == 0 else "stage") for r in table.rows]
+    out: list[float | None] = []
+    for r in table.rows:
+        vals = [rate.get("observer" if r.stage == 0 else "stage")]
+        vals += [rate.get("observer")] if r.stage > 0 and "observer" in rate else []
+        known = [v for v in vals if v is not None]
+        out.append(min(known) if len(known) == len(vals) else None)
+    return out
 
 
 def _figures(

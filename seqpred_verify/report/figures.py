@@ -251,8 +251,8 @@ def plot_stage_envelopes(
     ax : sequence of 2 Axes, optional
     title : str, optional
     certified : sequence of float or None, optional
-        Per row of ``table``, the certified block rate of the cascade certificate (``stage.certificate``:
-        :mod:`seqpred_verify.certificates.cascade`), None where there is none.
+        Per row of ``table``, the rate the cascade certificate certifies for the stage (the smallest certified block
+        rate up to it, ``stage.certificate``: :mod:`seqpred_verify.certificates.cascade`), None where there is none.
 
     Returns
     -------
@@ -348,7 +348,7 @@ def plot_stage_envelopes(
         "exact": "exact (linearised cascade, spectral)",
         "printed": "guaranteed, printed constants",
         "corrected": "guaranteed, corrected constants",
-        "certified": "certified block rate (cascade, every slope)",
+        "certified": "certified (cascade of block certificates)",
     }
     for key, values in series.items():
         vals = np.array([np.nan if v is None else float(v) for v in values])
