@@ -220,7 +220,7 @@ def _subparsers():
 
 def test_every_option_of_every_subcommand_has_a_help_text(capsys):
     parser, subs = _subparsers()
-    assert set(subs) == {"examples", "check", "simulate", "report", "reproduce", "sweep", "proofs"}
+    assert set(subs) == {"examples", "check", "simulate", "report", "reproduce", "sweep", "proofs", "warmup"}
     for name, sub in subs.items():
         for action in sub._actions:
             assert action.help and action.help.strip(), (name, action.dest)
@@ -311,7 +311,7 @@ def _bad_inputs(tmp: pathlib.Path) -> list[tuple[str, list[str], str]]:
         (
             "results file with bad encoding",
             ["sweep", "linear-scalar", "--m", "1", "--out", str(tmp / "latin1.jsonl")],
-            "UnicodeDecodeError",
+            "invalid start byte",
         ),
         (
             "results file nested too deep",
@@ -321,7 +321,7 @@ def _bad_inputs(tmp: pathlib.Path) -> list[tuple[str, list[str], str]]:
         (
             "a text file as results file",
             ["sweep", "linear-scalar", "--m", "1", "--out", str(tmp / "notes.jsonl")],
-            "not a sweep record",
+            "is not a seqpred-verify sweep results file",
         ),
         ("factory raises", ["check", "h6_bad_factories:raises"], "the factory raised RuntimeError: the rig is offline"),
         ("factory not callable", ["simulate", "h6_bad_factories:NOT_CALLABLE"], "not callable (it is of type float)"),

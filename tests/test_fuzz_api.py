@@ -11,8 +11,8 @@ derandomised, so CI runs the same calls every time. Misbehaving user functions a
 
 Open crashes are listed in ``KNOWN_CRASHES`` (entry point, exception type, message): the fuzz tests *reject*
 examples that hit a listed crash (so that new crashes still fail them), and each has an
-``xfail(strict=True)`` test in ``CRASHES`` with its minimal reproducer, which flips (XPASS -> failure)
-when the crash is fixed -- then move it to ``FIXED`` and drop its ``KNOWN_CRASHES`` entry. ``FIXED``
+``xfail(strict=True)`` test with its minimal reproducer, which flips (XPASS -> failure) when the crash is
+fixed -- then move it to ``FIXED`` and drop its ``KNOWN_CRASHES`` entry. None is open today; ``FIXED``
 holds the crashes found earlier by this suite and fixed since, as regression tests.
 """
 
@@ -635,18 +635,13 @@ FIXED: list[tuple[str, Callable[[], object]]] = [
         "spectral_abscissa(1, [(1, 1)], N=1e300) -> ValueError: Maximum allowed size exceeded",
         lambda: spectral_abscissa(np.eye(1), [(1.0, np.eye(1))], N=1e300),
     ),
-]
-"""Crashes found by this suite and since fixed: each reproducer now raises InputError (regressions)."""
-
-
-CRASHES: list[tuple[str, Callable[[], object]]] = [
     (
         "simulate(S1, [1, 0], T=1, h=0.0) -> ZeroDivisionError: float division by zero (h unchecked; issue #18 "
         "item 10, h/engine)",
         lambda: sv.simulate(S1, [1.0, 0.0], T=1.0, h=0.0),
     ),
 ]
-"""Crashes still present, each with its minimal reproducer (xfail, strict: they flip when fixed)."""
+"""Crashes found by this suite and since fixed: each reproducer now raises InputError (regressions)."""
 
 
 SLOW: list[tuple[str, Callable[[], object]]] = [
@@ -678,23 +673,10 @@ def test_known_slow_call_converges_at_a_small_degree(reproducer: Callable[[], ob
 def test_fuzzing_is_untimed_and_deterministic() -> None:
     """Issue #18 item 12: a 5 s deadline failed the default suite under load; CI must replay the same examples."""
     assert FUZZ.deadline is None and FUZZ.derandomize
-    assert CRASHES and FIXED and SLOW  # no test parametrised over an empty list (it is always skipped)
+    assert FIXED and SLOW  # no test parametrised over an empty list (it is always skipped)
 
 
 @pytest.mark.parametrize("reproducer", [pytest.param(fn, id=text.split(" -> ")[0]) for text, fn in FIXED])
 def test_fixed_crash_raises_input_error(reproducer: Callable[[], object]) -> None:
     """Regression: each crash found earlier now raises a well-formed InputError."""
     assert call("fixed crash", reproducer) is None
-
-
-@pytest.mark.parametrize(
-    "reproducer",
-    [
-        pytest.param(fn, id=text.split(" -> ")[0], marks=pytest.mark.xfail(strict=True, reason=text))
-        for text, fn in CRASHES
-    ],
-)
-def test_known_crash_raises_input_error(reproducer: Callable[[], object]) -> None:
-    """Each reproducer must raise InputError once fixed (until then: xfail, strict)."""
-    with pytest.raises(InputError):
-        reproducer()

@@ -19,7 +19,7 @@ the histories). The oracle:
 
 Open defects in other engineers' files are listed in :data:`KNOWN`: examples that hit one are rejected (so
 that new defects still fail the properties), and each has an ``xfail(strict=True)`` test with its minimal
-reproducer that flips when it is fixed (then drop its ``KNOWN`` entry).
+reproducer that flips when it is fixed (then move it from ``KNOWN`` to ``FIXED``, whose reproducers are plain tests).
 
 Profiles: the default suite runs each property on a fixed set of examples (``derandomize=True``); the slow set
 (``-m slow``) runs each again on random examples, 10x as many. ``SEQPRED_HOSTILE_TALLY=path`` writes the count
@@ -305,52 +305,10 @@ def _checks_like_its_twin(target: str, mis: Misbehaviour) -> Callable[[], object
 ENGINE = "outputs are validated on the first call only (issue #18 items 9-10: h/engine)"
 KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = [
     (
-        f"closed loop: an f returning int64 crashes with UFuncTypeError in closedloop.py ({ENGINE})",
-        _raised_in("closedloop.py", TypeError, text="Cannot cast ufunc"),
-        _simulates_like_its_twin("f", Misbehaviour("dtype", "int64", 1)),
-    ),
-    (
-        f"closed loop: an f returning a list crashes with TypeError 'list indices must be integers' ({ENGINE})",
-        _raised_in("closedloop.py", TypeError, text="list indices"),
-        _simulates_like_its_twin("f", Misbehaviour("dtype", "list", 1)),
-    ),
-    (
-        f"closed loop: an f or alpha output of another shape after the first call crashes with ValueError or "
-        f"IndexError in closedloop.py (reshape, broadcast) instead of an InputError ({ENGINE})",
-        lambda api, exc: _raised_in("closedloop.py", ValueError, IndexError)(api, exc),
-        _simulates_like_its_twin("f", Misbehaviour("shape", "extra", 2)),
-    ),
-    (
         f"closed loops and checks: alpha's output reaches f unchecked (a list or a wrong shape from alpha makes the "
         f"user's own f raise TypeError or ValueError) ({ENGINE}; verify/checks.py builds f(x, xd, alpha(x)) too)",
         _raised_in("_f", TypeError, ValueError),
         _checks_like_its_twin("alpha", Misbehaviour("dtype", "list", 1)),
-    ),
-    (
-        f"solver: solve_dde (integrate/solver.py, reached through check_assumptions' simulation evidence) crashes "
-        f"with ValueError or TypeError when the rhs output changes shape or becomes a list after the first call "
-        f"({ENGINE})",
-        _raised_in("solver.py", ValueError, TypeError),
-        _checks_like_its_twin("f", Misbehaviour("shape", "extra", 150)),
-    ),
-    (
-        f"solver: an f returning the first member's value for the whole batch from call 150 on is broadcast by "
-        f"solve_dde, and assumption1's simulation evidence becomes 'violated' (its clean twin's: 'inconclusive', "
-        f"decay supported) ({ENGINE})",
-        _false("check_assumptions", "kind='shape'", "detail='first'", "'assumption1'"),
-        _checks_like_its_twin("f", Misbehaviour("shape", "first", 150)),
-    ),
-    (
-        f"closed loop: an alpha that returns the first member's value for the whole batch (a shape that depends on "
-        f"the batch) is broadcast silently: a wrong trajectory ({ENGINE})",
-        _false("simulate alpha", "kind='shape'", "detail='first'"),
-        _simulates_like_its_twin("alpha", Misbehaviour("shape", "first", 2), batch=3),
-    ),
-    (
-        f"closed loop: an f returning complex values is accepted with a ComplexWarning, its imaginary part "
-        f"dropped: a wrong trajectory (realness not checked: {ENGINE})",
-        _false("detail='complex'"),
-        _simulates_like_its_twin("f", Misbehaviour("dtype", "complex", 1)),
     ),
     (
         "closed loop: an f that writes into its input x corrupts the integrator's state (the state is not handed "
@@ -379,6 +337,45 @@ KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = [
 ]
 """(defect, matcher of (api, exception or detail), minimal reproducer) of the open defects (each has an xfail)."""
 
+FIXED: list[tuple[str, Callable[[], object]]] = [
+    (
+        f"closed loop: an f returning int64 crashes with UFuncTypeError in closedloop.py ({ENGINE})",
+        _simulates_like_its_twin("f", Misbehaviour("dtype", "int64", 1)),
+    ),
+    (
+        f"closed loop: an f returning a list crashes with TypeError 'list indices must be integers' ({ENGINE})",
+        _simulates_like_its_twin("f", Misbehaviour("dtype", "list", 1)),
+    ),
+    (
+        f"closed loop: an f or alpha output of another shape after the first call crashes with ValueError or "
+        f"IndexError in closedloop.py (reshape, broadcast) instead of an InputError ({ENGINE})",
+        _simulates_like_its_twin("f", Misbehaviour("shape", "extra", 2)),
+    ),
+    (
+        f"solver: solve_dde (integrate/solver.py, reached through check_assumptions' simulation evidence) crashes "
+        f"with ValueError or TypeError when the rhs output changes shape or becomes a list after the first call "
+        f"({ENGINE})",
+        _checks_like_its_twin("f", Misbehaviour("shape", "extra", 150)),
+    ),
+    (
+        f"solver: an f returning the first member's value for the whole batch from call 150 on is broadcast by "
+        f"solve_dde, and assumption1's simulation evidence becomes 'violated' (its clean twin's: 'inconclusive', "
+        f"decay supported) ({ENGINE})",
+        _checks_like_its_twin("f", Misbehaviour("shape", "first", 150)),
+    ),
+    (
+        f"closed loop: an alpha that returns the first member's value for the whole batch (a shape that depends on "
+        f"the batch) is broadcast silently: a wrong trajectory ({ENGINE})",
+        _simulates_like_its_twin("alpha", Misbehaviour("shape", "first", 2), batch=3),
+    ),
+    (
+        f"closed loop: an f returning complex values is accepted with a ComplexWarning, its imaginary part "
+        f"dropped: a wrong trajectory (realness not checked: {ENGINE})",
+        _simulates_like_its_twin("f", Misbehaviour("dtype", "complex", 1)),
+    ),
+]
+"""(defect, minimal reproducer) of defects the hostile suite found and h/engine fixed: each reproducer must pass."""
+
 
 @pytest.mark.parametrize(
     "reproducer",
@@ -389,6 +386,14 @@ KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = [
 )
 def test_known_defect(reproducer: Callable[[], object]) -> None:
     """Each reproducer must pass once its defect is fixed (until then: xfail, strict)."""
+    reproducer()
+
+
+@pytest.mark.parametrize(
+    "reproducer", [pytest.param(fn, id=f"{i}-{name.split(':')[0]}") for i, (name, fn) in enumerate(FIXED)]
+)
+def test_fixed_defect(reproducer: Callable[[], object]) -> None:
+    """A defect found by this suite and fixed stays fixed: its reproducer passes (the engine's per-call checks)."""
     reproducer()
 
 

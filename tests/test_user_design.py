@@ -130,6 +130,7 @@ def test_user_design_through_every_command(user_dir: pathlib.Path) -> None:
         "--m",
         "1",
         "2",
+        "8",  # above the corrected bound m > 7, so the bound checks are decided (else exit 3: left open)
         "--N",
         "2",
         "--T",
@@ -145,7 +146,7 @@ def test_user_design_through_every_command(user_dir: pathlib.Path) -> None:
     assert sweep.returncode == 0, sweep.stderr
     columns = json.loads(sweep.stdout)["columns"]
     assert [c["m_min"] for c in columns] == [1] and (user_dir / "map.png").stat().st_size > 10_000
-    assert "sweep cart: 2/2" in sweep.stderr
+    assert "sweep cart: 3/3" in sweep.stderr
 
 
 def test_a_path_to_a_file_and_a_bare_design(user_dir: pathlib.Path) -> None:
@@ -218,7 +219,7 @@ def test_run_sweep_takes_an_example_object(tmp_path) -> None:
     spec = SweepSpec(ex, m=(1, 2), n_histories=2, T=12.0)
     with pytest.raises(InputError) as info:  # its controller is a closure: it cannot go to worker processes
         run_sweep(spec, tmp_path / "p.jsonl", executor="process", progress=False)
-    assert info.value.argument == "spec" and "executor='serial'" in str(info.value)
+    assert info.value.argument == "design" and "executor='serial'" in str(info.value)
     assert not (tmp_path / "p.jsonl").exists()  # refused before anything was computed or written
     result = run_sweep(spec, tmp_path / "s.jsonl", executor="serial", progress=False)
     assert [c.m_min for c in result.minimal_m()] == [1]

@@ -59,9 +59,9 @@ _RULES = {
     "are in the report (`check` turns them into an exit code).",
     "reproduce": "exit 0 when every report was written and every paper's case converged, else 1 (verdicts are in "
     "the reports).",
-    "sweep": "exit 1 when a bound is refuted (a grid point above it diverged for certain: a blow-up or an unstable "
-    "root), else 3 when anything is left open (a point missing or undecided, a column without a converged m, an "
-    "inconclusive bound check), else 0.",
+    "sweep": "exit 0 when every point is decided and nothing is refuted or open; 1 when a bound is refuted (a grid "
+    "point above it diverged for certain: a blow-up or an unstable root); else 3 when anything is left open (a "
+    "point missing or undecided, a column without a converged m, an inconclusive bound check).",
     "warmup": "exit 0 when every kernel compiled (or loaded from the cache).",
     "proofs": "exit 0 when every obligation ran, whatever its verdict (a refuted step of the paper is a finding, "
     "not a failure); 1 when an obligation raised an error; 2 for an unknown obligation id.",

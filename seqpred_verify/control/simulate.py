@@ -81,9 +81,18 @@ def simulate(
         return simulate_numpy(
             design, plan, hist, x_history, save_derivative=save_derivative, blowup_threshold=blowup_threshold
         )
-    return fast.simulate_compiled(
-        design, plan, hist, x_history, engine=kind, save_derivative=save_derivative, blowup_threshold=blowup_threshold
-    )
+    try:
+        return fast.simulate_compiled(
+            design, plan, hist, x_history, engine=kind, save_derivative=save_derivative,
+            blowup_threshold=blowup_threshold,
+        )  # fmt: skip
+    except Exception as exc:
+        if engine != "auto" or not type(exc).__module__.startswith("numba"):
+            raise
+        # the trace was fine but numba could not compile it: "auto" promises a result, so the numpy engine runs
+        return simulate_numpy(
+            design, plan, hist, x_history, save_derivative=save_derivative, blowup_threshold=blowup_threshold
+        )
 
 
 def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: object, engine: str) -> str:

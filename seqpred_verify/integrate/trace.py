@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import SeqpredError
+
 __all__ = ["Sym", "Traced", "TraceBlocked", "TracedFunction", "trace", "apply", "apply_all"]
 
 _HERE = os.path.abspath(__file__)
@@ -41,7 +43,7 @@ _UNARY_METHODS = (
 ).split()
 
 
-class TraceBlocked(Exception):
+class TraceBlocked(SeqpredError):
     """The function does something a trace cannot record; ``construct`` says what, ``where`` the source line."""
 
     def __init__(self, construct: str, where: str = "") -> None:
@@ -237,7 +239,7 @@ def _codegen(name: str, n_in: int, outputs: np.ndarray) -> str:
         if not isinstance(v, Sym):
             if v is None:
                 raise TraceBlocked("an output entry that was never assigned (np.empty without a value)")
-            return repr(bool(v)) if isinstance(v, bool | np.bool_) else repr(float(_number(v)))
+            return _literal(v)
         key = id(v)
         if key in names:
             return names[key]
@@ -261,11 +263,21 @@ def _codegen(name: str, n_in: int, outputs: np.ndarray) -> str:
     return "\n".join([f"def {name}({params}):", *lines, *body, ""])
 
 
+def _literal(v: Any) -> str:
+    """Source text of a constant; non-finite floats as ``np.nan`` / ``np.inf`` (``repr`` gives bare names)."""
+    if isinstance(v, bool | np.bool_):
+        return repr(bool(v))
+    x = float(_number(v))
+    if np.isnan(x):
+        return "np.nan"
+    return repr(x) if np.isfinite(x) else ("np.inf" if x > 0 else "(-np.inf)")
+
+
 def _expr(node: Sym, names: dict[int, str]) -> str:
     if node.op == "in":
         arg, idx = node.args
         return f"a{arg}[{', '.join(map(str, idx))}]" if idx else f"a{arg}[0]"
-    a = [names[id(x)] if isinstance(x, Sym) else repr(x) for x in node.args]
+    a = [names[id(x)] if isinstance(x, Sym) else _literal(x) for x in node.args]
     if node.op in _BINARY_OPS:
         return f"({a[0]} {_BINARY_OPS[node.op]} {a[1]})"
     if node.op == "negative":
