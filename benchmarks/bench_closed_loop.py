@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -131,6 +133,29 @@ def time_numpy(case: str, h: float) -> float:
     """Seconds of one numpy-engine trajectory at step h (one run: it is the slow reference)."""
     design, x0, z0, _ = loop(case)
     return best_time(lambda: simulate(design, x0, z0, T=T, h=h, save_dt=GRID, engine="numpy"), 1)
+
+
+def jitcdde_crash(name: str) -> str:
+    """Empty when JiTCDDE integrates case ``name`` (T = 1, rtol 1e-6) in a child process, else how it died.
+
+    JiTCDDE's compiled module can segfault (it does on CHAIN): in this process that would end the whole
+    benchmark run, so each case is first tried in a child.
+    """
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1]); import jitcdde_loops as J; "
+        "J.run(sys.argv[2], rtol=1e-6, atol=1e-8, T=1.0, dt_out=0.1, module_dir=sys.argv[3])"
+    )
+    peers = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers")
+    proc = subprocess.run(
+        [sys.executable, "-c", code, peers, name, JITCDDE_DIR], capture_output=True, text=True, timeout=1800
+    )
+    if proc.returncode == 0:
+        return ""
+    if proc.returncode < 0:
+        sig = signal.Signals(-proc.returncode).name
+        return f"JiTCDDE crashes (signal {-proc.returncode}, {sig}) on its first steps"
+    last = (proc.stderr.strip().splitlines() or ["no message"])[-1]
+    return f"JiTCDDE fails (exit {proc.returncode}: {last[:160]})"
 
 
 def time_jitcdde(name: str, rtol: float, J, repeat: int) -> float:
@@ -286,13 +311,17 @@ def run(quick: bool = False, cases: Sequence[str] = tuple(CASES)) -> tuple[str, 
         ref, conv = reference(case)
         t_ref = time.perf_counter() - t0
         t0 = time.perf_counter()
-        J.build(jcase, JITCDDE_DIR)
-        info = J.BUILD_INFO[(jcase, False)]
-        build = (
-            f"compiled in {info['compile_s']:.1f} s" if "compile_s" in info else f"loaded from {JITCDDE_DIR}"
-        ) + f" ({time.perf_counter() - t0:.1f} s)"
+        crash = jitcdde_crash(jcase)
+        if crash:
+            build, jit = crash, []
+        else:
+            J.build(jcase, JITCDDE_DIR)
+            info = J.BUILD_INFO[(jcase, False)]
+            build = (
+                f"compiled in {info['compile_s']:.1f} s" if "compile_s" in info else f"loaded from {JITCDDE_DIR}"
+            ) + f" ({time.perf_counter() - t0:.1f} s)"
+            jit = jitcdde_ladder(jcase, ref, J, quick)
         mine = ours_ladder(case, ref)
-        jit = jitcdde_ladder(jcase, ref, J, quick)
         print(
             f"{case}: reference diff {conv:.2e}; ours {[(f'{h:.4g}', f'{e:.1e}') for h, e in mine]}; "
             f"jitcdde {[(f'{r:.0e}', f'{e:.1e}') for r, e, _ in jit]}",
@@ -300,7 +329,7 @@ def run(quick: bool = False, cases: Sequence[str] = tuple(CASES)) -> tuple[str, 
         )
         details.append(
             f"**{case}** ({name}): reference h = 1/2560 vs 1/1280 differ by {conv:.2e} (so the reference "
-            f"is within about {conv / 15:.1e}); {t_ref:.1f} s. JiTCDDE module {build}.\n\n"
+            f"is within about {conv / 15:.1e}); {t_ref:.1f} s. JiTCDDE module: {build}.\n\n"
             + markdown_table(["our h", "max error"], [(f"{h:.5g}", f"{e:.2e}") for h, e in mine])
             + "\n\n"
             + markdown_table(
@@ -317,7 +346,9 @@ def run(quick: bool = False, cases: Sequence[str] = tuple(CASES)) -> tuple[str, 
             t1 = time_ours(case, h, 1, 5)
             tb = time_ours(case, h, B, 1)
             tn = time_numpy(case, h)
-            if j is None:
+            if crash:
+                jt, jcol = float("nan"), ("crashes", crash, "")
+            elif j is None:
                 jt, jcol = float("nan"), ("not reached", f"best {min(e for _, e, _ in jit):.1e}", "")
             else:
                 jt = time_jitcdde(jcase, j[0], J, 1 if quick or j[2] > 1.0 else 3)

@@ -40,6 +40,21 @@ print(time.perf_counter() - t1)
 """
 
 
+def import_seconds(repeat: int = 5) -> tuple[float, float]:
+    """Best-of-``repeat`` wall time of ``import seqpred_verify`` in a fresh process, and of the bare interpreter."""
+    env = dict(os.environ, PYTHONPATH=ROOT, OPENBLAS_NUM_THREADS="1")
+
+    def best(code: str) -> float:
+        times = []
+        for _ in range(repeat):
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, check=True)
+            times.append(time.perf_counter() - t)
+        return min(times)
+
+    return best("import seqpred_verify"), best("pass")
+
+
 def first_call_seconds(cache_dir: str | None, engine: str = "lure") -> float:
     """Seconds of the first simulate call of ``engine`` on O1 in a fresh process (cold: an empty numba cache)."""
     env = dict(os.environ, PYTHONPATH=ROOT, OPENBLAS_NUM_THREADS="1")
@@ -57,7 +72,9 @@ def goals_section(goals: list[tuple[str, float, float, float]], batch: int) -> s
     for case, target, s1, sb in goals:
 
         def verdict(x: float, need: float) -> str:
-            return "JiTCDDE does not reach it" if not np.isfinite(x) else ("met" if x >= need else "not met")
+            if not np.isfinite(x):
+                return "JiTCDDE does not reach it or fails (table below)"
+            return "met" if x >= need else "not met"
 
         rows.append(
             (
@@ -81,6 +98,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     header = machine()
+    imp = import_seconds()
+    print(f"import: {imp[0]:.2f} s (bare interpreter {imp[1]:.2f} s)", flush=True)
     first = {}
     for engine in ("lure", "compiled"):
         with tempfile.TemporaryDirectory() as cold:
@@ -112,6 +131,12 @@ with that cache (loading): Lur'e kernel (16 lanes, batch of 8) {first["lure"][0]
 {first["lure"][1]:.2f} s warm; the traced kernel of the user's functions (one trajectory)
 {first["compiled"][0]:.1f} s cold, {first["compiled"][1]:.2f} s warm. Later calls in the same process pay
 neither; `seqpred-verify warmup` fills the cache for every built-in example (for CI caches).
+
+## Import time
+
+`import seqpred_verify` in a fresh process: {imp[0]:.2f} s wall, of which the bare interpreter's start is
+{imp[1]:.2f} s (best of 5); cvxpy, clarabel, matplotlib and numba are imported only where used
+(tests/test_import.py checks `sys.modules`).
 
 ## Goals (issue): speed-up over JiTCDDE at matched accuracy
 
