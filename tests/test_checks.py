@@ -120,7 +120,14 @@ def test_pendulum_o1():
     # no theorem applies, yet the cascade certifies the loop at m = 20 (its rate is half the observer's)
     gas = checks["gas.certificate"]
     assert gas.verdict == "holds" and gas.certified
-    assert gas.evidence["rate"] == pytest.approx(0.5 * checks["assumption2"].evidence["rate"], rel=1e-12)
+    observer_block = checks["stage.certificate"].evidence["observer"]
+    assert gas.evidence["rate"] == pytest.approx(0.5 * observer_block["rate"], rel=1e-12)
+    # the cascade's own observer search stops at rtol 1e-2: at most the assumption2 rate, and within 2 % of it
+    assert (
+        0.98 * checks["assumption2"].evidence["rate"]
+        <= observer_block["rate"]
+        <= checks["assumption2"].evidence["rate"]
+    )
 
 
 def lambert_rate(a: float, b: float, r: float) -> float:

@@ -152,7 +152,7 @@ def test_user_design_through_every_command(user_dir: pathlib.Path) -> None:
 def test_a_path_to_a_file_and_a_bare_design(user_dir: pathlib.Path) -> None:
     out = cli(user_dir, "check", "designs/rig.py:bare")
     assert out.returncode == 0, out.stderr
-    assert "13 holds, 0 violated, 0 inconclusive" in out.stdout
+    assert "16 holds, 0 violated, 0 inconclusive" in out.stdout
 
 
 @pytest.mark.parametrize(
