@@ -13,14 +13,18 @@ from proofs._obligation import Obligation, refuted, run_obligation, verified
 from proofs.example_v import rho_infimum
 from proofs.section6 import certified_constants
 
+#: The whole-loop certificates of the three Section VI designs (about 30 s together, most of this file's time):
+#: run by the slow test below; tests/test_cascade.py certifies S1 and O1 in the default suite.
+SLOW_IDS = ("cascade.S1", "cascade.S2", "cascade.O1")
+
 
 @pytest.fixture(scope="module")
 def results() -> dict[str, object]:
-    return {r.id: r for r in run.run_all()}
+    return {r.id: r for r in run.run_all([ob.id for ob in run.ALL if ob.id not in SLOW_IDS])}
 
 
 def test_every_obligation_ran(results):
-    assert set(results) == {ob.id for ob in run.ALL}
+    assert set(results) | set(SLOW_IDS) == {ob.id for ob in run.ALL}
     assert not [r.id for r in results.values() if r.verdict == "error"]
     labels = [
         "dv1",
@@ -173,3 +177,10 @@ def test_report_is_deterministic(results, tmp_path):
     assert out.read_text().count("\n## ") == 2 and "refuted" in out.read_text()
     assert run.main(["--only", "no-such-id"]) == 2
     assert run.main(["--list"]) == 0
+
+
+@pytest.mark.slow
+def test_the_section_vi_designs_are_certified_by_the_cascade():
+    """proofs/cascade.py's instances: S1 (m = 4), S2 (m = 8) and O1 (m = 20) certified, as proofs/REPORT.md says."""
+    found = {r.id: r for r in run.run_all(list(SLOW_IDS))}
+    assert {k: r.verdict for k, r in found.items()} == dict.fromkeys(SLOW_IDS, "verified")

@@ -368,7 +368,10 @@ def test_divergence_is_certain_or_the_point_is_undecided(tmp_path: Path) -> None
     (rec,) = blown.records
     assert (rec.verdict, rec.divergence, rec.blown_up) == ("violated", "blow-up", 2) and "blew up" in rec.failure
     # a stable loop whose f turns NaN on the way to 0 is not a divergence: undecided
-    spec = SweepSpec(nan_band_factory, m=(2,), d=(1.0,), eps=(1.0,), n_histories=2, T=20.0, extensions=1)
+    # (numpy engine: a traced kernel of this f would be compiled for this one test, about 30 s cold)
+    spec = SweepSpec(
+        nan_band_factory, m=(2,), d=(1.0,), eps=(1.0,), n_histories=2, T=20.0, extensions=1, engine="numpy"
+    )
     (rec,) = run_sweep(spec, tmp_path / "nan.jsonl", executor="serial", progress=False).records
     assert (rec.verdict, rec.divergence, rec.blown_up, rec.extensions) == ("inconclusive", "", 2, 1)
     assert "non-finite" in rec.failure and "not evidence of growth" in rec.failure
