@@ -94,8 +94,12 @@ class LureDDE:
         return mats[0], [(dl, mats[j + 1]) for j, dl in enumerate(self.delays)]
 
 
-def _structure(system: RetardedSystem, argument: str) -> LureStructure:
-    """The structured form of ``system`` (an :class:`InputError` when it has none)."""
+def _structure(
+    system: object,
+    argument: str,
+    fix: str = "build it with lure_system(...), or use simulation evidence (checks.check_assumptions)",
+) -> LureStructure:
+    """The structured form of ``system`` (an :class:`InputError` when it has none; ``fix`` says what to do)."""
     if not isinstance(system, RetardedSystem):
         raise InputError("system", system, "must be a RetardedSystem", "build it with lure_system(...)")
     if system.structure is None:
@@ -103,7 +107,7 @@ def _structure(system: RetardedSystem, argument: str) -> LureStructure:
             "system",
             system.name,
             f"must have the structured (Lur'e) form for {argument}",
-            "build it with lure_system(...), or use simulation evidence (checks.check_assumptions)",
+            fix,
         )
     return system.structure
 

@@ -64,7 +64,7 @@ from .._validate import positive
 from ..control.design import OutputFeedbackDesign, StateFeedbackDesign, linear_controller
 from ..errors import InputError
 from ..model.system import RetardedSystem
-from .lure import LureDDE, closed_loop_dde, observer_error_dde
+from .lure import LureDDE, _structure, closed_loop_dde, observer_error_dde
 
 __all__ = ["StageDynamics", "stage_block", "stage_dynamics", "open_loop_dde"]
 
@@ -72,15 +72,9 @@ _SAME_DELAY = 1e-12  # relative: a spacing this close to a state delay is merged
 
 
 def _structured(system: object, what: str) -> RetardedSystem:
-    if not isinstance(system, RetardedSystem):
-        raise InputError("system", system, "must be a RetardedSystem", "build it with lure_system(...)")
-    if system.structure is None:
-        raise InputError(
-            "system",
-            system.name,
-            f"must have the structured (Lur'e) form for {what}",
-            "build it with lure_system(...); cascade_certificate gives a general system the Lipschitz/Halanay route",
-        )
+    _structure(system, what, "build it with lure_system(...); cascade_certificate gives a general system the "
+               "Lipschitz/Halanay route")  # fmt: skip
+    assert isinstance(system, RetardedSystem)
     return system
 
 
