@@ -187,3 +187,28 @@ def test_bad_input():
         check_assumptions("pendulum")
     with pytest.raises(InputError):
         check_assumptions(user_system(), controller=lambda x: -x)
+
+
+def test_alpha_output_is_checked_at_every_call():
+    """Issue #18: alpha's output reached the user's f unchecked in the simulation evidence. A list is converted
+    (the same verdicts as the array), another shape is an InputError naming ``alpha`` and what it returned."""
+    system = user_system()
+    calls = [0]
+
+    def alpha_list(x):
+        return (-np.tanh(x)).tolist()
+
+    def alpha_shape(x):  # right on the zero check (call 1), one column too many from the simulation on
+        calls[0] += 1
+        u = -np.tanh(x)
+        return u if calls[0] == 1 else np.concatenate([u, u], axis=-1)
+
+    def verdicts(alpha):
+        return {c.id: c.verdict for c in check_assumptions(system, controller=Controller(alpha), n_samples=64, T=8.0)}
+
+    assert verdicts(alpha_list) == verdicts(lambda x: -np.tanh(x))
+    with pytest.raises(InputError) as info:
+        check_assumptions(system, controller=Controller(alpha_shape), n_samples=64, T=8.0)
+    message = str(info.value)  # the simulation evidence's call: 8 histories of 2 components
+    assert info.value.argument == "alpha" and "shape (8, 2)" in message
+    assert "returned ndarray with shape (8, 4)" in message

@@ -44,7 +44,7 @@ from hypothesis import strategies as st
 import seqpred_verify as sv
 from seqpred_verify.certificates import spectral_abscissa
 from seqpred_verify.control.examples import linear_scalar_system
-from seqpred_verify.errors import SeqpredError
+from seqpred_verify.errors import InputError, SeqpredError
 from seqpred_verify.verify import strategies
 from seqpred_verify.verify.sweep import SweepSpec, load_records
 
@@ -277,13 +277,42 @@ def _simulates_like_its_twin(target: str, mis: Misbehaviour, batch: int = 1) -> 
 
 
 def _linearises_or_refuses() -> object:
-    """Reproducer: the sweep's linearisation of an f whose output has an extra column raises InputError."""
+    """Reproducer: the sweep's linearisation of an f whose output has an extra column raises an InputError naming
+    ``f``, the shape it returned and the shape expected."""
     from seqpred_verify.analysis.stages import exact_plant_rate
 
-    try:
-        return exact_plant_rate(design("f", Misbehaviour("shape", "extra", 2), False))  # call 1: the system's probe
-    except SeqpredError:
-        return None
+    with pytest.raises(InputError) as info:
+        exact_plant_rate(design("f", Misbehaviour("shape", "extra", 2), False))  # call 1: the system's probe
+    assert info.value.argument == "f" and "shape (2, 1)" in str(info.value) and "shape (2, 2)" in str(info.value)
+    return info.value
+
+
+def _writes_are_refused() -> object:
+    """Reproducer: an f (or alpha) that writes into its inputs gets read-only arrays on every path that calls it
+    (numpy closed loop, solve_dde of the simulation evidence): the write raises the user's own ValueError, or the
+    result is its clean twin's."""
+    x = np.linspace(0.3, 1.0, 2)[:, None]
+    cases = [("f", "first", 2), ("f", "all", 2), ("f", "last", 2), ("alpha", "first", 1)]
+    for target, which, at in cases:
+        mis = Misbehaviour("mutate", which, at)
+        try:
+            hostile = sv.simulate(design(target, mis, False), x, 0.2, T=2.0, h_max=0.05, engine="numpy")
+        except ValueError as exc:
+            assert _user_frame(exc) and "read-only" in str(exc), (target, which, exc)
+            continue
+        clean = sv.simulate(design(target, mis, True), x, 0.2, T=2.0, h_max=0.05, engine="numpy")
+        assert _same(hostile, clean), f"{target} writing into argument {which}: a wrong trajectory"
+    rhs_calls = [0]
+
+    def user_function(t: float, y: np.ndarray, lagged: tuple, started: tuple) -> np.ndarray:
+        rhs_calls[0] += 1
+        y *= 0.5  # the right-hand side of solve_dde writes into the state
+        return -y
+
+    with pytest.raises(ValueError, match="read-only"):
+        sv.solve_dde(user_function, sv.ConstantHistory([[1.0]]), 1.0, [])
+    assert rhs_calls[0] == 1
+    return None
 
 
 def _checks_like_its_twin(target: str, mis: Misbehaviour) -> Callable[[], object]:
@@ -304,12 +333,6 @@ def _checks_like_its_twin(target: str, mis: Misbehaviour) -> Callable[[], object
 
 ENGINE = "outputs are validated on the first call only (issue #18 items 9-10: h/engine)"
 KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = [
-    (
-        f"closed loops and checks: alpha's output reaches f unchecked (a list or a wrong shape from alpha makes the "
-        f"user's own f raise TypeError or ValueError) ({ENGINE}; verify/checks.py builds f(x, xd, alpha(x)) too)",
-        _raised_in("_f", TypeError, ValueError),
-        _checks_like_its_twin("alpha", Misbehaviour("dtype", "list", 1)),
-    ),
     (
         "closed loop: an f that writes into its input x corrupts the integrator's state (the state is not handed "
         "over read-only: issue #18 items 9-10, h/engine)",
@@ -373,8 +396,13 @@ FIXED: list[tuple[str, Callable[[], object]]] = [
         f"dropped: a wrong trajectory (realness not checked: {ENGINE})",
         _simulates_like_its_twin("f", Misbehaviour("dtype", "complex", 1)),
     ),
+    (
+        "closed loops and checks: alpha's output reaches f unchecked (a list or a wrong shape from alpha makes the "
+        "user's own f raise TypeError or ValueError) (verify/checks.py built f(x, xd, alpha(x)) unchecked)",
+        _checks_like_its_twin("alpha", Misbehaviour("dtype", "list", 1)),
+    ),
 ]
-"""(defect, minimal reproducer) of defects the hostile suite found and h/engine fixed: each reproducer must pass."""
+"""(defect, minimal reproducer) of defects the hostile suite found and h/engine or h/hostile2 fixed: each must pass."""
 
 
 @pytest.mark.parametrize(

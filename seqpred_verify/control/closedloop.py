@@ -85,7 +85,7 @@ def _inputs(plan: LoopPlan, controller: Controller, p: int, X: np.ndarray, lagge
         z, on = np.concatenate([lagged[0], X[:, -1:]], axis=1), np.append(started[0], True)
     else:
         z, on = lagged[0], started[0]
-    U = called("controller", controller.alpha, (*z.shape[:2], p), z)
+    U = called("alpha", controller.alpha, (*z.shape[:2], p), z)
     return np.where(on[None, :, None], U, 0.0)
 
 

@@ -80,6 +80,7 @@ from ..certificates import (
     observer_error_dde,
     stability_certificate,
 )
+from ..control.closedloop import called
 from ..control.design import Controller, Observer, OutputFeedbackDesign, StateFeedbackDesign
 from ..control.theorems import MBound, output_bounds, state_bounds
 from ..errors import InputError
@@ -375,8 +376,9 @@ def _assumption1(
     delays, f = system.delays, system.f
 
     def rhs(t: float, y: np.ndarray, lagged: tuple, started: tuple) -> np.ndarray:
-        xd = lagged[0] if delays else np.zeros((y.shape[0], 0, system.n))
-        return f(y, xd, controller(y))
+        B = y.shape[0]
+        xd = lagged[0] if delays else np.zeros((B, 0, system.n))
+        return called("f", f, (B, system.n), y, xd, called("alpha", controller.alpha, (B, system.p), y))
 
     s = system.structure
     if s is None or controller.K is None:
@@ -401,10 +403,13 @@ def _assumption2(
     assert h is not None
 
     def rhs(t: float, y: np.ndarray, lagged: tuple, started: tuple) -> np.ndarray:
+        B = y.shape[0]
         x, xh = y[:, :n], y[:, n:]
-        xd = lagged[0] if k else np.zeros((y.shape[0], 0, 2 * n))
-        u = controller(x) if controller is not None else np.zeros((y.shape[0], system.p))
-        return np.concatenate([f(x, xd[:, :, :n], u), F(xh, xd[:, :, n:], u, h(x))], axis=1)
+        xd = lagged[0] if k else np.zeros((B, 0, 2 * n))
+        u = called("alpha", controller.alpha, (B, system.p), x) if controller is not None else np.zeros((B, system.p))
+        yx = called("h", h, (B, system.q), x)
+        dx, dxh = called("f", f, (B, n), x, xd[:, :, :n], u), called("observer", F, (B, n), xh, xd[:, :, n:], u, yx)
+        return np.concatenate([dx, dxh], axis=1)
 
     s = system.structure
     if s is None or s.H is None or observer.L is None or "structure.F" not in hyps:
@@ -668,15 +673,14 @@ def check_assumptions(
     n_samples, T = positive_int("n_samples", n_samples), positive("T", T)
     n, k, p = system.n, system.k, system.p
     zx, zd, zu = np.zeros((1, n)), np.zeros((1, k, n)), np.zeros((1, p))
-    checks = [_zero("zero.f", "f(0, 0)", np.asarray(system.f(zx, zd, zu), dtype=float)[0])]
+    checks = [_zero("zero.f", "f(0, 0)", called("f", system.f, (1, n), zx, zd, zu)[0])]
     if system.h is not None:
-        checks.append(_zero("zero.h", "h(0)", np.asarray(system.h(zx), dtype=float)[0]))
+        checks.append(_zero("zero.h", "h(0)", called("h", system.h, (1, system.q), zx)[0]))
     if controller is not None:
-        checks.append(_zero("zero.alpha", "alpha(0)", np.asarray(controller(zx), dtype=float)[0]))
+        checks.append(_zero("zero.alpha", "alpha(0)", called("alpha", controller.alpha, (1, p), zx)[0]))
     if observer is not None:
-        checks.append(
-            _zero("zero.F", "F(0, 0, 0)", np.asarray(observer.F(zx, zd, zu, np.zeros((1, system.q))), dtype=float)[0])
-        )
+        zy = np.zeros((1, system.q))
+        checks.append(_zero("zero.F", "F(0, 0, 0)", called("observer", observer.F, (1, n), zx, zd, zu, zy)[0]))
     hyps = structure_hypotheses(system, controller, observer, seed=seed)
     lf = _lipschitz_f(system, "full", n_samples, seed, hyps)
     lff = _lipschitz_f(system, "state", n_samples, seed, hyps)
