@@ -340,12 +340,6 @@ KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = [
         _simulates_like_its_twin("f", Misbehaviour("mutate", "first", 1)),
     ),
     (
-        "analysis: jacobians_at_origin (analysis/stages.py) reshapes f's output unchecked: ValueError instead of "
-        "an InputError for an output of the wrong shape (reached by run_sweep's linearisation)",
-        _raised_in("stages.py", ValueError, text="cannot reshape"),
-        _linearises_or_refuses,
-    ),
-    (
         "checks: one NaN from f during assumption1's simulation evidence makes it 'violated' (its clean twin's: "
         "'inconclusive', decay supported): verify/checks.py _simulate_decay counts a non-finite state as growth",
         _false("check_assumptions", "kind='nonfinite'", "'assumption1'"),
@@ -400,6 +394,11 @@ FIXED: list[tuple[str, Callable[[], object]]] = [
         "closed loops and checks: alpha's output reaches f unchecked (a list or a wrong shape from alpha makes the "
         "user's own f raise TypeError or ValueError) (verify/checks.py built f(x, xd, alpha(x)) unchecked)",
         _checks_like_its_twin("alpha", Misbehaviour("dtype", "list", 1)),
+    ),
+    (
+        "analysis: jacobians_at_origin (analysis/stages.py) reshapes f's output unchecked: ValueError instead of "
+        "an InputError for an output of the wrong shape (reached by run_sweep's linearisation)",
+        _linearises_or_refuses,
     ),
 ]
 """(defect, minimal reproducer) of defects the hostile suite found and h/engine or h/hostile2 fixed: each must pass."""

@@ -13,6 +13,7 @@ from seqpred_verify.analysis.stages import (
     check_stage_inequalities,
     check_stage_inequality,
     exact_stage_rates,
+    jacobians_at_origin,
     stage_errors,
 )
 from seqpred_verify.analysis.table import format_stage_table, stage_table
@@ -176,3 +177,18 @@ def test_stage_table_linear_scalar():
     assert len(table.estimates) == len(table.checks) == 10
     text = format_stage_table(table)
     assert "linear-scalar" in text and "none" in text and text.count("\n") >= 7
+
+
+def test_jacobians_at_origin_of_a_linear_field_and_a_wrong_shape():
+    """The central differences of x' = A0 x + A1 x(t - 1) are A0 and A1 (to rounding); an output of another shape
+    is an InputError naming the map, the shape it returned and the one expected (issue #18: it was reshaped)."""
+    A0, A1 = np.array([[0.0, 1.0], [-2.0, -3.0]]), np.array([[0.5, 0.0], [0.25, -1.0]])
+
+    def field(x, xd):
+        return x @ A0.T + xd[:, 0] @ A1.T
+
+    J = jacobians_at_origin(field, 2, 1)
+    assert J == pytest.approx(np.stack([A0, A1]), abs=1e-9)
+    with pytest.raises(InputError) as info:
+        jacobians_at_origin(lambda x, xd: np.concatenate([field(x, xd), x], axis=-1), 2, 1, "g")
+    assert info.value.argument == "g" and "shape (8, 2)" in str(info.value) and "shape (8, 4)" in str(info.value)

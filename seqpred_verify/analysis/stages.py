@@ -56,6 +56,7 @@ import numpy as np
 
 from .._dataset import DatasetIO, Layout
 from ..certificates import SpectralResult, halanay_rate, spectral_abscissa
+from ..control.closedloop import called
 from ..control.design import OutputFeedbackDesign, StateFeedbackDesign
 from ..control.result import ClosedLoopResult
 from ..control.theorems import BoundKind, StageConstants, output_stage_constants, state_stage_constants
@@ -795,26 +796,29 @@ def check_increment_estimate(
     )
 
 
-def jacobians_at_origin(func: Callable[[np.ndarray, np.ndarray], np.ndarray], n: int, k: int) -> np.ndarray:
+def jacobians_at_origin(
+    func: Callable[[np.ndarray, np.ndarray], np.ndarray], n: int, k: int, name: str = "func"
+) -> np.ndarray:
     """``d func / d(x, xd_1..xd_k)`` at the origin by central differences, shape ``(k + 1, n, n)``.
 
-    ``func(x, xd)`` is vectorised like a vector field without input (``x``: (..., n), ``xd``: (..., k, n)).
+    ``func(x, xd)`` is vectorised like a vector field without input (``x``: (..., n), ``xd``: (..., k, n)); an
+    output of another shape or not real raises :class:`~seqpred_verify.errors.InputError` naming ``name``.
     """
     step = _JACOBIAN_STEP
     probes = np.einsum("ab,cd->acbd", np.eye(k + 1), np.eye(n)).reshape((k + 1) * n, k + 1, n) * step
     both = np.concatenate([probes, -probes])
-    out = np.asarray(func(both[:, 0], both[:, 1:]), dtype=float).reshape(2, k + 1, n, n)  # [sign, slot, col, row]
+    out = called(name, func, (len(both), n), both[:, 0], both[:, 1:]).reshape(2, k + 1, n, n)  # [sign, slot, col, row]
     return np.swapaxes((out[0] - out[1]) / (2.0 * step), 1, 2)
 
 
 def exact_plant_rate(design: StateFeedbackDesign | OutputFeedbackDesign) -> SpectralResult:
     """Exact rate of the delay-free closed loop ``x' = f(x, xd, alpha(x))`` (Assumption 1, (s2)) linearised at 0."""
-    system, alpha = design.system, design.controller
+    system, alpha = design.system, design.controller.alpha
 
     def loop(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-        return system.f(x, xd, alpha(x))
+        return called("f", system.f, (len(x), system.n), x, xd, called("alpha", alpha, (len(x), system.p), x))
 
-    J = jacobians_at_origin(loop, system.n, system.k)
+    J = jacobians_at_origin(loop, system.n, system.k, "f(x, xd, alpha(x))")
     return spectral_abscissa(J[0], [(dl, J[j + 1]) for j, dl in enumerate(system.delays)])
 
 
@@ -831,7 +835,7 @@ def exact_stage_rates(design: StateFeedbackDesign | OutputFeedbackDesign) -> Exa
     if isinstance(design, StateFeedbackDesign):
 
         def pred(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            return system.f(x, xd, np.zeros(x.shape[:-1] + (p,)))
+            return called("f", system.f, (len(x), n), x, xd, np.zeros((len(x), p)))
 
         obs_map = None
     else:
@@ -839,17 +843,18 @@ def exact_stage_rates(design: StateFeedbackDesign | OutputFeedbackDesign) -> Exa
         assert h is not None
 
         def pred(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            return F(x, xd, np.zeros(x.shape[:-1] + (p,)), h(x))
+            y = called("h", h, (len(x), system.q), x)
+            return called("observer", F, (len(x), n), x, xd, np.zeros((len(x), p)), y)
 
         def obs_map(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            return F(x, xd, np.zeros(x.shape[:-1] + (p,)), np.zeros(x.shape[:-1] + (system.q,)))
+            return called("observer", F, (len(x), n), x, xd, np.zeros((len(x), p)), np.zeros((len(x), system.q)))
 
-    J = jacobians_at_origin(pred, n, k)
+    J = jacobians_at_origin(pred, n, k, "the predictor map")
     predictor = spectral_abscissa(
         J[0], [(dl, J[j + 1]) for j, dl in enumerate(delays)] + [(design.spacing, -design.gain * np.eye(n))]
     )
     observer = None
     if obs_map is not None:
-        JF = jacobians_at_origin(obs_map, n, k)
+        JF = jacobians_at_origin(obs_map, n, k, "the observer map")
         observer = spectral_abscissa(JF[0], [(dl, JF[j + 1]) for j, dl in enumerate(delays)])
     return ExactRates(predictor, observer, J)
