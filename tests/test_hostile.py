@@ -334,12 +334,6 @@ def _checks_like_its_twin(target: str, mis: Misbehaviour) -> Callable[[], object
 ENGINE = "outputs are validated on the first call only (issue #18 items 9-10: h/engine)"
 KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = [
     (
-        "closed loop: an f that writes into its input x corrupts the integrator's state (the state is not handed "
-        "over read-only: issue #18 items 9-10, h/engine)",
-        _false("kind='mutate'"),
-        _simulates_like_its_twin("f", Misbehaviour("mutate", "first", 1)),
-    ),
-    (
         "checks: one NaN from f during assumption1's simulation evidence makes it 'violated' (its clean twin's: "
         "'inconclusive', decay supported): verify/checks.py _simulate_decay counts a non-finite state as growth",
         _false("check_assumptions", "kind='nonfinite'", "'assumption1'"),
@@ -394,6 +388,11 @@ FIXED: list[tuple[str, Callable[[], object]]] = [
         "closed loops and checks: alpha's output reaches f unchecked (a list or a wrong shape from alpha makes the "
         "user's own f raise TypeError or ValueError) (verify/checks.py built f(x, xd, alpha(x)) unchecked)",
         _checks_like_its_twin("alpha", Misbehaviour("dtype", "list", 1)),
+    ),
+    (
+        "closed loop: an f that writes into its input x corrupts the integrator's state (the state is not handed "
+        "over read-only: issue #18 items 9-10)",
+        _writes_are_refused,
     ),
     (
         "analysis: jacobians_at_origin (analysis/stages.py) reshapes f's output unchecked: ValueError instead of "
