@@ -212,3 +212,21 @@ def test_alpha_output_is_checked_at_every_call():
     message = str(info.value)  # the simulation evidence's call: 8 histories of 2 components
     assert info.value.argument == "alpha" and "shape (8, 2)" in message
     assert "returned ndarray with shape (8, 4)" in message
+
+
+def test_non_finite_value_at_the_origin_is_inconclusive():
+    """Issue #18: f(0, 0) = NaN shows nothing about the equilibrium (inconclusive, the value in the evidence); a
+    finite nonzero component beside it still shows that the origin is not an equilibrium (violated)."""
+
+    def nan_at_origin(x, xd, u):
+        return np.where(np.all(x == 0, axis=-1, keepdims=True), np.nan, -x + u)
+
+    def nan_and_offset(x, xd, u):  # (NaN, 0.5) at the origin, finite elsewhere
+        first = np.where(np.all(x == 0, axis=-1, keepdims=True), np.nan, -x[..., :1])
+        return np.concatenate([first, x[..., 1:] + 0.5], axis=-1)
+
+    zero = by_id(check_assumptions(RetardedSystem(f=nan_at_origin, n=1, p=1), n_samples=64))["zero.f"]
+    assert zero.verdict == "inconclusive" and not zero.certified and np.isnan(zero.evidence["value"]).all()
+    assert "not a finite number" in zero.message
+    zero = by_id(check_assumptions(RetardedSystem(f=nan_and_offset, n=2, p=1), n_samples=64))["zero.f"]
+    assert zero.verdict == "violated" and zero.certified and zero.evidence["norm"] == 0.5

@@ -339,12 +339,6 @@ KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = [
         _false("check_assumptions", "kind='nonfinite'", "'assumption1'"),
         _checks_like_its_twin("f", Misbehaviour("nonfinite", "nan", 400)),
     ),
-    (
-        "checks: f(0, 0) = NaN gives zero.f 'violated' ('the origin is not an equilibrium') instead of an InputError "
-        "or 'inconclusive' (verify/checks.py _zero)",
-        _false("check_assumptions", "kind='nonfinite'", "'zero.f'"),
-        _checks_like_its_twin("f", Misbehaviour("nonfinite", "nan", 2)),
-    ),
 ]
 """(defect, matcher of (api, exception or detail), minimal reproducer) of the open defects (each has an xfail)."""
 
@@ -398,6 +392,11 @@ FIXED: list[tuple[str, Callable[[], object]]] = [
         "analysis: jacobians_at_origin (analysis/stages.py) reshapes f's output unchecked: ValueError instead of "
         "an InputError for an output of the wrong shape (reached by run_sweep's linearisation)",
         _linearises_or_refuses,
+    ),
+    (
+        "checks: f(0, 0) = NaN gives zero.f 'violated' ('the origin is not an equilibrium') instead of an InputError "
+        "or 'inconclusive' (verify/checks.py _zero)",
+        _checks_like_its_twin("f", Misbehaviour("nonfinite", "nan", 2)),
     ),
 ]
 """(defect, minimal reproducer) of defects the hostile suite found and h/engine or h/hostile2 fixed: each must pass."""

@@ -99,10 +99,21 @@ _STALL = 0.1  # decay whose second-half rate is below this fraction of the first
 
 
 def _zero(id: str, name: str, value: np.ndarray) -> Check:
-    norm = float(np.linalg.norm(value))
-    if norm == 0:  # the paper's condition is exact
+    """``name = 0`` exactly (Section II): "violated" on a finite nonzero component, "inconclusive" when the value
+    is otherwise not a number (a non-finite component shows nothing about the equilibrium)."""
+    finite = np.isfinite(value)
+    norm = float(np.linalg.norm(np.where(finite, value, 0.0)))
+    if norm == 0 and finite.all():  # the paper's condition is exact
         return Check(
             id, "holds", f"{name} = 0 (evaluated exactly).", certified=True, margin=0.0, evidence={"value": value}
+        )
+    if norm == 0:
+        return Check(
+            id,
+            "inconclusive",
+            f"{name} = {value.tolist()} is not a finite number: whether the origin is an equilibrium is not shown; "
+            "make the map finite at the origin.",
+            evidence={"value": value, "non_finite": np.flatnonzero(~finite)},
         )
     return Check(
         id,
