@@ -214,6 +214,33 @@ def test_alpha_output_is_checked_at_every_call():
     assert "returned ndarray with shape (8, 4)" in message
 
 
+def test_non_finite_simulation_is_not_evidence_of_growth():
+    """Issue #18: trajectories of x' = -x that turn NaN (f is NaN beyond |x| = 5) do not contradict decay: the
+    evidence says which and when (at the first step, from the constant histories beyond 5); x' = x that turns NaN
+    beyond 1e5, after growing by more than 1e3 (sweep.GROWTH), contradicts it."""
+
+    def decaying(x, xd, u):
+        return np.where(np.abs(x) > 5.0, np.nan, -x + u)
+
+    def growing(x, xd, u):
+        return np.where(np.abs(x) > 1e5, np.nan, x + u)
+
+    zero = Controller(lambda x: 0.0 * x)
+    a1 = by_id(check_assumptions(RetardedSystem(f=decaying, n=1, p=1), controller=zero, n_samples=64))["assumption1"]
+    starts = np.abs(np.asarray(a1.evidence["histories"])[:, 0])
+    beyond = np.flatnonzero(starts > 5.0)
+    assert beyond.size and beyond.size < len(starts)  # some histories start beyond 5, some inside
+    assert a1.verdict == "inconclusive" and a1.evidence["simulation"] == "not supported" and not a1.certified
+    assert [e["history"] for e in a1.evidence["non_finite"]] == beyond.tolist()
+    assert all(e["t"] == pytest.approx(0.01) for e in a1.evidence["non_finite"])  # the first step (h = 0.01)
+    assert "not evidence of growth" in a1.message
+    inside = np.asarray(a1.evidence["final_over_initial"])[starts <= 5.0]
+    assert inside == pytest.approx(np.exp(-30.0), rel=1e-6)  # the others decay like e^{-t} over T = 30
+    a1 = by_id(check_assumptions(RetardedSystem(f=growing, n=1, p=1), controller=zero, n_samples=64))["assumption1"]
+    assert a1.verdict == "violated" and a1.evidence["simulation"] == "contradicted" and not a1.certified
+    assert a1.evidence["grew"].tolist() == list(range(8))
+
+
 def test_non_finite_value_at_the_origin_is_inconclusive():
     """Issue #18: f(0, 0) = NaN shows nothing about the equilibrium (inconclusive, the value in the evidence); a
     finite nonzero component beside it still shows that the origin is not an equilibrium (violated)."""

@@ -332,14 +332,7 @@ def _checks_like_its_twin(target: str, mis: Misbehaviour) -> Callable[[], object
 
 
 ENGINE = "outputs are validated on the first call only (issue #18 items 9-10: h/engine)"
-KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = [
-    (
-        "checks: one NaN from f during assumption1's simulation evidence makes it 'violated' (its clean twin's: "
-        "'inconclusive', decay supported): verify/checks.py _simulate_decay counts a non-finite state as growth",
-        _false("check_assumptions", "kind='nonfinite'", "'assumption1'"),
-        _checks_like_its_twin("f", Misbehaviour("nonfinite", "nan", 400)),
-    ),
-]
+KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = []
 """(defect, matcher of (api, exception or detail), minimal reproducer) of the open defects (each has an xfail)."""
 
 FIXED: list[tuple[str, Callable[[], object]]] = [
@@ -392,6 +385,11 @@ FIXED: list[tuple[str, Callable[[], object]]] = [
         "analysis: jacobians_at_origin (analysis/stages.py) reshapes f's output unchecked: ValueError instead of "
         "an InputError for an output of the wrong shape (reached by run_sweep's linearisation)",
         _linearises_or_refuses,
+    ),
+    (
+        "checks: one NaN from f during assumption1's simulation evidence makes it 'violated' (its clean twin's: "
+        "'inconclusive', decay supported): verify/checks.py _simulate_decay counts a non-finite state as growth",
+        _checks_like_its_twin("f", Misbehaviour("nonfinite", "nan", 400)),
     ),
     (
         "checks: f(0, 0) = NaN gives zero.f 'violated' ('the origin is not an equilibrium') instead of an InputError "

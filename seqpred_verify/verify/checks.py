@@ -50,9 +50,12 @@ Soundness: every "holds" rests only on what was certified
   (``evidence["contradiction"]``), and the bound is not used (never clipped to an "exact" value).
 * **Simulation supports, never certifies.** Decay of simulated trajectories is labelled ``"supported"``
   (``evidence["simulation"]``: ``"supported"``, ``"not supported"`` or ``"contradicted"``); its verdict is
-  "inconclusive", or "violated" when a trajectory grew. Decay that stalls (the rate over the second half of the
-  horizon below a tenth of that over the first, as for a polynomial decay or trajectories that settle away from 0)
-  is not supported.
+  "inconclusive", or "violated" when a trajectory grew: a finite one ended above its initial size, or one blew up
+  after growing by :data:`~seqpred_verify.verify.sweep.GROWTH` (the sweep's rule). A trajectory that turned
+  non-finite without growing met a non-finite value of the user's maps: not evidence of growth, the evidence is "not
+  supported" (``evidence["non_finite"]``: which trajectories, when). Decay that stalls (the rate over the second half
+  of the horizon below a tenth of that over the first, as for a polynomial decay or trajectories that settle away
+  from 0) is not supported.
 """
 
 from __future__ import annotations
@@ -89,6 +92,7 @@ from ..model.history import ConstantHistory
 from ..model.system import RetardedSystem
 from ..verdict import Check, jsonable
 from .hypotheses import Hypothesis, conditional, sector_hypotheses, slope_hypotheses, structure_hypotheses
+from .sweep import BLOWUP, GROWTH
 
 __all__ = ["check_assumptions", "checks_to_json", "summarize"]
 
@@ -308,7 +312,7 @@ def _simulate_decay(
     rng = np.random.default_rng(seed)
     values = rng.standard_normal((8, blocks * n)) * np.geomspace(0.1, 10.0, 8)[:, None]
     lags = [Lag(system.delays)] if k else []
-    res = solve_dde(rhs, ConstantHistory(values), T, lags, h_max=0.01, save_every=10, blowup_threshold=1e8)
+    res = solve_dde(rhs, ConstantHistory(values), T, lags, h_max=0.01, save_every=10, blowup_threshold=BLOWUP)
     err = res.y[:, :, -n:] - (res.y[:, :, :n] if blocks == 2 else 0.0)
     norm = np.linalg.norm(err, axis=-1)
     start = np.linalg.norm(values[:, -n:] - (values[:, :n] if blocks == 2 else 0.0), axis=-1)
@@ -327,15 +331,36 @@ def _simulate_decay(
         "blown_up": res.blown_up,
         "status": res.message,
     }
-    if np.any(res.blown_up) or np.any(~np.isfinite(ratio)) or np.any(ratio > 1.0):
+    blown = np.asarray(res.blown_up, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        peak = np.max(np.where(np.isfinite(norm), norm, 0.0), axis=1)
+    grew = (blown & (peak >= GROWTH * start)) | (~blown & (ratio > 1.0))
+    if grew.any():
         evidence["simulation"] = "contradicted"
+        evidence["grew"] = np.flatnonzero(grew)
         return Check(
             id,
             "violated",
-            f"{what}: a simulated trajectory grew or blew up (simulation evidence, not "
-            "a proof); the histories are in the evidence.",
+            f"{what}: a simulated trajectory grew (it ended above its initial size, or blew up after growing by "
+            f"{GROWTH:g}: simulation evidence, not a proof); the histories are in the evidence.",
             certified=False,
-            margin=float(-np.nanmax(np.where(np.isfinite(ratio), ratio, np.inf))),
+            margin=-math.inf if (grew & blown).any() else float(-np.max(ratio[grew])),
+            evidence=evidence,
+        )
+    if blown.any():
+        evidence["simulation"] = "not supported"
+        evidence["non_finite"] = [
+            {"history": int(i), "t": float(res.t_blowup[i]), "last_norm": float(peak[i])} for i in np.flatnonzero(blown)
+        ]
+        i = int(np.flatnonzero(blown)[0])
+        return Check(
+            id,
+            "inconclusive",
+            f"{what}: not supported by simulation: {int(blown.sum())} of {len(blown)} trajectories turned non-finite "
+            f"(or passed {BLOWUP:g} within one saved interval) without growing by {GROWTH:g} first, the first "
+            f"(history {i}) at t = {float(res.t_blowup[i]):.6g} from a state of norm {float(peak[i]):.4g} (started at "
+            f"{float(start[i]):.4g}): a non-finite value of the user's maps is not evidence of growth; the histories "
+            "and times are in the evidence.",
             evidence=evidence,
         )
     if np.all(ratio < 1e-3) and not np.any(stalled):
