@@ -303,6 +303,69 @@ def _lipschitz_F(
     return _Constant(bound, rests, contradiction)
 
 
+@dataclass(frozen=True)
+class _Decay:
+    """Figures of the simulated trajectories of :func:`_simulate_decay`, one entry per history."""
+
+    start: np.ndarray  # norm at t = 0
+    ratio: np.ndarray  # final over initial norm (NaN after a blow-up)
+    rates: np.ndarray  # measured rate over the second half of T
+    first: np.ndarray  # measured rate over the first half
+    peak: np.ndarray  # largest finite saved norm
+    blown: np.ndarray  # blew up (non-finite or beyond BLOWUP)
+    t_blowup: np.ndarray
+
+
+def _decay_figures(res: Any, values: np.ndarray, n: int, blocks: int) -> _Decay:
+    """The norms of the simulated state (``blocks = 1``) or observer error (``blocks = 2``) and their rates."""
+    err = res.y[:, :, -n:] - (res.y[:, :, :n] if blocks == 2 else 0.0)
+    norm = np.linalg.norm(err, axis=-1)
+    start = np.linalg.norm(values[:, -n:] - (values[:, :n] if blocks == 2 else 0.0), axis=-1)
+    half = len(res.t) // 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rates = -(np.log(norm[:, -1]) - np.log(norm[:, half])) / (res.t[-1] - res.t[half])
+        first = -(np.log(norm[:, half]) - np.log(start)) / (res.t[half] - res.t[0])
+        peak = np.max(np.where(np.isfinite(norm), norm, 0.0), axis=1)
+    blown = np.asarray(res.blown_up, dtype=bool)
+    return _Decay(start, norm[:, -1] / start, rates, first, peak, blown, res.t_blowup)
+
+
+def _blow_up_check(fig: _Decay, id: str, what: str, evidence: dict[str, Any]) -> Check | None:
+    """ "violated" when a trajectory grew (a finite one ended above its initial size, or one blew up after growing
+    by GROWTH, the sweep's rule), "inconclusive" when one blew up without growing first, else None."""
+    blown = fig.blown
+    grew = (blown & (fig.peak >= GROWTH * fig.start)) | (~blown & (fig.ratio > 1.0))
+    if grew.any():
+        evidence["simulation"] = "contradicted"
+        evidence["grew"] = np.flatnonzero(grew)
+        return Check(
+            id,
+            "violated",
+            f"{what}: a simulated trajectory grew (it ended above its initial size, or blew up after growing by "
+            f"{GROWTH:g}: simulation evidence, not a proof); the histories are in the evidence.",
+            certified=False,
+            margin=-math.inf if (grew & blown).any() else float(-np.max(fig.ratio[grew])),
+            evidence=evidence,
+        )
+    if not blown.any():
+        return None
+    evidence["simulation"] = "not supported"
+    evidence["non_finite"] = [
+        {"history": int(i), "t": float(fig.t_blowup[i]), "last_norm": float(fig.peak[i])} for i in np.flatnonzero(blown)
+    ]
+    i = int(np.flatnonzero(blown)[0])
+    return Check(
+        id,
+        "inconclusive",
+        f"{what}: not supported by simulation: {int(blown.sum())} of {len(blown)} trajectories turned non-finite "
+        f"(or passed {BLOWUP:g} within one saved interval) without growing by {GROWTH:g} first, the first "
+        f"(history {i}) at t = {float(fig.t_blowup[i]):.6g} from a state of norm {float(fig.peak[i]):.4g} (started "
+        f"at {float(fig.start[i]):.4g}): a non-finite value of the user's maps is not evidence of growth; the "
+        "histories and times are in the evidence.",
+        evidence=evidence,
+    )
+
+
 def _simulate_decay(
     rhs: Callable[..., np.ndarray], system: RetardedSystem, blocks: int, T: float, seed: int, id: str, what: str
 ) -> Check:
@@ -313,15 +376,8 @@ def _simulate_decay(
     values = rng.standard_normal((8, blocks * n)) * np.geomspace(0.1, 10.0, 8)[:, None]
     lags = [Lag(system.delays)] if k else []
     res = solve_dde(rhs, ConstantHistory(values), T, lags, h_max=0.01, save_every=10, blowup_threshold=BLOWUP)
-    err = res.y[:, :, -n:] - (res.y[:, :, :n] if blocks == 2 else 0.0)
-    norm = np.linalg.norm(err, axis=-1)
-    start = np.linalg.norm(values[:, -n:] - (values[:, :n] if blocks == 2 else 0.0), axis=-1)
-    half = len(res.t) // 2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rates = -(np.log(norm[:, -1]) - np.log(norm[:, half])) / (res.t[-1] - res.t[half])
-        first = -(np.log(norm[:, half]) - np.log(start)) / (res.t[half] - res.t[0])
-        ratio = norm[:, -1] / start
-        stalled = rates < _STALL * first  # nan (already 0) is not a stall
+    fig = _decay_figures(res, values, n, blocks)
+    ratio, rates, first = fig.ratio, fig.rates, fig.first
     evidence: dict[str, Any] = {
         "T": T,
         "histories": values,
@@ -331,38 +387,11 @@ def _simulate_decay(
         "blown_up": res.blown_up,
         "status": res.message,
     }
-    blown = np.asarray(res.blown_up, dtype=bool)
+    blow_up = _blow_up_check(fig, id, what, evidence)
+    if blow_up is not None:
+        return blow_up
     with np.errstate(invalid="ignore"):
-        peak = np.max(np.where(np.isfinite(norm), norm, 0.0), axis=1)
-    grew = (blown & (peak >= GROWTH * start)) | (~blown & (ratio > 1.0))
-    if grew.any():
-        evidence["simulation"] = "contradicted"
-        evidence["grew"] = np.flatnonzero(grew)
-        return Check(
-            id,
-            "violated",
-            f"{what}: a simulated trajectory grew (it ended above its initial size, or blew up after growing by "
-            f"{GROWTH:g}: simulation evidence, not a proof); the histories are in the evidence.",
-            certified=False,
-            margin=-math.inf if (grew & blown).any() else float(-np.max(ratio[grew])),
-            evidence=evidence,
-        )
-    if blown.any():
-        evidence["simulation"] = "not supported"
-        evidence["non_finite"] = [
-            {"history": int(i), "t": float(res.t_blowup[i]), "last_norm": float(peak[i])} for i in np.flatnonzero(blown)
-        ]
-        i = int(np.flatnonzero(blown)[0])
-        return Check(
-            id,
-            "inconclusive",
-            f"{what}: not supported by simulation: {int(blown.sum())} of {len(blown)} trajectories turned non-finite "
-            f"(or passed {BLOWUP:g} within one saved interval) without growing by {GROWTH:g} first, the first "
-            f"(history {i}) at t = {float(res.t_blowup[i]):.6g} from a state of norm {float(peak[i]):.4g} (started at "
-            f"{float(start[i]):.4g}): a non-finite value of the user's maps is not evidence of growth; the histories "
-            "and times are in the evidence.",
-            evidence=evidence,
-        )
+        stalled = rates < _STALL * first  # nan (already 0) is not a stall
     if np.all(ratio < 1e-3) and not np.any(stalled):
         evidence["simulation"] = "supported"
         return Check(
@@ -516,6 +545,104 @@ def _assumption4(
     )
 
 
+def _gain_check(gain: float, upper: float, lower: float, certified: bool, reasons: Sequence[str]) -> Check:
+    """``gain``: the design's gain exceeds the Lipschitz constant, with the certified (``upper``) and the witnessed
+    (``lower``) constants (before the hypotheses are applied)."""
+    ev = {"gain": gain, "L_upper": upper, "L_lower": lower, "constants_certified": certified}
+    if not gain > lower:
+        fix = f"raise the gain above {upper:.6g}" if math.isfinite(upper) else "the map may not be globally Lipschitz"
+        return Check(
+            "gain",
+            "violated",
+            f"the gain {gain:.6g} does not exceed the witnessed Lipschitz value {lower:.6g}: no eps > 0 exists; {fix}.",
+            certified=True,
+            margin=gain - lower,
+            evidence=ev,
+        )
+    if not (certified and gain > upper):
+        why = f"not the certified upper bound {upper:.6g}" if certified else "; ".join(reasons)
+        return Check(
+            "gain",
+            "inconclusive",
+            f"the gain {gain:.6g} exceeds the witnessed value {lower:.6g} but "
+            f"{why}; tighten the Lipschitz bounds or raise the gain.",
+            evidence=ev,
+        )
+    return Check(
+        "gain",
+        "holds",
+        f"the gain {gain:.6g} exceeds the certified Lipschitz value {upper:.6g}: "
+        f"with L = max({upper:.6g}, gain - 1) the margin eps = {gain - max(upper, gain - 1):.6g} "
+        "lies in (0, 1].",
+        certified=True,
+        margin=gain - upper,
+        evidence=ev,
+    )
+
+
+def _bound_not_applicable(gain_check: Check, b: MBound, m: int, rests: Sequence[Hypothesis]) -> Check:
+    """``bound.<kind>`` when the gain check is not "holds": the theorem's bound needs eps > 0 first."""
+    return Check(
+        f"bound.{b.kind}",
+        gain_check.verdict,
+        f"{b.kind} bound {b.label} of {b.theorem}: not applicable "
+        f"with the checked constants ({gain_check.message}); the design's own constants give m > "
+        f"{b.value:.6g}, which m = {m} {'meets' if b.met else 'fails'}.",
+        certified=gain_check.certified,
+        evidence={
+            "m": m,
+            "formula": b.formula,
+            "value_design": b.value,
+            "design_claims_met": b.met,
+            "hypotheses": [h.to_json() for h in rests],
+        },
+    )
+
+
+def _bound_check(b_up: MBound, b_lo: MBound, b_design: MBound, m: int) -> Check:
+    """``bound.<kind>``: "holds" when met with the certified constant (``b_up``), "violated" when not met even
+    with the witnessed one (``b_lo``), else "inconclusive" (before the hypotheses are applied)."""
+    evidence = {
+        "m": m,
+        "formula": b_up.formula,
+        "theorem": b_up.theorem,
+        "label": b_up.label,
+        "value_certified": b_up.value,
+        "value_witnessed": b_lo.value,
+        "value_design": b_design.value,
+        "m_min_certified": b_up.m_min,
+        "design_claims_met": b_design.met,
+    }
+    what = f"{b_up.kind} bound {b_up.label} of {b_up.theorem}: m > {b_up.formula}"
+    if b_up.met:
+        return Check(
+            f"bound.{b_up.kind}",
+            "holds",
+            f"{what} = {b_up.value:.6g} with certified constants; m = {m} meets it.",
+            certified=True,
+            margin=b_up.margin,
+            evidence=evidence,
+        )
+    if not b_lo.met:
+        return Check(
+            f"bound.{b_up.kind}",
+            "violated",
+            f"{what} = {b_lo.value:.6g} even with the witnessed constant; m = {m} fails it: use m >= {b_up.m_min}.",
+            certified=True,
+            margin=b_lo.margin,
+            evidence=evidence,
+        )
+    return Check(
+        f"bound.{b_up.kind}",
+        "inconclusive",
+        f"{what}: met with the witnessed constant "
+        f"({b_lo.value:.6g}) but not the certified one ({b_up.value:.6g}); use m >= "
+        f"{b_up.m_min} or tighten the bounds.",
+        margin=b_up.margin,
+        evidence=evidence,
+    )
+
+
 def _bound_checks(
     bounds_at: Callable[[float], tuple[MBound, ...]],
     constants: Sequence[_Constant],
@@ -532,109 +659,15 @@ def _bound_checks(
     certified = all(b.certified for b in lipschitz)
     reasons = [c.reason for c in constants if c.reason]
     rests = list({h.id: h for c in constants for h in c.hypotheses}.values())
-    ev = {"gain": gain, "L_upper": upper, "L_lower": lower, "constants_certified": certified}
-    if not gain > lower:
-        fix = f"raise the gain above {upper:.6g}" if math.isfinite(upper) else "the map may not be globally Lipschitz"
-        gain_check = Check(
-            "gain",
-            "violated",
-            f"the gain {gain:.6g} does not exceed the witnessed Lipschitz value {lower:.6g}: no eps > 0 exists; {fix}.",
-            certified=True,
-            margin=gain - lower,
-            evidence=ev,
-        )
-    elif not (certified and gain > upper):
-        why = f"not the certified upper bound {upper:.6g}" if certified else "; ".join(reasons)
-        gain_check = Check(
-            "gain",
-            "inconclusive",
-            f"the gain {gain:.6g} exceeds the witnessed value {lower:.6g} but "
-            f"{why}; tighten the Lipschitz bounds or raise the gain.",
-            evidence=ev,
-        )
-    else:
-        gain_check = Check(
-            "gain",
-            "holds",
-            f"the gain {gain:.6g} exceeds the certified Lipschitz value {upper:.6g}: "
-            f"with L = max({upper:.6g}, gain - 1) the margin eps = {gain - max(upper, gain - 1):.6g} "
-            "lies in (0, 1].",
-            certified=True,
-            margin=gain - upper,
-            evidence=ev,
-        )
-    gain_check = conditional(gain_check, rests, own_violation=True)
+    gain_check = conditional(_gain_check(gain, upper, lower, certified, reasons), rests, own_violation=True)
     if gain_check.verdict != "holds":  # the theorem's bound needs eps > 0 before it can be evaluated
-        return [gain_check] + [
-            Check(
-                f"bound.{b.kind}",
-                gain_check.verdict,
-                f"{b.kind} bound {b.label} of {b.theorem}: not applicable "
-                f"with the checked constants ({gain_check.message}); the design's own constants give m > "
-                f"{b.value:.6g}, which m = {m} {'meets' if b.met else 'fails'}.",
-                certified=gain_check.certified,
-                evidence={
-                    "m": m,
-                    "formula": b.formula,
-                    "value_design": b.value,
-                    "design_claims_met": b.met,
-                    "hypotheses": [h.to_json() for h in rests],
-                },
-            )
-            for b in design_bounds
-        ]
-    checks = [gain_check]
+        return [gain_check] + [_bound_not_applicable(gain_check, b, m, rests) for b in design_bounds]
     at_upper, at_lower = bounds_at(max(upper, gain - 1)), bounds_at(max(lower, gain - 1))
-    bound_checks = []
-    for b_up, b_lo, b_design in zip(at_upper, at_lower, design_bounds, strict=True):
-        evidence = {
-            "m": m,
-            "formula": b_up.formula,
-            "theorem": b_up.theorem,
-            "label": b_up.label,
-            "value_certified": b_up.value,
-            "value_witnessed": b_lo.value,
-            "value_design": b_design.value,
-            "m_min_certified": b_up.m_min,
-            "design_claims_met": b_design.met,
-        }
-        what = f"{b_up.kind} bound {b_up.label} of {b_up.theorem}: m > {b_up.formula}"
-        if b_up.met:
-            bound_checks.append(
-                Check(
-                    f"bound.{b_up.kind}",
-                    "holds",
-                    f"{what} = {b_up.value:.6g} with certified constants; m = {m} meets it.",
-                    certified=True,
-                    margin=b_up.margin,
-                    evidence=evidence,
-                )
-            )
-        elif not b_lo.met:
-            bound_checks.append(
-                Check(
-                    f"bound.{b_up.kind}",
-                    "violated",
-                    f"{what} = {b_lo.value:.6g} even with the witnessed "
-                    f"constant; m = {m} fails it: use m >= {b_up.m_min}.",
-                    certified=True,
-                    margin=b_lo.margin,
-                    evidence=evidence,
-                )
-            )
-        else:
-            bound_checks.append(
-                Check(
-                    f"bound.{b_up.kind}",
-                    "inconclusive",
-                    f"{what}: met with the witnessed constant "
-                    f"({b_lo.value:.6g}) but not the certified one ({b_up.value:.6g}); use m >= "
-                    f"{b_up.m_min} or tighten the bounds.",
-                    margin=b_up.margin,
-                    evidence=evidence,
-                )
-            )
-    return checks + [conditional(c, rests, own_violation=True) for c in bound_checks]
+    bound_checks = [
+        _bound_check(b_up, b_lo, b_design, m)
+        for b_up, b_lo, b_design in zip(at_upper, at_lower, design_bounds, strict=True)
+    ]
+    return [gain_check] + [conditional(c, rests, own_violation=True) for c in bound_checks]
 
 
 def _cascade(
@@ -648,6 +681,103 @@ def _cascade(
     names = ("structure.f", "structure.alpha", "structure.F", "structure.h")
     rests = [hyps[k] for k in names if k in hyps] + ([] if s is None else slope_hypotheses(s) + sector_hypotheses(s))
     return [conditional(c, rests) for c in cascade_checks(design, plant=plant)]
+
+
+def _theorem_bounds(design: StateFeedbackDesign | OutputFeedbackDesign, constants: Sequence[_Constant]) -> list[Check]:
+    """``gain`` and the theorem's bounds on m (:func:`_bound_checks`): with (LF') and (Lh) for output feedback,
+    ``L_F + L_F L_h``; with (Lff) alone for state feedback (in (e1)/(ei) both f's take the same input, so the proofs
+    use only the state constant, Assumption 3; proofs obligation "e1": the constant the gain must exceed, for
+    Theorems 1, 2 and 5 alike)."""
+    if isinstance(design, OutputFeedbackDesign):
+        out = design
+        return _bound_checks(
+            lambda S: output_bounds(S, 0.0, out.gain - S, out.d, out.tau, out.m),
+            constants,
+            lambda c: c[0] + c[0] * c[1],
+            out.gain,
+            out.bounds,
+            out.m,
+        )
+    return _bound_checks(
+        lambda L: state_bounds(L, design.gain - L, design.d, design.m),
+        constants,
+        lambda c: c[0],
+        design.gain,
+        design.bounds,
+        design.m,
+    )
+
+
+def _parts(
+    design_or_system: object, controller: object, observer: object
+) -> tuple[StateFeedbackDesign | OutputFeedbackDesign | None, RetardedSystem, Controller | None, Observer | None]:
+    """The design (or None), system, controller and observer of :func:`check_assumptions`' arguments, checked."""
+    design = design_or_system if isinstance(design_or_system, (StateFeedbackDesign, OutputFeedbackDesign)) else None
+    if design is not None:
+        system, controller = design.system, design.controller
+        observer = design.observer if isinstance(design, OutputFeedbackDesign) else None
+    elif isinstance(design_or_system, RetardedSystem):
+        system = design_or_system
+    else:
+        raise InputError(
+            "design_or_system",
+            design_or_system,
+            "must be a design or a RetardedSystem",
+            "pass state_feedback(...), output_feedback(...) or a system",
+        )
+    if controller is not None and not isinstance(controller, Controller):
+        raise InputError("controller", controller, "must be a Controller", "use linear_controller(K) or Controller")
+    if observer is not None and not isinstance(observer, Observer):
+        raise InputError("observer", observer, "must be an Observer", "use luenberger(system, L) or Observer(F)")
+    return design, system, controller, observer
+
+
+def _zero_checks(system: RetardedSystem, controller: Controller | None, observer: Observer | None) -> list[Check]:
+    """``zero.f``, ``zero.h``, ``zero.alpha`` and ``zero.F``: each map at the origin (Section II)."""
+    n, k, p = system.n, system.k, system.p
+    zx, zd, zu = np.zeros((1, n)), np.zeros((1, k, n)), np.zeros((1, p))
+    checks = [_zero("zero.f", "f(0, 0)", called("f", system.f, (1, n), zx, zd, zu)[0])]
+    if system.h is not None:
+        checks.append(_zero("zero.h", "h(0)", called("h", system.h, (1, system.q), zx)[0]))
+    if controller is not None:
+        checks.append(_zero("zero.alpha", "alpha(0)", called("alpha", controller.alpha, (1, p), zx)[0]))
+    if observer is not None:
+        zy = np.zeros((1, system.q))
+        checks.append(_zero("zero.F", "F(0, 0, 0)", called("observer", observer.F, (1, n), zx, zd, zu, zy)[0]))
+    return checks
+
+
+def _assumption3(lff: _Constant) -> Check:
+    """(Lff) with a finite certified constant, on the hypotheses of that constant."""
+    usable = lff.usable
+    a3 = Check(
+        "assumption3",
+        "holds" if usable.certified else "inconclusive",
+        f"(Lff) holds with L_f <= {usable.upper:.6g} (certified)."
+        if usable.certified
+        else f"(Lff): {lff.reason} (sampled lower bound {usable.lower:.6g}); {lff.fix}.",
+        certified=usable.certified,
+        evidence={"lower": usable.lower, "upper": usable.upper},
+    )
+    return conditional(a3, lff.hypotheses)
+
+
+def _assumption5(check2: Check, lF: _Constant) -> Check:
+    """A global asymptotic observer with (LF'): from a certified ``assumption2`` and a certified (LF') bound."""
+    uF = lF.usable
+    ok = check2.verdict == "holds" and check2.certified and uF.certified
+    a5 = Check(
+        "assumption5",
+        "holds" if ok else "inconclusive",
+        f"a global exponential (hence asymptotic) observer with (LF') L_F <= {uF.upper:.6g} (certified)."
+        if ok
+        else "needs a certified observer (assumption2) and a certified (LF') bound; "
+        f"assumption2 is {check2.verdict} (certified={check2.certified}), L_F <= {uF.upper:.6g}"
+        + (f" ({lF.reason})." if lF.reason else "."),
+        certified=ok,
+        evidence={"assumption2": check2.verdict, "L_F_upper": uF.upper},
+    )
+    return conditional(a5, lF.hypotheses)
 
 
 def check_assumptions(
@@ -687,52 +817,18 @@ def check_assumptions(
     -------
     tuple of Check
     """
-    design = design_or_system if isinstance(design_or_system, (StateFeedbackDesign, OutputFeedbackDesign)) else None
-    if design is not None:
-        system, controller = design.system, design.controller
-        observer = design.observer if isinstance(design, OutputFeedbackDesign) else None
-    elif isinstance(design_or_system, RetardedSystem):
-        system = design_or_system
-    else:
-        raise InputError(
-            "design_or_system",
-            design_or_system,
-            "must be a design or a RetardedSystem",
-            "pass state_feedback(...), output_feedback(...) or a system",
-        )
-    if controller is not None and not isinstance(controller, Controller):
-        raise InputError("controller", controller, "must be a Controller", "use linear_controller(K) or Controller")
-    if observer is not None and not isinstance(observer, Observer):
-        raise InputError("observer", observer, "must be an Observer", "use luenberger(system, L) or Observer(F)")
+    design, system, controller, observer = _parts(design_or_system, controller, observer)
     if method not in ("krasovskii", "halanay"):
         raise InputError("method", method, "must be 'krasovskii' or 'halanay'", "pick one")
     n_samples, T = positive_int("n_samples", n_samples), positive("T", T)
-    n, k, p = system.n, system.k, system.p
-    zx, zd, zu = np.zeros((1, n)), np.zeros((1, k, n)), np.zeros((1, p))
-    checks = [_zero("zero.f", "f(0, 0)", called("f", system.f, (1, n), zx, zd, zu)[0])]
-    if system.h is not None:
-        checks.append(_zero("zero.h", "h(0)", called("h", system.h, (1, system.q), zx)[0]))
-    if controller is not None:
-        checks.append(_zero("zero.alpha", "alpha(0)", called("alpha", controller.alpha, (1, p), zx)[0]))
-    if observer is not None:
-        zy = np.zeros((1, system.q))
-        checks.append(_zero("zero.F", "F(0, 0, 0)", called("observer", observer.F, (1, n), zx, zd, zu, zy)[0]))
+    n, p = system.n, system.p
+    checks = _zero_checks(system, controller, observer)
     hyps = structure_hypotheses(system, controller, observer, seed=seed)
     lf = _lipschitz_f(system, "full", n_samples, seed, hyps)
     lff = _lipschitz_f(system, "state", n_samples, seed, hyps)
     checks.append(lf.to_check("lipschitz.f", design.L_f if isinstance(design, StateFeedbackDesign) else None))
     checks.append(lff.to_check("lipschitz.f_state"))
-    usable = lff.usable
-    a3 = Check(
-        "assumption3",
-        "holds" if usable.certified else "inconclusive",
-        f"(Lff) holds with L_f <= {usable.upper:.6g} (certified)."
-        if usable.certified
-        else f"(Lff): {lff.reason} (sampled lower bound {usable.lower:.6g}); {lff.fix}.",
-        certified=usable.certified,
-        evidence={"lower": usable.lower, "upper": usable.upper},
-    )
-    checks.append(conditional(a3, lff.hypotheses))
+    checks.append(_assumption3(lff))
     lh = None
     if system.h is not None:
         H = system.structure.H if system.structure is not None else None
@@ -751,41 +847,11 @@ def check_assumptions(
         lF = _lipschitz_F(system, observer, n_samples, seed, hyps)
         checks.append(lF.to_check("lipschitz.F", design.L_F if isinstance(design, OutputFeedbackDesign) else None))
         check2 = _assumption2(system, observer, controller, method, T, seed, hyps)
-        checks.append(check2)
-        uF = lF.usable
-        ok = check2.verdict == "holds" and check2.certified and uF.certified
-        a5 = Check(
-            "assumption5",
-            "holds" if ok else "inconclusive",
-            f"a global exponential (hence asymptotic) observer with (LF') L_F <= {uF.upper:.6g} (certified)."
-            if ok
-            else "needs a certified observer (assumption2) and a certified (LF') bound; "
-            f"assumption2 is {check2.verdict} (certified={check2.certified}), L_F <= {uF.upper:.6g}"
-            + (f" ({lF.reason})." if lF.reason else "."),
-            certified=ok,
-            evidence={"assumption2": check2.verdict, "L_F_upper": uF.upper},
-        )
-        checks.append(conditional(a5, lF.hypotheses))
+        checks += [check2, _assumption5(check2, lF)]
         if isinstance(design, OutputFeedbackDesign) and lh is not None:
-            checks += _bound_checks(
-                lambda S: output_bounds(S, 0.0, design.gain - S, design.d, design.tau, design.m),
-                [lF, lh],
-                lambda c: c[0] + c[0] * c[1],
-                design.gain,
-                design.bounds,
-                design.m,
-            )
+            checks += _theorem_bounds(design, [lF, lh])
     elif isinstance(design, StateFeedbackDesign):
-        # In (e1)/(ei) both f's take the same input, so the proofs use only the state constant (Lff) (Assumption 3;
-        # proofs obligation "e1"): it is the constant the gain must exceed, for Theorems 1, 2 and 5 alike.
-        checks += _bound_checks(
-            lambda L: state_bounds(L, design.gain - L, design.d, design.m),
-            [lff],
-            lambda c: c[0],
-            design.gain,
-            design.bounds,
-            design.m,
-        )
+        checks += _theorem_bounds(design, [lff])
     if cascade and design is not None:
         checks += _cascade(design, cert1, hyps)
     return tuple(checks)
