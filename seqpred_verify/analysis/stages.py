@@ -360,48 +360,40 @@ def _raw_errors(result: ClosedLoopResult) -> tuple[np.ndarray, np.ndarray, int, 
     return e, de, first, kH, kd
 
 
-def stage_errors(result: ClosedLoopResult, reference: ClosedLoopResult | None = None) -> StageErrors:
-    """Compute the stage errors (er) / (e0)-(ei'), their derivatives and the identity (zm) / (zm2).
-
-    Parameters
-    ----------
-    result : ClosedLoopResult
-        From :func:`seqpred_verify.control.simulate.simulate` with ``save_derivative=True`` and ``m >= 1``.
-    reference : ClosedLoopResult, optional
-        The same loop simulated with a smaller step (e.g. ``h / 2``) on the same save grid; its
-        difference gives :attr:`StageErrors.error_estimate`.
-
-    Returns
-    -------
-    StageErrors
-    """
-    e, de, first, kH, kd = _raw_errors(result)
-    t, m, B = result.t, result.m, result.x.shape[0]
-    S_d = result.prediction_t.size
-    pred = result.prediction - result.x_ahead[:, :S_d]
+def _error_estimates(
+    result: ClosedLoopResult, reference: ClosedLoopResult | None, e: np.ndarray, de: np.ndarray, pred: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Estimates of the discretisation error of the stage errors, their derivatives and the prediction errors: the
+    difference from ``reference`` (times :data:`SAFETY`), zero without one."""
     if reference is None:
-        est = np.zeros(e.shape[:3])
-        dest = np.zeros(e.shape[:3])
-        pest = np.zeros(pred.shape[:2])
-    else:
-        if (
-            not isinstance(reference, ClosedLoopResult)
-            or reference.t.shape != t.shape
-            or not np.allclose(reference.t, t, rtol=0.0, atol=1e-9)
-            or reference.x.shape != result.x.shape
-            or reference.kind != result.kind
-            or reference.m != m
-        ):
-            raise InputError(
-                "reference",
-                reference,
-                "must be the same loop and batch saved on the same grid",
-                "simulate the same design and histories with a smaller h and the same save_dt",
-            )
-        e_ref, de_ref = _raw_errors(reference)[:2]
-        est = SAFETY * np.linalg.norm(e - e_ref, axis=-1)
-        dest = SAFETY * np.linalg.norm(de - de_ref, axis=-1)
-        pest = SAFETY * np.linalg.norm(pred - (reference.prediction - reference.x_ahead[:, :S_d]), axis=-1)
+        return np.zeros(e.shape[:3]), np.zeros(e.shape[:3]), np.zeros(pred.shape[:2])
+    t = result.t
+    if (
+        not isinstance(reference, ClosedLoopResult)
+        or reference.t.shape != t.shape
+        or not np.allclose(reference.t, t, rtol=0.0, atol=1e-9)
+        or reference.x.shape != result.x.shape
+        or reference.kind != result.kind
+        or reference.m != result.m
+    ):
+        raise InputError(
+            "reference",
+            reference,
+            "must be the same loop and batch saved on the same grid",
+            "simulate the same design and histories with a smaller h and the same save_dt",
+        )
+    e_ref, de_ref = _raw_errors(reference)[:2]
+    S_d = result.prediction_t.size
+    est = SAFETY * np.linalg.norm(e - e_ref, axis=-1)
+    dest = SAFETY * np.linalg.norm(de - de_ref, axis=-1)
+    pest = SAFETY * np.linalg.norm(pred - (reference.prediction - reference.x_ahead[:, :S_d]), axis=-1)
+    return est, dest, pest
+
+
+def _identity_check(result: ClosedLoopResult, e: np.ndarray, first: int, kH: int, kd: int) -> tuple[np.ndarray, Check]:
+    """The identity (zm) / (zm2), ``z_m(t) = x(t + d) + sum of the shifted stage errors``, on every member: the
+    residuals and the check."""
+    t, m, B = result.t, result.m, result.x.shape[0]
     S_e = e.shape[1]
     terms = m + 1 - first  # (zm): e_m..e_1; (zm2): e~_m..e~_0
     S_id = S_e - (terms - 1) * kH
@@ -429,6 +421,31 @@ def stage_errors(result: ClosedLoopResult, reference: ClosedLoopResult | None = 
             margin=tol - worst,
             evidence={"residual": residual, "tolerance": tol, "t_end": t[S_id - 1]},
         )
+    return residual, identity
+
+
+def stage_errors(result: ClosedLoopResult, reference: ClosedLoopResult | None = None) -> StageErrors:
+    """Compute the stage errors (er) / (e0)-(ei'), their derivatives and the identity (zm) / (zm2).
+
+    Parameters
+    ----------
+    result : ClosedLoopResult
+        From :func:`seqpred_verify.control.simulate.simulate` with ``save_derivative=True`` and ``m >= 1``.
+    reference : ClosedLoopResult, optional
+        The same loop simulated with a smaller step (e.g. ``h / 2``) on the same save grid; its
+        difference gives :attr:`StageErrors.error_estimate`.
+
+    Returns
+    -------
+    StageErrors
+    """
+    e, de, first, kH, kd = _raw_errors(result)
+    t, m = result.t, result.m
+    S_d = result.prediction_t.size
+    pred = result.prediction - result.x_ahead[:, :S_d]
+    est, dest, pest = _error_estimates(result, reference, e, de, pred)
+    S_e = e.shape[1]
+    residual, identity = _identity_check(result, e, first, kH, kd)
     return StageErrors(
         result.kind,
         t[:S_e],
@@ -547,6 +564,56 @@ def _stage_setup(
     return False, c, design.L_F * design.L_h
 
 
+def _halanay_violations(
+    V: np.ndarray,
+    dV_err: np.ndarray,
+    own: np.ndarray,
+    c: StageConstants,
+    rate: float,
+    t: np.ndarray,
+    dt: float,
+    checkable: np.ndarray,
+    rtol: float,
+) -> Violations:
+    """Samples where ``V`` (less its error) exceeds the Halanay bound ``min_s (max_window V)(s) e^{-rate (t - s)}``."""
+    own_hi = own + _window_max(dV_err, np.zeros_like(V), dt, c.window, 0.0)
+    with np.errstate(divide="ignore"):
+        shifted = np.where(checkable & (own_hi > 0), np.log(np.where(own_hi > 0, own_hi, 1.0)), np.inf)
+    log_bound = np.minimum.accumulate(shifted + rate * t, axis=1) - rate * t
+    bound = np.exp(log_bound)
+    over = checkable & np.isfinite(bound) & (V - dV_err > bound * (1.0 + rtol))
+    return _records(over, t, V - bound, np.where(bound > 0, bound, 1.0))
+
+
+def _inequality_verdict(
+    verdict_id: str,
+    name: str,
+    checked: int,
+    violations: Violations,
+    rate: float | None,
+    hviol: Violations | None,
+    evidence: dict[str, object],
+) -> Check:
+    """The verdict of a stage inequality: inconclusive without a checked sample, violated on a violation of the
+    inequality or of the Halanay bound, else holds (simulation evidence)."""
+    if not checked:
+        return Check(
+            verdict_id, "inconclusive", f"{name}: no sample where the window lies in finite data", evidence=evidence
+        )
+    if violations.count or (hviol is not None and hviol.count):
+        parts = [f"differential inequality: {violations.summary()}"]
+        if hviol is not None:
+            parts.append(f"Halanay bound (lambda = {rate:.6g}): {hviol.summary()}")
+        return Check(verdict_id, "violated", f"{name} fails on the trajectory: " + "; ".join(parts), evidence=evidence)
+    extra = "" if hviol is None else f" and the Halanay bound with lambda = {rate:.6g}"
+    return Check(
+        verdict_id,
+        "holds",
+        f"{name} holds{extra} at all {checked} checked samples (simulation evidence)",
+        evidence=evidence,
+    )
+
+
 def check_stage_inequality(
     errors: StageErrors,
     design: StateFeedbackDesign | OutputFeedbackDesign,
@@ -596,13 +663,7 @@ def check_stage_inequality(
     rate, hviol = None, None
     if state and stage == 1 and c.valid:
         rate = float(halanay_rate(c.a, c.b, c.window))
-        own_hi = own + _window_max(dV_err, np.zeros_like(V), dt, c.window, 0.0)
-        with np.errstate(divide="ignore"):
-            shifted = np.where(checkable & (own_hi > 0), np.log(np.where(own_hi > 0, own_hi, 1.0)), np.inf)
-        log_bound = np.minimum.accumulate(shifted + rate * errors.t, axis=1) - rate * errors.t
-        bound = np.exp(log_bound)
-        over = checkable & np.isfinite(bound) & (V - dV_err > bound * (1.0 + rtol))
-        hviol = _records(over, errors.t, V - bound, np.where(bound > 0, bound, 1.0))
+        hviol = _halanay_violations(V, dV_err, own, c, rate, errors.t, dt, checkable, rtol)
     verdict_id = f"stages.{c.label}.stage{stage}.{kind}"
     evidence: dict[str, object] = {
         "a": c.a,
@@ -624,32 +685,8 @@ def check_stage_inequality(
         if young == c.young
         else (f" (the proof's Young weight {c.young:.4g} <= 0; checked with {young:.4g} instead)")
     )
-    if not checkable.any():
-        check = Check(
-            verdict_id,
-            "inconclusive",
-            f"{c.label} stage {stage} ({kind}){substituted}: no sample where the window lies in finite data",
-            evidence=evidence,
-        )
-    elif violations.count or (hviol is not None and hviol.count):
-        parts = [f"differential inequality: {violations.summary()}"]
-        if hviol is not None:
-            parts.append(f"Halanay bound (lambda = {rate:.6g}): {hviol.summary()}")
-        check = Check(
-            verdict_id,
-            "violated",
-            f"{c.label} stage {stage} ({kind}){substituted} fails on the trajectory: " + "; ".join(parts),
-            evidence=evidence,
-        )
-    else:
-        extra = "" if hviol is None else f" and the Halanay bound with lambda = {rate:.6g}"
-        check = Check(
-            verdict_id,
-            "holds",
-            f"{c.label} stage {stage} ({kind}){substituted} holds{extra} at all "
-            f"{int(checkable.sum())} checked samples (simulation evidence)",
-            evidence=evidence,
-        )
+    name = f"{c.label} stage {stage} ({kind}){substituted}"
+    check = _inequality_verdict(verdict_id, name, int(checkable.sum()), violations, rate, hviol, evidence)
     return InequalityCheck(
         stage, kind, c, young, a, coef, errors.t, dV, np.where(checkable, rhs, np.nan), violations, rate, hviol, check
     )
@@ -710,6 +747,40 @@ QUADRATURE_RTOL = 1e-2
 """Relative tolerance of :func:`check_increment_estimate` (the trapezoid rule on ``|e'|``, which has kinks)."""
 
 
+def _window_integral(speed: np.ndarray, dt: float, k: int) -> np.ndarray:
+    """``int_{t - k dt}^t speed`` by the trapezoidal rule at each sample (NaN for the first ``k``)."""
+    integral = np.full(speed.shape, np.nan)
+    cumulative = np.concatenate(
+        [np.zeros((speed.shape[0], 1)), np.cumsum(0.5 * (speed[:, 1:] + speed[:, :-1]) * dt, axis=1)], axis=1
+    )
+    integral[:, k:] = cumulative[:, k:] - cumulative[:, :-k]
+    return integral
+
+
+def _estimate_verdict(
+    verdict_id: str, name: str, checked: int, violations: Violations, need: float, evidence: dict[str, object]
+) -> Check:
+    """The verdict of an increment estimate: inconclusive without a checkable sample, violated on a violation, else
+    holds (simulation evidence)."""
+    if not checked:
+        return Check(verdict_id, "inconclusive", f"{name}: no checkable sample", evidence=evidence)
+    if violations.count:
+        return Check(
+            verdict_id,
+            "violated",
+            f"{name} fails on the trajectory: {violations.summary()}; the data "
+            f"need int |e'| / (H max |e|) up to {need:.4g}",
+            evidence=evidence,
+        )
+    return Check(
+        verdict_id,
+        "holds",
+        f"{name} holds at all {checked} checked samples "
+        f"(largest int |e'| / (H max |e|) = {need:.4g}; simulation evidence)",
+        evidence=evidence,
+    )
+
+
 def check_increment_estimate(
     errors: StageErrors,
     design: StateFeedbackDesign | OutputFeedbackDesign,
@@ -731,13 +802,7 @@ def check_increment_estimate(
     dt, H = errors.dt, errors.spacing
     e, de = errors.stage(stage)
     V, dV, _, _ = _energy(e, de, *errors.uncertainty(stage))
-    speed = np.linalg.norm(de, axis=-1)
-    kH = int(round(H / dt))
-    integral = np.full(speed.shape, np.nan)
-    cumulative = np.concatenate(
-        [np.zeros((speed.shape[0], 1)), np.cumsum(0.5 * (speed[:, 1:] + speed[:, :-1]) * dt, axis=1)], axis=1
-    )
-    integral[:, kH:] = cumulative[:, kH:] - cumulative[:, :-kH]
+    integral = _window_integral(np.linalg.norm(de, axis=-1), dt, int(round(H / dt)))
     own = np.sqrt(_window_max(V, dV, dt, c.window, 0.0))
     rhs = factor * H * own
     if input_factor:
@@ -754,7 +819,7 @@ def check_increment_estimate(
     verdict_id = f"stages.{label}.stage{stage}.{kind}"
     significant = checkable & (noise <= rtol * rhs)  # samples whose ratio is not numerical noise
     need = float(np.max(ratio[significant])) if significant.any() else math.nan
-    evidence = {
+    evidence: dict[str, object] = {
         "factor": factor,
         "input_factor": input_factor,
         "max_ratio": need,
@@ -763,24 +828,7 @@ def check_increment_estimate(
         "violations": violations.count,
     }
     name = f"{label} stage {stage} ({kind}, factor {factor:.4g})"
-    if not checkable.any():
-        check = Check(verdict_id, "inconclusive", f"{name}: no checkable sample", evidence=evidence)
-    elif violations.count:
-        check = Check(
-            verdict_id,
-            "violated",
-            f"{name} fails on the trajectory: {violations.summary()}; the data "
-            f"need int |e'| / (H max |e|) up to {need:.4g}",
-            evidence=evidence,
-        )
-    else:
-        check = Check(
-            verdict_id,
-            "holds",
-            f"{name} holds at all {int(checkable.sum())} checked samples "
-            f"(largest int |e'| / (H max |e|) = {need:.4g}; simulation evidence)",
-            evidence=evidence,
-        )
+    check = _estimate_verdict(verdict_id, name, int(checkable.sum()), violations, need, evidence)
     return EstimateCheck(
         stage,
         kind,
