@@ -11,7 +11,7 @@ from .errors import InputError
 #: Largest integer argument (dimensions, counts) accepted anywhere: beyond it no array could be allocated.
 MAX_INT = 10**7
 
-__all__ = ["as_array", "positive", "nonnegative", "positive_int", "delays_tuple", "finite_array"]
+__all__ = ["as_array", "positive", "nonnegative", "positive_int", "delays_tuple", "finite_array", "real_result"]
 
 
 def as_array(
@@ -114,3 +114,24 @@ def _scalar(name: str, value: object, fix: str) -> float:
     if not np.isfinite(v):
         raise InputError(name, value, "must be finite (not nan or inf)", fix or f"pass a finite {name}")
     return v
+
+
+def real_result(name: str, func: object, out: object, shape: tuple[int, ...], inputs: str, fix: str) -> np.ndarray:
+    """A user function's result ``out`` as a float64 array of ``shape``, or an InputError naming ``name``.
+
+    Integer, bool and list results are converted; complex values, other shapes and non-numbers are refused
+    (every call: a result that changes after the first call is caught). Non-finite values pass: they are the
+    integrator's blow-up rule. ``inputs`` says what the function was given (for the message).
+    """
+    if type(out) is np.ndarray and out.dtype == np.float64 and out.shape == shape:
+        return out
+    arr = np.asarray(out) if isinstance(out, (np.ndarray, list, tuple, float, int, np.generic)) else None
+    if arr is None or arr.dtype.kind not in "fiub" or arr.shape != shape:
+        kind = "complex values" if arr is not None and arr.dtype.kind == "c" else f"shape {getattr(arr, 'shape', '?')}"
+        raise InputError(
+            name,
+            func,
+            f"must return real numbers of shape {shape} for {inputs}; returned {type(out).__name__} with {kind}",
+            fix,
+        )
+    return arr.astype(np.float64)

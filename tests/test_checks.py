@@ -19,6 +19,7 @@ References (issue 16: independent of the package's own output):
 from __future__ import annotations
 
 import json
+import re
 
 import mpmath
 import numpy as np
@@ -216,9 +217,10 @@ def test_alpha_output_is_checked_at_every_call():
     assert verdicts(alpha_list) == verdicts(lambda x: -np.tanh(x))
     with pytest.raises(InputError) as info:
         check_assumptions(system, controller=Controller(alpha_shape), n_samples=64, T=8.0)
-    message = str(info.value)  # the simulation evidence's call: 8 histories of 2 components
-    assert info.value.argument == "alpha" and "shape (8, 2)" in message
-    assert "returned ndarray with shape (8, 4)" in message
+    message = str(info.value)  # the first call after the zero check: the Lipschitz sampling's batch of pairs
+    assert info.value.argument == "alpha" and re.search(
+        r"of shape \((\d+), 2\) .*returned ndarray with shape \(\1, 4\)", message
+    )
 
 
 def test_non_finite_simulation_is_not_evidence_of_growth():

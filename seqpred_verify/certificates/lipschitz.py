@@ -39,6 +39,7 @@ are known.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import warnings
@@ -272,6 +273,7 @@ class _Layout:
     k: int
     p: int
     q: int
+    m: int | None = None  # the width of f's output, when the caller knows it
 
     @property
     def nz(self) -> int:
@@ -320,14 +322,16 @@ def _evaluate(f: Callable[..., Any], layout: _Layout, z: np.ndarray) -> np.ndarr
         out = f(a["x"], a["xd"], a["u"], a["y"])
     else:
         out = f(a["x"], a["xd"], a["u"])
+    if np.iscomplexobj(out):
+        raise InputError("f", f, "must return real numbers, returned complex values", "return a real numpy array")
     out = np.asarray(out, dtype=float)
     if out.ndim == 1 and out.shape[0] == z.shape[0]:
         out = out[:, None]
-    if out.ndim != 2 or out.shape[0] != z.shape[0]:
+    if out.ndim != 2 or out.shape[0] != z.shape[0] or (layout.m is not None and out.shape[1] != layout.m):
         raise InputError(
             "f",
             f,
-            f"must return an array of shape (batch, m) for a batch of {z.shape[0]} "
+            f"must return an array of shape (batch, {layout.m or 'm'}) for a batch of {z.shape[0]} "
             f"argument rows, got shape {out.shape}",
             "vectorise f over the leading batch axes of its arguments",
         )
@@ -455,6 +459,7 @@ def lipschitz_lower(
     n_starts: int = 6,
     maxiter: int = 300,
     seed: int = 0,
+    m: int | None = None,
 ) -> LipschitzBound:
     """Sampling lower bound of the Lipschitz constant of a vectorised map, with a witness pair.
 
@@ -483,6 +488,9 @@ def lipschitz_lower(
         Random pairs, local maximisations and their iteration limit.
     seed : int
         Seed of the random generator; the result is deterministic for a seed.
+    m : int, optional
+        The width of ``f``'s output when known (``n`` for a vector field, ``p`` for a controller, ``q`` for an
+        output map): a result of another width is an :class:`InputError`, not a constant of another map.
 
     Returns
     -------
@@ -491,7 +499,7 @@ def lipschitz_lower(
     """
     if not callable(f):
         raise InputError("f", f, "must be a callable", "pass the vector field as a vectorised function")
-    layout = _layout(variant, n, k, p, q)
+    layout = dataclasses.replace(_layout(variant, n, k, p, q), m=None if m is None else positive_int("m", m))
     scale = positive("scale", scale)
     n_samples, n_starts = positive_int("n_samples", n_samples), _nonneg_int("n_starts", n_starts)
     maxiter = positive_int("maxiter", maxiter)

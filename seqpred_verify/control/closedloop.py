@@ -30,7 +30,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .._validate import positive
+from .._validate import positive, real_result
 from ..errors import InputError
 from ..integrate import Lag, solve_dde
 from ..model.history import History
@@ -50,20 +50,9 @@ def called(name: str, func: Callable[..., object], shape: tuple[int, ...], *args
     """
     for a in args:
         a.setflags(write=False)
-    out = func(*args)
-    if type(out) is np.ndarray and out.dtype == np.float64 and out.shape == shape:
-        return out
-    arr = np.asarray(out) if isinstance(out, (np.ndarray, list, tuple, float, int, np.generic)) else None
-    if arr is None or arr.dtype.kind not in "fiub" or arr.shape != shape:
-        kind = "complex values" if arr is not None and arr.dtype.kind == "c" else f"shape {getattr(arr, 'shape', '?')}"
-        raise InputError(
-            name,
-            func,
-            f"must return real numbers of shape {shape} for inputs of shape {[a.shape for a in args]}; "
-            f"returned {type(out).__name__} with {kind}",
-            "return a real numpy array with the documented shape (batch axes first)",
-        )
-    return arr.astype(np.float64)
+    inputs = f"inputs of shape {[a.shape for a in args]}"
+    fix = "return a real numpy array with the documented shape (batch axes first)"
+    return real_result(name, func, func(*args), shape, inputs, fix)
 
 
 def _lags(plan: LoopPlan) -> list[Lag]:

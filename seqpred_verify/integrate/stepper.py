@@ -18,6 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .._validate import real_result
 from ..errors import InputError
 from .problem import RHS, DDEProblem
 from .ring import GRID_TOL, NODES, HistoryRing, Piece, ReadPlan, hermite
@@ -69,18 +70,8 @@ def checked_output(rhs: RHS, dy: object, B: int, N: int) -> np.ndarray:
     Integer and list outputs are converted; complex ones, other shapes and non-numbers are refused.
     Non-finite values pass: they are the integrator's blow-up rule.
     """
-    if type(dy) is np.ndarray and dy.dtype == np.float64 and dy.shape == (B, N):
-        return dy
-    arr = np.asarray(dy) if isinstance(dy, (np.ndarray, list, tuple, float, int)) else None
-    if arr is None or arr.shape != (B, N) or arr.dtype.kind not in "fiub":
-        what = "complex values" if arr is not None and arr.dtype.kind == "c" else f"{getattr(arr, 'shape', None)}"
-        raise InputError(
-            "rhs",
-            rhs,
-            f"must return a real ndarray of shape (B, N) = ({B}, {N}), returned {type(dy).__name__} {what}",
-            "return one real derivative per state component and batch member",
-        )
-    return arr.astype(np.float64)
+    fix = "return one real derivative per state component and batch member"
+    return real_result("rhs", rhs, dy, (B, N), f"a state of shape (B, N) = ({B}, {N})", fix)
 
 
 class Stepper:

@@ -256,11 +256,18 @@ def _structured_upper(system: RetardedSystem, A: np.ndarray, extra: np.ndarray, 
     return out
 
 
+def _checked(name: str, func: Callable[..., Any], width: int) -> Callable[..., np.ndarray]:
+    """``func`` with its result checked on every call (:func:`.closedloop.called`): the sampled constants are of
+    the user's map as it behaves, and a wrong shape or a complex value is an InputError naming ``name``."""
+    return lambda *args: called(name, func, (*args[0].shape[:-1], width), *args)
+
+
 def _lipschitz_f(
     system: RetardedSystem, variant: str, n_samples: int, seed: int, hyps: Mapping[str, Hypothesis]
 ) -> _Constant:
+    f = _checked("f", system.f, system.n)
     sampled = lipschitz_lower(
-        system.f, n=system.n, k=system.k, p=system.p, variant=variant, n_samples=n_samples, seed=seed
+        f, n=system.n, k=system.k, p=system.p, variant=variant, n_samples=n_samples, seed=seed, m=system.n
     )
     s = system.structure
     if s is None:
@@ -270,6 +277,7 @@ def _lipschitz_f(
 
 
 def _lipschitz_map(
+    name: str,
     func: Callable[[np.ndarray], np.ndarray],
     n: int,
     q: int,
@@ -278,7 +286,9 @@ def _lipschitz_map(
     seed: int,
     hypothesis: Hypothesis | None,
 ) -> _Constant:
-    sampled = lipschitz_lower(func, n=n, k=0, q=q, variant="output", n_samples=n_samples, seed=seed)
+    sampled = lipschitz_lower(
+        _checked(name, func, q), n=n, k=0, q=q, variant="output", n_samples=n_samples, seed=seed, m=q
+    )
     if matrix is None or hypothesis is None:
         return _Constant(sampled)
     bound, contradiction = _merge(sampled, [lipschitz_exact_linear(np.asarray(matrix, dtype=float)[None])])
@@ -289,8 +299,9 @@ def _lipschitz_F(
     system: RetardedSystem, observer: Observer, n_samples: int, seed: int, hyps: Mapping[str, Hypothesis]
 ) -> _Constant:
     sampled = lipschitz_lower(
-        observer.F, n=system.n, k=system.k, p=system.p, q=system.q, variant="observer", n_samples=n_samples, seed=seed
-    )
+        _checked("observer", observer.F, system.n), n=system.n, k=system.k, p=system.p, q=system.q,
+        variant="observer", n_samples=n_samples, seed=seed, m=system.n,
+    )  # fmt: skip
     s = system.structure
     if s is None or s.H is None or observer.L is None or "structure.F" not in hyps:
         return _Constant(sampled)
@@ -832,13 +843,13 @@ def check_assumptions(
     lh = None
     if system.h is not None:
         H = system.structure.H if system.structure is not None else None
-        lh = _lipschitz_map(system.h, n, system.q, H, n_samples, seed, hyps.get("structure.h"))
+        lh = _lipschitz_map("h", system.h, n, system.q, H, n_samples, seed, hyps.get("structure.h"))
         checks.append(lh.to_check("lipschitz.h", design.L_h if isinstance(design, OutputFeedbackDesign) else None))
     check1: Check | None = None
     cert1: StabilityCertificate | None = None
     rests1: tuple[Hypothesis, ...] = ()
     if controller is not None:
-        la = _lipschitz_map(controller.alpha, n, p, controller.K, n_samples, seed, hyps.get("structure.alpha"))
+        la = _lipschitz_map("alpha", controller.alpha, n, p, controller.K, n_samples, seed, hyps.get("structure.alpha"))
         checks.append(la.to_check("lipschitz.alpha"))
         check1, cert1, rests1 = _assumption1(system, controller, method, T, seed, hyps)
         checks.append(check1)
