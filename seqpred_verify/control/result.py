@@ -13,6 +13,7 @@ from typing import ClassVar
 import numpy as np
 
 from .._dataset import DatasetIO, Layout
+from .._validate import real_result
 from ..integrate import DDEResult, Status
 from ..model.history import History, as_history, concat_histories
 from ..model.system import RetardedSystem
@@ -186,7 +187,10 @@ def finish(
     n = system.n
     Y = res.y.reshape(B, S, -1, n)
     x, z, zm = Y[:, :, 0], Y[:, :, 1:], Y[:, :, -1]
-    u = np.where(np.isfinite(zm).all(-1, keepdims=True), controller(np.nan_to_num(zm)), np.nan)
+    fix = "return a real numpy array with the documented shape (batch axes first)"
+    zc = np.nan_to_num(zm)
+    uc = real_result("alpha", controller.alpha, controller(zc), (B, S, system.p), f"inputs of shape {zc.shape}", fix)
+    u = np.where(np.isfinite(zm).all(-1, keepdims=True), uc, np.nan)
     dt = res.t[1] - res.t[0] if S > 1 else res.h
     y = None
     if kind == "output":
@@ -194,7 +198,8 @@ def finish(
         yd = tau if y_delay is None else y_delay
         st = min(int(round(yd / dt)), S)
         past = np.broadcast_to(as_history("x_history", x_history, n)(res.t[:st] - yd), (B, st, n))
-        y = system.h(np.concatenate([past, x[:, : S - st]], axis=1))
+        xs = np.concatenate([past, x[:, : S - st]], axis=1)
+        y = real_result("h", system.h, system.h(xs), (B, S, system.q), f"inputs of shape {xs.shape}", fix)
     shift = int(round(d / dt))
     S_d = max(S - shift, 0)
     for arr in (x, z, u) + ((y,) if y is not None else ()):
