@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.examples import Example, get_example
-from ..control.simulate import simulate
+from ..control.simulate import engine_for, simulate
 from ..verdict import Check
 from .envelope import EnvelopeFit, fit_envelope
 from .stages import (
@@ -102,6 +102,8 @@ class StageTable:
         (zm) / (zm2).
     T, h : float
         Horizon and step (the reference run used ``h / 2``).
+    engine : str
+        The engine of both runs (:func:`seqpred_verify.simulate`'s ``result.engine``).
     """
 
     example: str
@@ -114,10 +116,16 @@ class StageTable:
     identity: Check
     T: float
     h: float
+    engine: str
 
 
 def stage_table(
-    example: str | Example, *, T: float | None = None, h_max: float = 0.01, significance: float = 10.0
+    example: str | Example,
+    *,
+    T: float | None = None,
+    h_max: float = 0.01,
+    significance: float = 10.0,
+    engine: str | None = None,
 ) -> StageTable:
     """Simulate an example (and a half-step reference) and tabulate its stage errors.
 
@@ -131,6 +139,9 @@ def stage_table(
         Step bound of the main run; the reference run uses half its step.
     significance : float
         The envelope window ends where ``|e_i|`` falls to this many times its estimated numerical error.
+    engine : str, optional
+        The engine of both runs (:func:`seqpred_verify.simulate`); default: the design's
+        :func:`~seqpred_verify.control.simulate.engine_for`, the same on every machine.
 
     Returns
     -------
@@ -139,7 +150,8 @@ def stage_table(
     ex = get_example(example) if isinstance(example, str) else example
     horizon = ex.T if T is None else T
     design = ex.design
-    kw = dict(T=horizon, save_derivative=True, engine="numpy")  # the reference engine: reports reproduce bytewise
+    engine = engine_for(design, T=horizon, h_max=h_max) if engine is None else engine
+    kw = dict(T=horizon, save_derivative=True, engine=engine)
     main = simulate(design, ex.x_history, ex.z_history, h_max=h_max, save_dt=h_max, **kw)  # type: ignore[arg-type]
     ref = simulate(design, ex.x_history, ex.z_history, h=main.raw.h / 2, save_dt=float(main.t[1]), **kw)  # type: ignore[arg-type]
     errors = stage_errors(main, ref)
@@ -189,8 +201,9 @@ def stage_table(
     pred = np.linalg.norm(errors.prediction_error[0], axis=-1)
     prediction = fit_envelope(errors.prediction_t, pred, floor=significance * errors.prediction_error_estimate[0])
     return StageTable(
-        ex.name, ex.title, tuple(rows), prediction, errors, checks, estimates, errors.identity, horizon, main.raw.h
-    )
+        ex.name, ex.title, tuple(rows), prediction, errors, checks, estimates, errors.identity, horizon, main.raw.h,
+        main.engine,
+    )  # fmt: skip
 
 
 def _count(check: InequalityCheck | None) -> int | None:
@@ -215,7 +228,10 @@ def format_stage_table(table: StageTable) -> str:
         f"{'stage':>5} {'kind':>12} {'C':>10} {'fit rate':>9} {'late':>7} {'t_end':>6} {'guar.st':>8} "
         f"{'guar.co':>8} {'exact':>7} {'cascade':>7} {'viol.st':>8} {'viol.co':>8} {'incr.st':>7} {'incr.co':>7}"
     )
-    lines = [f"== {table.example}: {table.title} (T = {table.T:g}, h = {table.h:g}, reference h/2)", head]
+    lines = [
+        f"== {table.example}: {table.title} (T = {table.T:g}, h = {table.h:g}, reference h/2, {table.engine} engine)",
+        head,
+    ]
     for r in table.rows:
         name = f"e~{r.stage}" if table.errors.kind == "output" else f"e{r.stage}"
         lines.append(

@@ -11,10 +11,10 @@ from ..model.history import ConstantHistory
 from . import fast
 from .closedloop import simulate_numpy
 from .design import OutputFeedbackDesign, StateFeedbackDesign
-from .loop import loop_plan
+from .loop import LoopPlan, loop_plan
 from .result import ClosedLoopResult, initial_histories
 
-__all__ = ["simulate", "simulate_fast", "warmup", "ENGINES"]
+__all__ = ["simulate", "simulate_fast", "warmup", "engine_for", "ENGINES"]
 
 #: ``engine`` values: ``"auto"`` (a compiled engine when one applies, else numpy), ``"numpy"`` (the
 #: reference), ``"compiled"`` (the user's traced functions), ``"lure"`` (the Lur'e specialisation) and
@@ -95,20 +95,14 @@ def simulate(
         )
 
 
-def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: object, engine: str) -> str:
+def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: LoopPlan, engine: str) -> str:
     """The compiled engine that runs ``design`` ("lure" or "compiled"), "numpy" for "auto" when none applies.
 
     A Lur'e design runs on the Lur'e kernel unless ``engine="compiled"``: its two widths are compiled once for
     every Lur'e system (the matrices are arguments), while a traced kernel is compiled per system (about
     20 s; one trajectory on the traced kernel is 0.8x to 4x as fast: benchmarks/RESULTS.md).
     """
-    found, why = fast.supports(design)
-    if found == "lure" and engine == "compiled":
-        found = "compiled"
-    if engine == "lure" and found == "compiled":
-        found, why = "", f"the Lur'e kernel does not apply: {fast.lure_reason(design)}"
-    if found and not fast.aligned(plan):  # type: ignore[arg-type]
-        found, why = "", "the delays are not all multiples of one step (the compiled kernels read a half-step grid)"
+    found, why = _applicable(design, plan, engine)
     if found and not fast.numba_available():
         found, why = "", "numba cannot be imported"
     if found:
@@ -121,6 +115,59 @@ def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: o
         f"must be an engine that applies to this design: {why}",
         "use engine='auto' (it falls back to the numpy engine) or engine='numpy'",
     )
+
+
+def _applicable(design: StateFeedbackDesign | OutputFeedbackDesign, plan: LoopPlan, engine: str) -> tuple[str, str]:
+    """The compiled engine ``engine`` asks for that integrates ``design`` on ``plan`` ("lure", "compiled"), or ``""``
+    and why none does; whether numba imports is not asked."""
+    found, why = fast.supports(design)
+    if found == "lure" and engine == "compiled":
+        found = "compiled"
+    if engine == "lure" and found == "compiled":
+        found, why = "", f"the Lur'e kernel does not apply: {fast.lure_reason(design)}"
+    if found and not fast.aligned(plan):
+        found, why = "", "the delays are not all multiples of one step (the compiled kernels read a half-step grid)"
+    return found, why
+
+
+def engine_for(
+    design: StateFeedbackDesign | OutputFeedbackDesign,
+    *,
+    T: float,
+    h_max: float = 0.01,
+    h: float | None = None,
+    traced: bool = True,
+) -> str:
+    """The engine that ``engine="auto"`` runs for ``design`` at this step, decided by the design alone.
+
+    ``"lure"`` for a Lur'e design, ``"compiled"`` for one whose functions trace (only when ``traced``), else
+    ``"numpy"`` (also when the delays are not multiples of the step). Unlike ``"auto"`` it does not look at
+    whether numba imports, so a caller that passes the answer to :func:`simulate` gets the same engine, hence
+    the same bytes, on every machine (or an :class:`InputError` where numba is broken). The stability
+    reports pick their engine with it (:mod:`seqpred_verify.report.build`).
+
+    Parameters
+    ----------
+    design : StateFeedbackDesign or OutputFeedbackDesign
+    T, h_max, h : float
+        As in :func:`simulate` (the step decides whether the delays fall on the compiled kernels' grid).
+    traced : bool
+        Whether a design that is not Lur'e may run on the traced kernel (compiled per system).
+
+    Returns
+    -------
+    {"lure", "compiled", "numpy"}
+    """
+    if not isinstance(design, StateFeedbackDesign | OutputFeedbackDesign):
+        raise InputError(
+            "design",
+            design,
+            "must be a StateFeedbackDesign or OutputFeedbackDesign",
+            "build it with state_feedback(...) or output_feedback(...)",
+        )
+    plan = loop_plan(design, T=T, h=h, h_max=h_max, save_dt=h_max, batch=1, save_derivative=False)
+    found = _applicable(design, plan, "auto")[0]
+    return found if found and (traced or found == "lure") else "numpy"
 
 
 def simulate_fast(

@@ -44,6 +44,7 @@ from ..analysis.stages import exact_plant_rate, exact_stage_rates
 from ..analysis.table import StageTable, stage_table
 from ..control.design import OutputFeedbackDesign, StateFeedbackDesign, output_feedback, state_feedback
 from ..control.examples import Example, as_example, load_example
+from ..control.simulate import engine_for
 from ..errors import InputError
 from ..model.history import ConstantHistory, History, concat_histories, random_histories, stack_histories
 from ..model.system import RetardedSystem
@@ -75,11 +76,14 @@ __all__ = [
     "report_steps",
     "schema_errors",
     "canonical",
+    "report_engine",
+    "REPORT_TRACED",
 ]
 
-SCHEMA_VERSION = "1.1.0"
-"""1.1.0 added ``example.description``, ``source``, ``from_paper`` and ``signals`` (names and units); ``schema.json``
-accepts 1.0.0 documents, which lack them."""
+SCHEMA_VERSION = "1.2.0"
+"""1.1.0 added ``example.description``, ``source``, ``from_paper`` and ``signals`` (names and units); 1.2.0 the engine
+of the simulations (``simulation.engine``: the case's run, the property runs and the stage table; ``engine`` of
+each m tried by the scan). ``schema.json`` accepts 1.0.0 and 1.1.0 documents, which lack them."""
 PAPER_CASES = ("pendulum-s1", "pendulum-s2", "pendulum-o1", "scalar-cubic")
 """The paper's cases, in the order :func:`reproduce` builds them (the pendulum of Section VI first)."""
 SIGNIFICANT = 12
@@ -98,6 +102,8 @@ FIGURE_KEYS = (
     "log10_C",
 )
 """Evidence entries copied to the top level of a check record (:func:`check_record`)."""
+REPORT_TRACED = True
+"""Whether a report of a design that is not Lur'e but traces runs on the traced kernel (:func:`report_engine`)."""
 _CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
 _FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
 
@@ -444,6 +450,17 @@ def _inequalities(table: StageTable) -> list[dict[str, Any]]:
     return inequalities
 
 
+def report_engine(design: StateFeedbackDesign | OutputFeedbackDesign, T: float, h_max: float) -> str:
+    """The engine of a report's simulations of ``design``: decided by the design alone (never by the machine),
+    so that a report's bytes are the same wherever it is built (``simulation.engine`` in ``data.json``).
+
+    :func:`~seqpred_verify.control.simulate.engine_for`: the Lur'e kernel for a Lur'e design (compiled once
+    for all of them), else the traced kernel when the design's functions trace and :data:`REPORT_TRACED`,
+    else the numpy engine.
+    """
+    return engine_for(design, T=T, h_max=h_max, traced=REPORT_TRACED)
+
+
 def _gas(
     design: StateFeedbackDesign | OutputFeedbackDesign,
     x_history: History,
@@ -461,7 +478,7 @@ def _gas(
         final_ratio=_FINAL_RATIO[exponential],
         h_max=h_max,
         save_derivative=True,
-        engine="numpy",  # reports: the reference engine, so that the committed bytes reproduce on every machine
+        engine=report_engine(design, T, h_max),
     )
 
 
@@ -498,6 +515,7 @@ def _empirical_m(
         tried.append(
             {
                 "m": m,
+                "engine": ev.result.engine,
                 "converged": bool(ev.passed),
                 "plant_converged": int(plant.passed.sum()),
                 "members": int(plant.passed.size),
@@ -696,7 +714,7 @@ def collect(
     t_min = design.d + tau
 
     progress.step("stage errors and rates")
-    table = stage_table(example, T=T, h_max=h_max)
+    table = stage_table(example, T=T, h_max=h_max, engine=report_engine(design, T, h_max))
     stages, inequalities = stage_records(table), _inequalities(table)
     norm = result.state_norm[0]
     case_ok = bool(all(sig.passed[0] for sig in ev.signals))
@@ -705,6 +723,7 @@ def collect(
         "h": result.raw.h,
         "samples": int(result.t.size),
         "message": result.message,
+        "engine": result.engine,
         "status": "converged" if case_ok else ("blew up" if result.blown_up[0] else "not converged"),
         "final_state_norm": float(norm[-1]),
         "max_state_norm": float(np.nanmax(norm)),
