@@ -1,5 +1,5 @@
-"""Regenerate benchmarks/RESULTS.md: integrator throughput, closed loops against JiTCDDE, scaling in m, sweeps,
-certificates, cascade certificates.
+"""Regenerate benchmarks/RESULTS.md: the main job (``seqpred-verify reproduce`` cold and warm), integrator throughput,
+closed loops against JiTCDDE, scaling in m, sweeps, certificates, cascade certificates.
 
 Run from the repository root (about 4-5 minutes; ``--quick`` about 1.5):
 
@@ -21,6 +21,7 @@ import bench_cascade
 import bench_certificates
 import bench_closed_loop
 import bench_integrator
+import bench_reproduce
 import bench_sweep
 import numpy as np
 from _env import machine
@@ -33,7 +34,7 @@ import sys, time
 from seqpred_verify import get_example, simulate
 ex = get_example("pendulum-o1")
 engine = sys.argv[1]
-xs = [[1.0, 0.0]] * (1 if engine == "compiled" else 8)
+xs = [[1.0, 0.0]] * (1 if engine == "compiled" else 16)
 t1 = time.perf_counter()
 simulate(ex.design, xs, ex.z_history, T=1.0, engine=engine)
 print(time.perf_counter() - t1)
@@ -86,6 +87,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         with tempfile.TemporaryDirectory() as cold:
             first[engine] = (first_call_seconds(cold, engine), first_call_seconds(cold, engine))
         print(f"first call ({engine}): cold {first[engine][0]:.1f} s, cached {first[engine][1]:.2f} s", flush=True)
+    print("the main job (reproduce, cold and warm)", flush=True)
+    main_job = bench_reproduce.run(args.quick)
     print("integrator throughput", flush=True)
     integ = bench_integrator.run(args.quick)
     print("closed loops", flush=True)
@@ -108,11 +111,12 @@ def main(argv: Sequence[str] | None = None) -> None:
 
 First `simulate` call on O1 in a fresh process, with an empty numba cache (compiling; the call prints
 "compiling the closed-loop kernel for ... once, cached in ...") and again in a second fresh process
-with that cache (loading): Lur'e kernel (16 lanes, batch of 8) {first["lure"][0]:.1f} s cold,
+with that cache (loading): Lur'e kernel (16 lanes, batch of 16) {first["lure"][0]:.1f} s cold,
 {first["lure"][1]:.2f} s warm; the traced kernel of the user's functions (one trajectory)
 {first["compiled"][0]:.1f} s cold, {first["compiled"][1]:.2f} s warm. Later calls in the same process pay
 neither; `seqpred-verify warmup` fills the cache for every built-in example (for CI caches).
 
+{main_job}
 ## Goals (issue): speed-up over JiTCDDE at matched accuracy
 
 {goals_section(goals, batch)}

@@ -62,7 +62,7 @@ def test_compiled_engine_matches_numpy_on_benchmark_systems(make):
 
 @pytest.mark.parametrize(
     "batch, engine",
-    [(2, "auto"), (8, "auto"), (2, "compiled")],  # the Lur'e kernel's one lane and 16 lanes; the traced kernel
+    [(2, "auto"), (16, "auto"), (2, "compiled")],  # the Lur'e kernel's one lane and 16 lanes; the traced kernel
 )
 def test_derivatives_and_delay_mismatch_in_compiled_engines(batch, engine):
     """save_derivative, plant_d and plant_tau no longer force the numpy engine; both compiled engines agree."""

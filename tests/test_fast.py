@@ -138,7 +138,7 @@ def test_tanh_and_sat_channels():
     assert np.abs(got.x).max() > 1.0  # the saturation is active (|C x| > 1 somewhere)
 
 
-@pytest.mark.parametrize("copies", [1, 4])  # 3 trajectories (one lane each); 12 (8 lanes, a padded second chunk)
+@pytest.mark.parametrize("copies", [1, 6])  # 3 trajectories (one lane each); 18 (16 lanes, a padded second chunk)
 def test_blow_up_is_detected_per_trajectory_as_in_numpy_path(copies):
     design = state_feedback(pendulum(1.0), linear_controller(PENDULUM_ALPHA), d=2.0, L_f=19.0, gain=20.0, m=4)
     xh = np.tile([[1.0, 0.0], [0.0, 0.0], [0.5, 0.1]], (copies, 1))  # the zero history stays at 0

@@ -64,7 +64,9 @@ def png_chunks(data: bytes) -> list[tuple[bytes, bytes]]:
 def test_data_json_validates_against_schema(built):
     report, paths = built
     data = json.loads(pathlib.Path(paths["data"]).read_text())
-    assert data["schema_version"] == "1.1.0"
+    assert data["schema_version"] == "1.2.0"
+    assert data["simulation"]["engine"] == "lure"  # linear-scalar is a Lur'e design: the Lur'e kernel, fixed
+    assert "(lure engine)" in data["simulation"]["message"]
     assert data["example"]["signals"] == {
         "states": [{"name": "x", "unit": ""}],
         "inputs": [{"name": "u", "unit": ""}],
@@ -179,6 +181,29 @@ def test_reports_are_deterministic(tmp_path):
     b = collect("linear-scalar", T=6.0, n_random=2, m_search=False)
     assert canonical_json(a.data) == canonical_json(b.data)
     assert [f.png for f in a.figures] == [f.png for f in b.figures]
+
+
+def test_report_engine_is_the_design_s_and_agrees_with_the_numpy_engine(monkeypatch):
+    """The reports run on the compiled engine of the design (not of the machine); the figures they print agree
+    with the same report on the numpy engine (the reference) far below the printed digits (the engines
+    agree to about 1e-14; an envelope fit or a count amplifies nothing here)."""
+    import seqpred_verify.report.build as build
+    from seqpred_verify.control.examples import get_example
+
+    assert build.report_engine(get_example("pendulum-o1").design, 60.0, 0.01) == "lure"
+    assert build.report_engine(get_example("scalar-cubic").design, 40.0, 0.01) == "numpy"  # REPORT_TRACED off
+    fast = collect("linear-scalar", T=12.0, n_random=2, m_search_random=1)
+    monkeypatch.setattr(build, "report_engine", lambda *args: "numpy")
+    ref = collect("linear-scalar", T=12.0, n_random=2, m_search_random=1)
+    assert fast.data["simulation"]["engine"] == "lure" and ref.data["simulation"]["engine"] == "numpy"
+    assert {t["engine"] for t in fast.data["bounds"]["empirical"]["tried"]} == {"lure"}
+    for key in ("final_state_norm", "max_state_norm", "final_prediction_error"):
+        a, b = fast.data["simulation"][key], ref.data["simulation"][key]
+        assert abs(a - b) <= 1e-9 * abs(b), (key, a, b)
+    for a, b in zip(fast.data["stages"], ref.data["stages"], strict=True):
+        assert a["kind"] == b["kind"] and a["violations_corrected"] == b["violations_corrected"]
+        assert abs(a["rate"] - b["rate"]) <= 1e-8 * abs(b["rate"]), (a, b)
+    assert fast.data["bounds"]["empirical"]["m_min"] == ref.data["bounds"]["empirical"]["m_min"] is not None
 
 
 # ------------------------------------------------------------------------------------------ figures
@@ -338,6 +363,9 @@ def test_committed_reports(name):
         assert data["simulation"]["status"] == "converged"
         emp = data["bounds"]["empirical"]
         assert emp["m_min"] is not None and emp["m_min"] <= m
+    engine = "numpy" if name == "scalar-cubic" else "lure"  # seqpred_verify.report.build.report_engine
+    assert data["simulation"]["engine"] == engine
+    assert {t["engine"] for t in data["bounds"]["empirical"]["tried"]} == {engine}
 
 
 # ------------------------------------------------------------------------------------------ wording

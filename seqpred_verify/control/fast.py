@@ -14,7 +14,7 @@ takes one of two right-hand sides:
   after another on one thread (threads cost a third more compile time: benchmarks/RESULTS.md).
 * ``engine="lure"``, its specialisation for a :func:`~seqpred_verify.model.system.lure_system` plant
   with sin/tanh/sat channels, a linear controller and a Luenberger observer: the matrices are kernel
-  arguments, so one compilation per width serves every Lur'e system, and batches of 8 or more run 16
+  arguments, so one compilation per width serves every Lur'e system, and batches of 16 or more run 16
   trajectories side by side in SIMD lanes (``benchmarks/RESULTS.md``, "Engines").
 
 :func:`supports` says which applies, or exactly which construct of which function blocked the trace
@@ -295,7 +295,10 @@ def simulate_compiled(
     kp = kernel_plan(plan, system.p, system.q, blowup_threshold)
     model: LureModel | UserModel
     if engine == "lure":
-        lanes = _lanes.LANES if hist.batch >= _lanes.LANES // 2 else 1
+        # a batch fills at least one chunk of lanes, else it runs one trajectory at a time: a smaller batch would
+        # gain under 2x from the lanes and pay their kernel's own cold compile (the reports' batches of 13 run on
+        # the one-lane kernel, compiled once for all of them: benchmarks/RESULTS.md, "The main job")
+        lanes = _lanes.LANES if hist.batch >= _lanes.LANES else 1
         kern, model, label = _lanes.kernel(lanes), _lure_model(design), f"Lur'e systems ({lanes} lanes)"
     else:
         traced = traced_model(design)

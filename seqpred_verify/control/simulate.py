@@ -180,12 +180,13 @@ def simulate_fast(
 def warmup(names: list[str] | None = None) -> list[tuple[str, str, float]]:
     """Compile (or load from the on-disk cache) the kernels of the built-in examples, for CI caches.
 
-    For a Lur'e example the Lur'e kernel in both widths (one trajectory, and 16 lanes for batches of 8 or more),
+    For a Lur'e example the Lur'e kernel in both widths (one trajectory, and 16 lanes for batches of 16 or more),
     for any other the traced kernel of its functions.
     Returns ``(example, engine, seconds)`` per kernel.
     """
     import time
 
+    from ..integrate._lanes import LANES
     from .examples import EXAMPLES, get_example
 
     out = []
@@ -193,7 +194,7 @@ def warmup(names: list[str] | None = None) -> list[tuple[str, str, float]]:
         ex = get_example(name)
         x0 = ex.x_history
         lure = fast.supports(ex.design)[0] == "lure"
-        batches = [(1, "lure"), (8, "lure")] if lure else [(1, "compiled")]
+        batches = [(1, "lure"), (LANES, "lure")] if lure else [(1, "compiled")]
         for batch, engine in batches:
             xs = ConstantHistory(np.broadcast_to(x0(np.zeros(1))[:1, 0], (batch, ex.design.system.n)).copy())
             start = time.perf_counter()

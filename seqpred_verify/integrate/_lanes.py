@@ -480,6 +480,10 @@ def _build(lanes: int, user: str, key: str) -> Any:
     function is re-created over a copy of the module's globals in which ``LANES``, the helpers and
     ``_rhs`` are those of the width and model, under its own name (``_rhs_lure_16``, ``_chunk_1_<key>``,
     ...). The generated helpers are not cached themselves: they are compiled into their callers, which are.
+    The stepper's parts that run at every stage (``_stages``, ``_rhs``, the Lur'e rows, the ring arithmetic)
+    are inlined into ``_chunk`` in numba's IR (``inline="always"``): as separate functions they made the
+    pendulum O1 loop 8x slower than the stepper written as one function (1.17 s against 0.14 s for 4800
+    steps), inlined 3.3x (0.35 s), at no more compile time (benchmarks/RESULTS.md, "The main job").
     """
     space = dict(globals(), LANES=lanes)
     suffix = f"{lanes}_{key}" if user else f"{lanes}"
@@ -500,13 +504,15 @@ def _build(lanes: int, user: str, key: str) -> Any:
         exec(compile(user, f"<seqpred_verify traced model {key}>", "exec"), space, made)
         for name, func in made.items():
             space[name] = numba.njit(**options)(func)
-    names = ("_phi", "_back", "_ahead", "_positions", "_fill_ring", "_save", "_advance", "_lure_row", "_lure_input")
-    for name in (*names, "_lure_derivative"):
-        jit(name)
+    names = ("_phi", "_back", "_ahead", "_positions", "_advance", "_lure_row", "_lure_input", "_lure_derivative")
+    for name in names:
+        jit(name, inline="always")
+    jit("_fill_ring")
+    jit("_save")
     model = "_user" if user else "_lure"
     jit(f"_scratch{model}", "_scratch")
-    jit(f"_rhs{model}", "_rhs", cache=True)
-    jit("_stages")
+    jit(f"_rhs{model}", "_rhs", inline="always")
+    jit("_stages", inline="always")
     jit("_blowups")
     jit("_chunk", cache=True)
     return jit("_integrate", cache=True, parallel=lanes > 1)  # a user kernel: one thread (compiles in a third less)

@@ -102,8 +102,11 @@ FIGURE_KEYS = (
     "log10_C",
 )
 """Evidence entries copied to the top level of a check record (:func:`check_record`)."""
-REPORT_TRACED = True
-"""Whether a report of a design that is not Lur'e but traces runs on the traced kernel (:func:`report_engine`)."""
+REPORT_TRACED = False
+"""Whether a report of a design that is not Lur'e but traces runs on the traced kernel (:func:`report_engine`).
+
+Off: the traced kernel is compiled per system (scalar-cubic: 82 s cold on the shared 2-core machine, against a few
+seconds of its whole report on the numpy engine), so a first run would spend most of its time compiling it."""
 _CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
 _FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
 

@@ -67,6 +67,11 @@ def _check_rows(records: Sequence[dict[str, Any]], figures: Sequence[str]) -> tu
     )
 
 
+def _engine_words(sim: dict[str, Any]) -> str:
+    """``", lure engine"``: which engine ran the simulations (schema 1.2.0; empty for older documents)."""
+    return f", {sim['engine']} engine" if "engine" in sim else ""
+
+
 def _data_words(data: dict[str, Any]) -> str:
     """The paper's initial data for the paper's cases, else the case's own (worded from the design)."""
     return "the paper's initial data" if data["example"].get("from_paper") else "the case's initial data"
@@ -119,7 +124,8 @@ def _summary(data: dict[str, Any]) -> list[Block]:
         ),
         *([Paragraph(ex["description"])] if ex.get("description") else []),
         Paragraph(
-            f"Simulation from {_data_words(data)}: {sim['status']} (T = {_num(sim['T'])} s, h = {_num(sim['h'])} s; "
+            f"Simulation from {_data_words(data)}: {sim['status']} (T = {_num(sim['T'])} s, h = {_num(sim['h'])} s"
+            f"{_engine_words(sim)}; "
             f"||x(T)|| = {_num(sim['final_state_norm'])}, max ||x|| = {_num(sim['max_state_norm'])}, "
             f"||z_m(T - d) - x(T)|| = {_num(sim['final_prediction_error'])}). Criterion: {sim['criterion']}. "
             f"A simulation supports, it does not certify."

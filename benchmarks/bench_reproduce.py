@@ -1,0 +1,93 @@
+"""The main job: ``seqpred-verify reproduce`` (the README's first command's job) timed cold and warm.
+
+Cold: a fresh process with an empty numba cache (``NUMBA_CACHE_DIR`` pointed at a new folder), so the run
+compiles the closed-loop kernel it needs, as a new user's first run after the install does. Warm: a second fresh
+process with that cache (the kernel is loaded). Each run writes the four paper reports into a temporary folder;
+the two runs' ``data.json`` files are compared byte for byte (the reports do not depend on the cache). The
+machine's ``nproc`` and load average (``/proc/loadavg``) are recorded before and after: the machine may be
+shared, and a load above ``nproc`` stretches every time.
+
+Run:  PYTHONPATH=. python benchmarks/bench_reproduce.py [--quick]   (``--quick``: pendulum-s1 only)
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+
+from _env import command_line, heading
+from bench_integrator import markdown_table
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BEFORE = "206-220 s"
+"""``reproduce`` before the reports used the compiled engine (issue #15: 220 s timed on a quiet 2-core machine with
+the README's install, 206 s in a later run; the reports' simulations all ran on the numpy engine)."""
+
+
+def load() -> str:
+    """``nproc`` and the three load averages of ``/proc/loadavg``."""
+    with open("/proc/loadavg", encoding="ascii") as fh:
+        avg = " ".join(fh.read().split()[:3])
+    return f"nproc {os.cpu_count()}, load {avg}"
+
+
+def reproduce_seconds(cache_dir: str, out_dir: str, only: Sequence[str]) -> tuple[float, str]:
+    """Wall-clock seconds of ``python -m seqpred_verify.cli reproduce`` in a fresh process, and its stderr."""
+    env = dict(os.environ, PYTHONPATH=ROOT, NUMBA_CACHE_DIR=cache_dir)
+    cmd = [sys.executable, "-m", "seqpred_verify.cli", "reproduce", "--out", out_dir]
+    cmd += ["--only", *only] if only else []
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, check=False)
+    seconds = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise RuntimeError(f"reproduce exited {done.returncode}: {done.stderr[-2000:]}")
+    return seconds, done.stderr
+
+
+def _data(out_dir: str) -> dict[str, bytes]:
+    found = {}
+    for name in sorted(os.listdir(out_dir)):
+        path = os.path.join(out_dir, name, "data.json")
+        with open(path, "rb") as fh:
+            found[name] = fh.read()
+    return found
+
+
+def run(quick: bool) -> str:
+    """The markdown section "The main job"."""
+    only = ["pendulum-s1"] if quick else []
+    start = load()
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = os.path.join(tmp, "numba-cache")
+        os.mkdir(cache)
+        cold_s, cold_err = reproduce_seconds(cache, os.path.join(tmp, "cold"), only)
+        mid = load()
+        warm_s, warm_err = reproduce_seconds(cache, os.path.join(tmp, "warm"), only)
+        same = _data(os.path.join(tmp, "cold")) == _data(os.path.join(tmp, "warm"))
+    compiled = [line for line in cold_err.splitlines() if line.startswith("compiling")]
+    rows = [
+        ("before (numpy engine, issue #15)", BEFORE, "", ""),
+        ("cold (empty numba cache)", f"{cold_s:.1f} s", start, "; ".join(compiled) or "nothing compiled"),
+        ("warm (the cache of the cold run)", f"{warm_s:.1f} s", mid, "nothing compiled" if "compiling" not in warm_err
+         else "compiled again"),
+    ]  # fmt: skip
+    table = markdown_table(["run", "seconds", "machine before the run", "compiled"], rows)
+    what = "`seqpred-verify reproduce --only pendulum-s1`" if quick else "`seqpred-verify reproduce` (the four cases)"
+    return (
+        heading("The main job", "bench_reproduce.py", quick)
+        + f"\n{what}, each run a fresh process (`python -m seqpred_verify.cli reproduce --out <tmp>`):\n\n{table}\n\n"
+        f"data.json of the cold and the warm run byte-identical: {'yes' if same else 'NO'}. "
+        f"Load at the end: {load()}.\n"
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    command_line(__doc__, run, "pendulum-s1 only", argv)
+
+
+if __name__ == "__main__":
+    main()
