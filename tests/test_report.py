@@ -191,7 +191,7 @@ def test_report_engine_is_the_design_s_and_agrees_with_the_numpy_engine(monkeypa
     from seqpred_verify.control.examples import get_example
 
     assert build.report_engine(get_example("pendulum-o1").design, 60.0, 0.01) == "lure"
-    assert build.report_engine(get_example("scalar-cubic").design, 40.0, 0.01) == "numpy"  # REPORT_TRACED off
+    assert build.report_engine(get_example("scalar-cubic").design, 40.0, 0.01) == "compiled"  # REPORT_TRACED
     fast = collect("linear-scalar", T=12.0, n_random=2, m_search_random=1)
     monkeypatch.setattr(build, "report_engine", lambda *args: "numpy")
     ref = collect("linear-scalar", T=12.0, n_random=2, m_search_random=1)
@@ -363,7 +363,7 @@ def test_committed_reports(name):
         assert data["simulation"]["status"] == "converged"
         emp = data["bounds"]["empirical"]
         assert emp["m_min"] is not None and emp["m_min"] <= m
-    engine = "numpy" if name == "scalar-cubic" else "lure"  # seqpred_verify.report.build.report_engine
+    engine = "compiled" if name == "scalar-cubic" else "lure"  # seqpred_verify.report.build.report_engine
     assert data["simulation"]["engine"] == engine
     assert {t["engine"] for t in data["bounds"]["empirical"]["tried"]} == {engine}
 

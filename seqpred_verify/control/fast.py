@@ -46,7 +46,15 @@ from .design import OutputFeedbackDesign, StateFeedbackDesign
 from .loop import LoopPlan
 from .result import ClosedLoopResult, finish
 
-__all__ = ["COMPILED_PHI", "supports", "lure_reason", "traced_model", "simulate_compiled", "TracedModel"]
+__all__ = [
+    "COMPILED_PHI",
+    "supports",
+    "lure_reason",
+    "traced_model",
+    "traced_kernel_cached",
+    "simulate_compiled",
+    "TracedModel",
+]
 
 #: Nonlinearities with a compiled version, by name: name -> (kernel code, numpy reference).
 COMPILED_PHI: dict[str, tuple[int, Callable[[np.ndarray], np.ndarray]]] = {
@@ -268,6 +276,17 @@ def _lure_model(design: StateFeedbackDesign | OutputFeedbackDesign) -> LureModel
     f64 = functools.partial(np.array, dtype=float, order="C")  # a writable copy: one compiled signature
     phic = np.array([COMPILED_PHI[p.name][0] for p in s.phi], dtype=np.int64)
     return LureModel(f64(s.A), f64(s.B), f64(s.E), f64(s.C), phic, f64(design.controller.K), f64(Hm), f64(Lg))
+
+
+def traced_kernel_cached(design: StateFeedbackDesign | OutputFeedbackDesign) -> bool:
+    """Whether numba's on-disk cache holds the traced kernel of ``design`` (False when it does not trace)."""
+    from ..integrate import _lanes
+
+    try:
+        traced = traced_model(design)
+    except TraceBlocked:
+        return False
+    return _lanes.cache_state(_lanes.kernel(1, traced.source, traced.key))[0]
 
 
 def _announce(kern: Any, label: str) -> None:

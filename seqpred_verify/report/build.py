@@ -30,6 +30,8 @@ import json
 import math
 import os
 import re
+import subprocess
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -102,11 +104,12 @@ FIGURE_KEYS = (
     "log10_C",
 )
 """Evidence entries copied to the top level of a check record (:func:`check_record`)."""
-REPORT_TRACED = False
+REPORT_TRACED = True
 """Whether a report of a design that is not Lur'e but traces runs on the traced kernel (:func:`report_engine`).
 
-Off: the traced kernel is compiled per system (scalar-cubic: 82 s cold on the shared 2-core machine, against a few
-seconds of its whole report on the numpy engine), so a first run would spend most of its time compiling it."""
+On: scalar-cubic's report took 92 s cold on the traced kernel (82 s of it compiling, which :func:`reproduce` does
+in the background while the pendulum cases are built), 11 s warm, and 106 s on the numpy engine (shared
+2-core machine, load about 4)."""
 _CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
 _FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
 
@@ -839,13 +842,53 @@ def reproduce(
     names: Sequence[str] = PAPER_CASES,
     *,
     show_progress: bool | None = None,
+    compile_ahead: bool = True,
     **options: Any,
 ) -> dict[str, Report]:
-    """Build the paper's reports into ``out_root/<name>/`` (default: :data:`PAPER_CASES`)."""
+    """Build the paper's reports into ``out_root/<name>/`` (default: :data:`PAPER_CASES`).
+
+    With ``compile_ahead``, the traced kernels that later cases run on (:func:`report_engine`) and that numba's
+    on-disk cache lacks are compiled in a background process while the first cases are built (a cold compile
+    takes one core for tens of seconds; the machine has two), and a case waits for its kernel before it starts.
+    The reports do not depend on it: the same kernel is compiled either way.
+    """
+    examples = [load_example(name) for name in names]
+    cases = list(zip(names, examples, strict=True))
+    ahead = _compile_ahead(cases[1:], options.get("T"), options.get("h_max", 0.01)) if compile_ahead else {}
     reports = {}
-    for name in names:
-        example = load_example(name)
-        bar = Progress(report_steps(example, options.get("m_search", True)), name, enabled=show_progress)
-        reports[name], _ = build_report(example, os.path.join(out_root, name), progress=bar, **options)
-        bar.close()
+    try:
+        for name, example in cases:
+            if name in ahead:
+                ahead.pop(name).wait()  # whatever it exits with: the case compiles the kernel itself if it failed
+            bar = Progress(report_steps(example, options.get("m_search", True)), name, enabled=show_progress)
+            reports[name], _ = build_report(example, os.path.join(out_root, name), progress=bar, **options)
+            bar.close()
+    finally:
+        for proc in ahead.values():
+            proc.kill()
+            proc.wait()
     return reports
+
+
+def _compile_ahead(
+    cases: Sequence[tuple[str, Example]], T: float | None, h_max: float
+) -> dict[str, subprocess.Popen[bytes]]:
+    """A background process (``seqpred_verify.control.simulate.warmup``) compiling the traced kernels of the
+    ``(name, example)`` cases into numba's on-disk cache, by name; only for kernels the cache lacks."""
+    from ..control.fast import traced_kernel_cached
+
+    todo = [
+        name
+        for name, ex in cases
+        if report_engine(ex.design, ex.report_T if T is None else T, h_max) == "compiled"
+        and not traced_kernel_cached(ex.design)
+    ]
+    if not todo:
+        return {}
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])]))
+    code = f"from seqpred_verify.control.simulate import warmup; warmup({todo!r})"
+    proc = subprocess.Popen(  # one process for all: a compile takes one core
+        [sys.executable, "-c", code], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    return dict.fromkeys(todo, proc)
