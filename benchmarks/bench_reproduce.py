@@ -13,6 +13,7 @@ Run:  PYTHONPATH=. python benchmarks/bench_reproduce.py [--quick]   (``--quick``
 from __future__ import annotations
 
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -35,17 +36,21 @@ def load() -> str:
     return f"nproc {os.cpu_count()}, load {avg}"
 
 
-def reproduce_seconds(cache_dir: str, out_dir: str, only: Sequence[str]) -> tuple[float, str]:
-    """Wall-clock seconds of ``python -m seqpred_verify.cli reproduce`` in a fresh process, and its stderr."""
+def reproduce_seconds(cache_dir: str, out_dir: str, only: Sequence[str]) -> tuple[float, float, str]:
+    """Wall-clock and CPU seconds (user + system, the process and its children: the background compile) of
+    ``python -m seqpred_verify.cli reproduce`` in a fresh process, and its stderr."""
     env = dict(os.environ, PYTHONPATH=ROOT, NUMBA_CACHE_DIR=cache_dir)
     cmd = [sys.executable, "-m", "seqpred_verify.cli", "reproduce", "--out", out_dir]
     cmd += ["--only", *only] if only else []
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     done = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, check=False)
     seconds = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if done.returncode != 0:
         raise RuntimeError(f"reproduce exited {done.returncode}: {done.stderr[-2000:]}")
-    return seconds, done.stderr
+    return seconds, cpu, done.stderr
 
 
 def _data(out_dir: str) -> dict[str, bytes]:
@@ -64,18 +69,20 @@ def run(quick: bool) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         cache = os.path.join(tmp, "numba-cache")
         os.mkdir(cache)
-        cold_s, cold_err = reproduce_seconds(cache, os.path.join(tmp, "cold"), only)
+        cold_s, cold_cpu, cold_err = reproduce_seconds(cache, os.path.join(tmp, "cold"), only)
         mid = load()
-        warm_s, warm_err = reproduce_seconds(cache, os.path.join(tmp, "warm"), only)
+        warm_s, warm_cpu, warm_err = reproduce_seconds(cache, os.path.join(tmp, "warm"), only)
         same = _data(os.path.join(tmp, "cold")) == _data(os.path.join(tmp, "warm"))
     compiled = [line for line in cold_err.splitlines() if line.startswith("compiling")]
+    compiled = [line.split(" ... ")[0].removeprefix("compiling the closed-loop kernel for ") for line in compiled]
     rows = [
-        ("before (numpy engine, issue #15)", BEFORE, "", ""),
-        ("cold (empty numba cache)", f"{cold_s:.1f} s", start, "; ".join(compiled) or "nothing compiled"),
-        ("warm (the cache of the cold run)", f"{warm_s:.1f} s", mid, "nothing compiled" if "compiling" not in warm_err
-         else "compiled again"),
+        ("before (numpy engine, issue #15; quiet machine)", BEFORE, "", "", ""),
+        ("cold (empty numba cache)", f"{cold_s:.1f} s", f"{cold_cpu:.1f} s", start,
+         "; ".join(compiled) or "nothing (traced kernels: in the background)"),
+        ("warm (the cache of the cold run)", f"{warm_s:.1f} s", f"{warm_cpu:.1f} s", mid,
+         "nothing" if "compiling" not in warm_err else "compiled again"),
     ]  # fmt: skip
-    table = markdown_table(["run", "seconds", "machine before the run", "compiled"], rows)
+    table = markdown_table(["run", "wall", "CPU (all processes)", "machine before the run", "compiled"], rows)
     what = "`seqpred-verify reproduce --only pendulum-s1`" if quick else "`seqpred-verify reproduce` (the four cases)"
     return (
         heading("The main job", "bench_reproduce.py", quick)

@@ -11,7 +11,7 @@ show as a difference from the numpy path, against which ``tests/test_fast.py`` c
 structure the kernel covers, in both widths.
 
 One source, two widths: :func:`_build` compiles this module's functions over lane-wise helpers
-generated for ``LANES`` lanes (batches of ``LANES // 2`` trajectories or more; the last chunk is
+generated for ``LANES`` lanes (batches of ``LANES`` trajectories or more; the last chunk is
 padded) or for one lane (smaller batches, one trajectory at a time). The widths differ in one
 place: sin is a vectorisable polynomial (:func:`_sin1`) in lanes, libm's in one lane, so a
 trajectory run alone and in a batch agree to a few ulp of sin, not bit for bit (tested: 1e-12).
