@@ -14,7 +14,7 @@ takes one of two right-hand sides:
   after another on one thread (threads cost a third more compile time: benchmarks/RESULTS.md).
 * ``engine="lure"``, its specialisation for a :func:`~seqpred_verify.model.system.lure_system` plant
   with sin/tanh/sat channels, a linear controller and a Luenberger observer: the matrices are kernel
-  arguments, so one compilation per width serves every Lur'e system, and batches of 8 or more run 16
+  arguments, so one compilation per width serves every Lur'e system, and batches of 16 or more run 16
   trajectories side by side in SIMD lanes (``benchmarks/RESULTS.md``, "Engines").
 
 :func:`supports` says which applies, or exactly which construct of which function blocked the trace
@@ -46,7 +46,15 @@ from .design import OutputFeedbackDesign, StateFeedbackDesign
 from .loop import LoopPlan
 from .result import ClosedLoopResult, finish
 
-__all__ = ["COMPILED_PHI", "supports", "lure_reason", "traced_model", "simulate_compiled", "TracedModel"]
+__all__ = [
+    "COMPILED_PHI",
+    "supports",
+    "lure_reason",
+    "traced_model",
+    "traced_kernel_cached",
+    "simulate_compiled",
+    "TracedModel",
+]
 
 #: Nonlinearities with a compiled version, by name: name -> (kernel code, numpy reference).
 COMPILED_PHI: dict[str, tuple[int, Callable[[np.ndarray], np.ndarray]]] = {
@@ -270,6 +278,17 @@ def _lure_model(design: StateFeedbackDesign | OutputFeedbackDesign) -> LureModel
     return LureModel(f64(s.A), f64(s.B), f64(s.E), f64(s.C), phic, f64(design.controller.K), f64(Hm), f64(Lg))
 
 
+def traced_kernel_cached(design: StateFeedbackDesign | OutputFeedbackDesign) -> bool:
+    """Whether numba's on-disk cache holds the traced kernel of ``design`` (False when it does not trace)."""
+    from ..integrate import _lanes
+
+    try:
+        traced = traced_model(design)
+    except TraceBlocked:
+        return False
+    return _lanes.cache_state(_lanes.kernel(1, traced.source, traced.key))[0]
+
+
 def _announce(kern: Any, label: str) -> None:
     from ..integrate._lanes import cache_state
 
@@ -295,7 +314,10 @@ def simulate_compiled(
     kp = kernel_plan(plan, system.p, system.q, blowup_threshold)
     model: LureModel | UserModel
     if engine == "lure":
-        lanes = _lanes.LANES if hist.batch >= _lanes.LANES // 2 else 1
+        # a batch fills at least one chunk of lanes, else it runs one trajectory at a time: a smaller batch would
+        # gain under 2x from the lanes and pay their kernel's own cold compile (the reports' batches of 13 run on
+        # the one-lane kernel, compiled once for all of them: benchmarks/RESULTS.md, "The main job")
+        lanes = _lanes.LANES if hist.batch >= _lanes.LANES else 1
         kern, model, label = _lanes.kernel(lanes), _lure_model(design), f"Lur'e systems ({lanes} lanes)"
     else:
         traced = traced_model(design)

@@ -30,6 +30,8 @@ import json
 import math
 import os
 import re
+import subprocess
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -44,6 +46,7 @@ from ..analysis.stages import exact_plant_rate, exact_stage_rates
 from ..analysis.table import StageTable, stage_table
 from ..control.design import OutputFeedbackDesign, StateFeedbackDesign, output_feedback, state_feedback
 from ..control.examples import Example, as_example, load_example
+from ..control.simulate import engine_for
 from ..errors import InputError
 from ..model.history import ConstantHistory, History, concat_histories, random_histories, stack_histories
 from ..model.system import RetardedSystem
@@ -75,11 +78,14 @@ __all__ = [
     "report_steps",
     "schema_errors",
     "canonical",
+    "report_engine",
+    "REPORT_TRACED",
 ]
 
-SCHEMA_VERSION = "1.1.0"
-"""1.1.0 added ``example.description``, ``source``, ``from_paper`` and ``signals`` (names and units); ``schema.json``
-accepts 1.0.0 documents, which lack them."""
+SCHEMA_VERSION = "1.2.0"
+"""1.1.0 added ``example.description``, ``source``, ``from_paper`` and ``signals`` (names and units); 1.2.0 the engine
+of the simulations (``simulation.engine``: the case's run, the property runs and the stage table; ``engine`` of
+each m tried by the scan). ``schema.json`` accepts 1.0.0 and 1.1.0 documents, which lack them."""
 PAPER_CASES = ("pendulum-s1", "pendulum-s2", "pendulum-o1", "scalar-cubic")
 """The paper's cases, in the order :func:`reproduce` builds them (the pendulum of Section VI first)."""
 SIGNIFICANT = 12
@@ -98,6 +104,12 @@ FIGURE_KEYS = (
     "log10_C",
 )
 """Evidence entries copied to the top level of a check record (:func:`check_record`)."""
+REPORT_TRACED = True
+"""Whether a report of a design that is not Lur'e but traces runs on the traced kernel (:func:`report_engine`).
+
+On: scalar-cubic's report took 92 s cold on the traced kernel (82 s of it compiling, which :func:`reproduce` does
+in the background while the pendulum cases are built), 11 s warm, and 106 s on the numpy engine (shared
+2-core machine, load about 4)."""
 _CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
 _FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
 
@@ -444,6 +456,17 @@ def _inequalities(table: StageTable) -> list[dict[str, Any]]:
     return inequalities
 
 
+def report_engine(design: StateFeedbackDesign | OutputFeedbackDesign, T: float, h_max: float) -> str:
+    """The engine of a report's simulations of ``design``: decided by the design alone (never by the machine),
+    so that a report's bytes are the same wherever it is built (``simulation.engine`` in ``data.json``).
+
+    :func:`~seqpred_verify.control.simulate.engine_for`: the Lur'e kernel for a Lur'e design (compiled once
+    for all of them), else the traced kernel when the design's functions trace and :data:`REPORT_TRACED`,
+    else the numpy engine.
+    """
+    return engine_for(design, T=T, h_max=h_max, traced=REPORT_TRACED)
+
+
 def _gas(
     design: StateFeedbackDesign | OutputFeedbackDesign,
     x_history: History,
@@ -461,7 +484,7 @@ def _gas(
         final_ratio=_FINAL_RATIO[exponential],
         h_max=h_max,
         save_derivative=True,
-        engine="numpy",  # reports: the reference engine, so that the committed bytes reproduce on every machine
+        engine=report_engine(design, T, h_max),
     )
 
 
@@ -498,6 +521,7 @@ def _empirical_m(
         tried.append(
             {
                 "m": m,
+                "engine": ev.result.engine,
                 "converged": bool(ev.passed),
                 "plant_converged": int(plant.passed.sum()),
                 "members": int(plant.passed.size),
@@ -696,7 +720,7 @@ def collect(
     t_min = design.d + tau
 
     progress.step("stage errors and rates")
-    table = stage_table(example, T=T, h_max=h_max)
+    table = stage_table(example, T=T, h_max=h_max, engine=report_engine(design, T, h_max))
     stages, inequalities = stage_records(table), _inequalities(table)
     norm = result.state_norm[0]
     case_ok = bool(all(sig.passed[0] for sig in ev.signals))
@@ -705,6 +729,7 @@ def collect(
         "h": result.raw.h,
         "samples": int(result.t.size),
         "message": result.message,
+        "engine": result.engine,
         "status": "converged" if case_ok else ("blew up" if result.blown_up[0] else "not converged"),
         "final_state_norm": float(norm[-1]),
         "max_state_norm": float(np.nanmax(norm)),
@@ -817,13 +842,53 @@ def reproduce(
     names: Sequence[str] = PAPER_CASES,
     *,
     show_progress: bool | None = None,
+    compile_ahead: bool = True,
     **options: Any,
 ) -> dict[str, Report]:
-    """Build the paper's reports into ``out_root/<name>/`` (default: :data:`PAPER_CASES`)."""
+    """Build the paper's reports into ``out_root/<name>/`` (default: :data:`PAPER_CASES`).
+
+    With ``compile_ahead``, the traced kernels that later cases run on (:func:`report_engine`) and that numba's
+    on-disk cache lacks are compiled in a background process while the first cases are built (a cold compile
+    takes one core for tens of seconds; the machine has two), and a case waits for its kernel before it starts.
+    The reports do not depend on it: the same kernel is compiled either way.
+    """
+    examples = [load_example(name) for name in names]
+    cases = list(zip(names, examples, strict=True))
+    ahead = _compile_ahead(cases[1:], options.get("T"), options.get("h_max", 0.01)) if compile_ahead else {}
     reports = {}
-    for name in names:
-        example = load_example(name)
-        bar = Progress(report_steps(example, options.get("m_search", True)), name, enabled=show_progress)
-        reports[name], _ = build_report(example, os.path.join(out_root, name), progress=bar, **options)
-        bar.close()
+    try:
+        for name, example in cases:
+            if name in ahead:
+                ahead.pop(name).wait()  # whatever it exits with: the case compiles the kernel itself if it failed
+            bar = Progress(report_steps(example, options.get("m_search", True)), name, enabled=show_progress)
+            reports[name], _ = build_report(example, os.path.join(out_root, name), progress=bar, **options)
+            bar.close()
+    finally:
+        for proc in ahead.values():
+            proc.kill()
+            proc.wait()
     return reports
+
+
+def _compile_ahead(
+    cases: Sequence[tuple[str, Example]], T: float | None, h_max: float
+) -> dict[str, subprocess.Popen[bytes]]:
+    """A background process (``seqpred_verify.control.simulate.warmup``) compiling the traced kernels of the
+    ``(name, example)`` cases into numba's on-disk cache, by name; only for kernels the cache lacks."""
+    from ..control.fast import traced_kernel_cached
+
+    todo = [
+        name
+        for name, ex in cases
+        if report_engine(ex.design, ex.report_T if T is None else T, h_max) == "compiled"
+        and not traced_kernel_cached(ex.design)
+    ]
+    if not todo:
+        return {}
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])]))
+    code = f"from seqpred_verify.control.simulate import warmup; warmup({todo!r})"
+    proc = subprocess.Popen(  # one process for all: a compile takes one core
+        [sys.executable, "-c", code], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    return dict.fromkeys(todo, proc)
