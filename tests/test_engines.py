@@ -41,23 +41,28 @@ def _diff(a, b) -> float:
 
 @pytest.mark.parametrize(
     "make",
-    [
-        lambda: get_example("scalar-cubic").design,
-        lambda: pendulum_plain("s1"),
-        lambda: pendulum_plain("o1"),
-        cubic_chain,
+    [  # each compiles a traced kernel of its own (about a minute cold on 2 cores): one in the default suite
+        pytest.param(lambda: get_example("scalar-cubic").design, marks=pytest.mark.slow),
+        pytest.param(lambda: pendulum_plain("s1"), marks=pytest.mark.slow),
+        pytest.param(lambda: pendulum_plain("o1"), marks=pytest.mark.slow),
+        cubic_chain,  # neither Lur'e nor affine in u, with a state delay inside a product
     ],
     ids=["scalar-cubic", "pendulum-s1-plain", "pendulum-o1-plain", "cubic-chain"],
 )
 def test_compiled_engine_matches_numpy_on_benchmark_systems(make):
     design = make()
     n = design.system.n
-    x0 = 0.5 * _RNG.standard_normal((3, n))
+    x0 = 0.5 * np.random.default_rng(3).standard_normal((3, n))  # one draw whichever cases run (the chain stays finite)
+    ready = fast.traced_kernel_cached(design)
     ref = simulate(design, x0, 0.1, T=10.0, engine="numpy")
-    got = simulate(design, x0, 0.1, T=10.0)
-    assert (ref.engine, got.engine) == ("numpy", "compiled") and fast.supports(design) == ("compiled", "")
+    auto = simulate(design, x0, 0.1, T=10.0)  # "auto" runs a traced kernel only once it is compiled
+    got = simulate(design, x0, 0.1, T=10.0, engine="compiled")
+    assert (ref.engine, auto.engine, got.engine) == ("numpy", "compiled" if ready else "numpy", "compiled")
+    assert fast.supports(design) == ("compiled", "") and fast.traced_kernel_cached(design)
+    assert simulate(design, x0, 0.1, T=10.0).engine == "compiled"  # now it is ready
     np.testing.assert_array_equal(ref.t, got.t)
-    assert np.abs(ref.x).max() > 0.1 and _diff(ref, got) <= 1e-10, _diff(ref, got)
+    scale = max(1.0, float(np.abs(ref.x).max()))  # 1e-10 relative to the trajectory's size (some grow)
+    assert np.abs(ref.x).max() > 0.1 and _diff(ref, got) <= 1e-10 * scale, (_diff(ref, got), scale)
 
 
 @pytest.mark.parametrize(
@@ -209,5 +214,10 @@ def test_warmup_command_compiles_the_examples_kernels(capsys):
     assert main(["warmup", "--only", "linear-scalar", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert [(r["example"], r["engine"]) for r in rows] == [("linear-scalar", "lure")] * 2
-    assert main(["warmup", "--only", "scalar-cubic"]) == 0
-    assert capsys.readouterr().out.split()[:2] == ["scalar-cubic", "compiled"]
+    # a user's design (module:factory): its traced kernel, which engine="auto" then runs (the chain's kernel is the
+    # one test_compiled_engine_matches_numpy_on_benchmark_systems compiles: one compile for both tests)
+    spec = "seqpred_verify.control.plain:cubic_chain"
+    assert main(["warmup", "--only", spec]) == 0
+    assert capsys.readouterr().out.split()[:2] == [spec, "compiled"]
+    design = cubic_chain()
+    assert fast.traced_kernel_cached(design) and simulate(design, [0.5, 0.0, 0.0], T=1.0).engine == "compiled"

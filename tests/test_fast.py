@@ -179,7 +179,7 @@ def _design_with_phi(phi: Nonlinearity):
     "make, reason",
     [
         pytest.param(lambda: get_example("scalar-cubic").design, "has no LureStructure", marks=pytest.mark.slow),
-        (_nonlinear_controller_design, "is not linear"),
+        pytest.param(_nonlinear_controller_design, "is not linear", marks=pytest.mark.slow),
         pytest.param(
             lambda: state_feedback(
                 pendulum(1.0),
@@ -215,7 +215,7 @@ def test_designs_outside_the_lure_kernel_run_traced_and_match_numpy(make, reason
     assert reason in str(info.value) and "engine='auto'" in info.value.fix
     x0 = [[1.0, 0.0], [0.3, -0.2]] if design.system.n == 2 else [[1.0], [0.5]]
     ref = simulate(design, x0, 0.1, T=6.0, engine="numpy")
-    got = simulate(design, x0, 0.1, T=6.0)
+    got = simulate(design, x0, 0.1, T=6.0, engine="compiled")
     assert got.engine == "compiled" and ref.engine == "numpy"
     _same_layout(ref, got)
     assert max(_max_diff(ref, got).values()) <= 1e-10

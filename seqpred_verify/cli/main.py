@@ -568,12 +568,15 @@ def _parser() -> argparse.ArgumentParser:
     w = _sub(
         sub,
         "warmup",
-        "compile the built-in examples' kernels into the on-disk cache",
-        "Compile the closed-loop kernels of the built-in examples into numba's on-disk cache (once per machine; a "
-        "CI cache of that folder makes later runs start warm).",
+        "compile closed-loop kernels into the on-disk cache",
+        "Compile the closed-loop kernels of the built-in examples (or of the designs given with --only, e.g. "
+        "mymod:factory) into numba's on-disk cache (once per machine; a CI cache of that folder makes later runs "
+        "start warm; a user design's traced kernel is then what simulate's engine 'auto' runs).",
         _cmd_warmup,
     )
-    w.add_argument("--only", nargs="+", choices=sorted(EXAMPLES), metavar="NAME", help="only these examples")
+    w.add_argument(
+        "--only", nargs="+", metavar="DESIGN", help="only these: built-in names or module:factory / file.py:factory"
+    )
     w.add_argument("--json", action="store_true", help=_JSON_HELP)
 
     pr = _sub(

@@ -279,14 +279,16 @@ def _lure_model(design: StateFeedbackDesign | OutputFeedbackDesign) -> LureModel
 
 
 def traced_kernel_cached(design: StateFeedbackDesign | OutputFeedbackDesign) -> bool:
-    """Whether numba's on-disk cache holds the traced kernel of ``design`` (False when it does not trace)."""
+    """Whether the traced kernel of ``design`` is ready without compiling: compiled in this process or held by
+    numba's on-disk cache (False when the design does not trace)."""
     from ..integrate import _lanes
 
     try:
         traced = traced_model(design)
     except TraceBlocked:
         return False
-    return _lanes.cache_state(_lanes.kernel(1, traced.source, traced.key))[0]
+    kern = _lanes.kernel(1, traced.source, traced.key)
+    return bool(kern.signatures) or _lanes.cache_state(kern)[0]
 
 
 def _announce(kern: Any, label: str) -> None:

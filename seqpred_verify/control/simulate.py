@@ -99,12 +99,16 @@ def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: L
     """The compiled engine that runs ``design`` ("lure" or "compiled"), "numpy" for "auto" when none applies.
 
     A Lur'e design runs on the Lur'e kernel unless ``engine="compiled"``: its two widths are compiled once for
-    every Lur'e system (the matrices are arguments), while a traced kernel is compiled per system (about
-    20 s; one trajectory on the traced kernel is 0.8x to 4x as fast: benchmarks/RESULTS.md).
+    every Lur'e system (the matrices are arguments). A traced kernel is compiled per system (about a minute
+    cold on 2 cores), more than most single simulations of a user's system take on the numpy engine, so
+    ``"auto"`` runs it only once it is ready (compiled in this process, or in numba's on-disk cache from an
+    earlier ``engine="compiled"`` run or ``seqpred-verify warmup DESIGN``); otherwise the numpy engine runs.
     """
     found, why = _applicable(design, plan, engine)
     if found and not fast.numba_available():
         found, why = "", "numba cannot be imported"
+    if found == "compiled" and engine == "auto" and not fast.traced_kernel_cached(design):
+        return "numpy"  # a traced kernel costs a compile of its own (about a minute cold): only on request
     if found:
         return found
     if engine == "auto":
@@ -178,20 +182,21 @@ def simulate_fast(
 
 
 def warmup(names: list[str] | None = None) -> list[tuple[str, str, float]]:
-    """Compile (or load from the on-disk cache) the kernels of the built-in examples, for CI caches.
+    """Compile (or load from the on-disk cache) the kernels of the built-in examples or of users' designs.
 
-    For a Lur'e example the Lur'e kernel in both widths (one trajectory, and 16 lanes for batches of 16 or more),
-    for any other the traced kernel of its functions.
-    Returns ``(example, engine, seconds)`` per kernel.
+    ``names``: built-in example names or ``module:factory`` / ``path.py:factory`` specs (:func:`load_example`),
+    default every built-in example. For a Lur'e design the Lur'e kernel in both widths (one trajectory, and 16
+    lanes for batches of 16 or more), for any other the traced kernel of its functions (which
+    ``engine="auto"`` then runs). Returns ``(name, engine, seconds)`` per kernel.
     """
     import time
 
     from ..integrate._lanes import LANES
-    from .examples import EXAMPLES, get_example
+    from .examples import EXAMPLES, load_example
 
     out = []
     for name in names or list(EXAMPLES):
-        ex = get_example(name)
+        ex = load_example(name)
         x0 = ex.x_history
         lure = fast.supports(ex.design)[0] == "lure"
         batches = [(1, "lure"), (LANES, "lure")] if lure else [(1, "compiled")]
