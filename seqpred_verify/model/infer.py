@@ -161,6 +161,216 @@ def _code(system: RetardedSystem, s: LureStructure) -> str:
     return "lure_system(\n    " + ",\n    ".join(parts) + ",\n)"
 
 
+class _NotFound(Exception):
+    """A probing step found no Lur'e form; ``reasons`` says which step, for which component, with the numbers."""
+
+    def __init__(self, *reasons: str) -> None:
+        super().__init__(*reasons)
+        self.reasons = reasons
+
+
+def _f(system: RetardedSystem, v: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
+    """``f`` at the stacked points ``v = (x, x(t - delta_1), ...)`` (rows), with ``u = 0`` unless given."""
+    x, xd = _split(v, system.n, system.k)
+    return _batch(system.f, x, xd, np.zeros((v.shape[0], system.p)) if u is None else u)
+
+
+def _check_arguments(system: object, candidates: Sequence[Nonlinearity]) -> tuple[Nonlinearity, ...]:
+    if not isinstance(system, RetardedSystem):
+        raise InputError("system", system, "must be a RetardedSystem", "build it with RetardedSystem(...)")
+    cands = tuple(candidates)
+    if not cands or not all(isinstance(c, Nonlinearity) for c in cands):
+        raise InputError("candidates", candidates, "must be a non-empty sequence of Nonlinearity", "pass e.g. (SIN,)")
+    return cands
+
+
+def _input_matrix(system: RetardedSystem, tol: float) -> np.ndarray:
+    """Step 1: ``B = f(0, 0, e_i) - f(0, 0, 0)``, after checking that the origin is an equilibrium."""
+    f00 = _f(system, np.zeros((1, (system.k + 1) * system.n)))[0]
+    if np.max(np.abs(f00)) > tol:
+        raise _NotFound(f"f(0, 0, 0) = {np.round(f00, 12).tolist()} != 0: the origin is not an equilibrium")
+    return (_f(system, np.zeros((system.p, (system.k + 1) * system.n)), np.eye(system.p)) - f00).T
+
+
+def _input_enters_linearly(
+    system: RetardedSystem, B: np.ndarray, V: np.ndarray, U: np.ndarray, tol: float
+) -> tuple[np.ndarray, float]:
+    """Step 1, the check on the samples ``(V, U)``: returns ``f(V, 0)`` and the scale ``1 + max |f(V, U)|``."""
+    f_vu = _f(system, V, U)
+    f_v0 = _f(system, V)
+    scale = 1.0 + float(np.max(np.abs(f_vu)))
+    gap = float(np.max(np.abs(f_vu - f_v0 - U @ B.T))) / scale
+    if gap > tol:
+        raise _NotFound(
+            f"u does not enter f linearly: f(x, xd, u) - f(x, xd, 0) differs from B u by {gap:.3g} (relative); the "
+            "structured form needs x' = ... + B u"
+        )
+    return f_v0, scale
+
+
+def _jacobian(system: RetardedSystem, v: np.ndarray) -> np.ndarray:
+    """Central differences of ``f(., 0)`` at the stacked point ``v``: ``(n, N)``."""
+    probes = np.eye(v.size) * _STEP
+    return ((_f(system, v + probes) - _f(system, v - probes)) / (2 * _STEP)).T
+
+
+def _ridge_direction(
+    system: RetardedSystem, comp: int, G: np.ndarray, rng: np.random.Generator, scale: float
+) -> np.ndarray:
+    """Step 3: the one direction ``c`` of the residual ``g_comp``: its gradients at random points are parallel."""
+    points = rng.standard_normal((8, G.shape[1])) * 1.5
+    grads = np.array([_jacobian(system, v)[comp] - G[comp] for v in points])
+    _, s_vals, vt = np.linalg.svd(grads, compute_uv=True)
+    if s_vals[0] <= 1e-9 * scale or (s_vals.size > 1 and s_vals[1] > _RANK_TOL * s_vals[0]):
+        raise _NotFound(
+            f"component {comp + 1} ({system.state_names[comp]}') has a nonlinear part that depends on more than "
+            f"one linear combination of (x, x(t - delta)) (gradient singular values "
+            f"{', '.join(f'{v:.3g}' for v in s_vals[:3])}): it is not one phi of one argument"
+        )
+    c = vt[0] / np.linalg.norm(vt[0])
+    return c * np.sign(c[np.argmax(np.abs(c))])
+
+
+def _ridge_channel(
+    system: RetardedSystem, comp: int, G: np.ndarray, c: np.ndarray, cands: tuple[Nonlinearity, ...]
+) -> tuple[Nonlinearity, np.ndarray]:
+    """Step 3: the candidate ``phi`` and argument row ``b c`` that match ``g_comp`` along ``c``."""
+    w = np.linspace(-6.0, 6.0, 241)
+    line = w[:, None] * c[None, :]
+    rho = _f(system, line)[:, comp] - line @ G[comp]
+    fits = [(_fit_ridge(w, rho, phi), phi) for phi in cands]
+    (_, b, resid), phi = min(fits, key=lambda item: item[0][2])
+    if resid > 1e-4:
+        raise _NotFound(
+            f"component {comp + 1} ({system.state_names[comp]}'): the nonlinear part along its direction matches "
+            f"none of {[q.name for q in cands]} (best {phi.name}, relative residual {resid:.2g})"
+        )
+    return phi, b * c
+
+
+def _channels(
+    system: RetardedSystem,
+    g: np.ndarray,
+    G: np.ndarray,
+    rng: np.random.Generator,
+    cands: tuple[Nonlinearity, ...],
+    scale: float,
+) -> list[tuple[Nonlinearity, np.ndarray, int]]:
+    """Step 3 for every component whose residual ``g`` is not zero: ``(phi, C row, component)``, or every failure."""
+    channels: list[tuple[Nonlinearity, np.ndarray, int]] = []
+    failed: list[str] = []
+    for comp in range(system.n):
+        if float(np.max(np.abs(g[:, comp]))) <= 1e-6 * scale:
+            continue
+        try:
+            c = _ridge_direction(system, comp, G, rng, scale)
+            channels.append((*_ridge_channel(system, comp, G, c, cands), comp))
+        except _NotFound as why:
+            failed.extend(why.reasons)
+    if failed:
+        raise _NotFound(*failed)
+    return channels
+
+
+def _merge(channels: list[tuple[Nonlinearity, np.ndarray, int]]) -> list[tuple[Nonlinearity, np.ndarray, set[int]]]:
+    """Step 4: channels that share ``phi`` and argument become one column of ``E``."""
+    merged: list[tuple[Nonlinearity, np.ndarray, set[int]]] = []
+    for phi, row, comp in channels:
+        for mphi, mrow, comps in merged:
+            if mphi is phi and np.allclose(mrow, row, rtol=1e-6, atol=1e-9):
+                comps.add(comp)
+                break
+        else:
+            merged.append((phi, row, {comp}))
+    return merged
+
+
+def _linear_solve(
+    Cflat: np.ndarray, V: np.ndarray, F: np.ndarray, phis: tuple[Nonlinearity, ...], members: list[list[int]]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Given the arguments C, the best A and E by least squares (variable projection); and the residual."""
+    r, N, n = len(phis), V.shape[1], F.shape[1]
+    Cm = Cflat.reshape(r, N)
+    W = np.stack([phis[j](V @ Cm[j]) for j in range(r)], axis=-1) if r else np.zeros((V.shape[0], 0))
+    A_full, E, resid = np.zeros((n, N)), np.zeros((n, r)), []
+    for comp in range(n):
+        feats = np.concatenate([V, W[:, members[comp]]], axis=1)
+        coef = np.linalg.lstsq(feats, F[:, comp], rcond=None)[0]
+        A_full[comp], E[comp, members[comp]] = coef[:N], coef[N:]
+        resid.append(feats @ coef - F[:, comp])
+    return A_full, E, np.concatenate(resid)
+
+
+def _fit_structure(
+    system: RetardedSystem, channels: list[tuple[Nonlinearity, np.ndarray, int]], V: np.ndarray, f_v0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[Nonlinearity, ...]]:
+    """Step 4: merge the channels, refine their arguments and refit ``A``, ``E``: returns ``(A, E, C, phi)``."""
+    n, k = system.n, system.k
+    merged = _merge(channels)
+    r = len(merged)
+    phis = tuple(phi for phi, _, _ in merged)
+    members = [[j for j, (_, _, comps) in enumerate(merged) if comp in comps] for comp in range(n)]
+    C0_flat = np.concatenate([row for _, row, _ in merged]) if r else np.zeros(0)
+    if r:  # refine the arguments: the probes above are accurate to the finite-difference error only
+        C0_flat = scipy.optimize.least_squares(
+            lambda c: _linear_solve(c, V, f_v0, phis, members)[2], C0_flat, xtol=1e-15, ftol=1e-15, gtol=1e-15
+        ).x
+    A_full, E, _ = _linear_solve(C0_flat, V, f_v0, phis, members)
+    Cfull = C0_flat.reshape(r, V.shape[1])
+    A = np.stack([A_full[:, j * n : (j + 1) * n] for j in range(k + 1)])
+    C = np.stack([Cfull[:, j * n : (j + 1) * n] for j in range(k + 1)])
+    return A, E, C, phis
+
+
+def _output_matrix(
+    system: RetardedSystem, rng: np.random.Generator, n_samples: int, tol: float
+) -> tuple[np.ndarray | None, list[str]]:
+    """``H`` from ``h(e_i) - h(0)``, checked on random samples; ``None`` (with a note) when ``h`` is not linear."""
+    if system.h is None:
+        return None, []
+    n = system.n
+    h0 = np.asarray(system.h(np.zeros((1, n))), dtype=float)[0]
+    H = (np.asarray(system.h(np.eye(n)), dtype=float) - h0).T
+    Xs = _samples(rng, n_samples, n)
+    hy = np.asarray(system.h(Xs), dtype=float)
+    hgap = float(np.max(np.abs(hy - Xs @ H.T))) / (1.0 + float(np.max(np.abs(hy))))
+    if hgap > tol:
+        return None, [f"h is not linear (y differs from H x by {hgap:.3g}): no H, so no observer certificate"]
+    return H, []
+
+
+def _validation_error(
+    system: RetardedSystem, structure: LureStructure, rng: np.random.Generator, n_samples: int
+) -> tuple[float, int]:
+    """Step 5: the largest relative ``|f_recovered - f|`` on fresh samples, and their count."""
+    V2 = _samples(rng, n_samples, (system.k + 1) * system.n)
+    U2 = _samples(rng, n_samples, system.p)
+    X2, XD2 = _split(V2, system.n, system.k)
+    actual = _batch(system.f, X2, XD2, U2)
+    mine = structure.f(X2, XD2, U2)
+    return float(np.max(np.abs(actual - mine))) / (1.0 + float(np.max(np.abs(actual)))), V2.shape[0]
+
+
+def _with_structure(system: RetardedSystem, structure: LureStructure) -> RetardedSystem:
+    """The user's system (its own ``f``, ``h``, names and units) with ``structure`` attached."""
+    return RetardedSystem(
+        f=system.f,
+        n=system.n,
+        p=system.p,
+        delays=system.delays,
+        h=system.h,
+        q=system.q,
+        name=system.name,
+        structure=structure,
+        state_names=system.state_names,
+        state_units=system.state_units,
+        input_names=system.input_names,
+        input_units=system.input_units,
+        output_names=system.output_names,
+        output_units=system.output_units,
+    )
+
+
 def infer_lure(
     system: RetardedSystem,
     candidates: Sequence[Nonlinearity] = (SIN, TANH, SAT),
@@ -187,170 +397,26 @@ def infer_lure(
     -------
     LureInference
     """
-    if not isinstance(system, RetardedSystem):
-        raise InputError("system", system, "must be a RetardedSystem", "build it with RetardedSystem(...)")
-    cands = tuple(candidates)
-    if not cands or not all(isinstance(c, Nonlinearity) for c in cands):
-        raise InputError("candidates", candidates, "must be a non-empty sequence of Nonlinearity", "pass e.g. (SIN,)")
-    n, k, p = system.n, system.k, system.p
-    N = (k + 1) * n
+    cands = _check_arguments(system, candidates)
+    N = (system.k + 1) * system.n
     rng = np.random.default_rng(seed)
-    failed: list[str] = []
-
-    def fail(*why: str) -> LureInference:
-        return LureInference(False, None, None, tuple(failed) + why, float("nan"), 0, "")
-
-    # 1. the input matrix, and u entering linearly
-    zero_v = np.zeros((1, N))
-    x0, xd0 = _split(zero_v, n, k)
-    f00 = _batch(system.f, x0, xd0, np.zeros((1, p)))[0]
-    if np.max(np.abs(f00)) > tol:
-        return fail(f"f(0, 0, 0) = {np.round(f00, 12).tolist()} != 0: the origin is not an equilibrium")
-    eye_u = np.eye(p)
-    B = (_batch(system.f, np.zeros((p, n)), np.zeros((p, k, n)), eye_u) - f00).T
-    V = _samples(rng, n_samples, N)
-    U = _samples(rng, n_samples, p)
-    X, XD = _split(V, n, k)
-    f_vu = _batch(system.f, X, XD, U)
-    f_v0 = _batch(system.f, X, XD, np.zeros_like(U))
-    scale = 1.0 + float(np.max(np.abs(f_vu)))
-    gap = float(np.max(np.abs(f_vu - f_v0 - U @ B.T))) / scale
-    if gap > tol:
-        return fail(
-            f"u does not enter f linearly: f(x, xd, u) - f(x, xd, 0) differs from B u by {gap:.3g} (relative); the "
-            "structured form needs x' = ... + B u"
-        )
-
-    # 2. the linear part at the origin and the residual
-    probes = np.eye(N) * _STEP
-    both = np.concatenate([probes, -probes])
-    bx, bxd = _split(both, n, k)
-    out = _batch(system.f, bx, bxd, np.zeros((2 * N, p)))
-    G = ((out[:N] - out[N:]) / (2 * _STEP)).T  # (n, N)
-    g = f_v0 - V @ G.T
-
-    # 3. one ridge function per component of the residual
-    channels: list[tuple[Nonlinearity, np.ndarray, int]] = []  # (phi, C row, component)
-    for comp in range(n):
-        if float(np.max(np.abs(g[:, comp]))) <= 1e-6 * scale:
-            continue
-        points = rng.standard_normal((8, N)) * 1.5
-        grads = []
-        for v in points:
-            plus, minus = v + probes, v - probes
-            px, pxd = _split(plus, n, k)
-            mx, mxd = _split(minus, n, k)
-            zu = np.zeros((N, p))
-            diff = (_batch(system.f, px, pxd, zu)[:, comp] - _batch(system.f, mx, mxd, zu)[:, comp]) / (2 * _STEP)
-            grads.append(diff - G[comp])
-        sv = np.linalg.svd(np.array(grads), compute_uv=True)
-        s_vals, vt = sv[1], sv[2]
-        if s_vals[0] <= 1e-9 * scale or (s_vals.size > 1 and s_vals[1] > _RANK_TOL * s_vals[0]):
-            failed.append(
-                f"component {comp + 1} ({system.state_names[comp]}') has a nonlinear part that depends on more than "
-                f"one linear combination of (x, x(t - delta)) (gradient singular values "
-                f"{', '.join(f'{v:.3g}' for v in s_vals[:3])}): it is not one phi of one argument"
-            )
-            continue
-        c = vt[0] / np.linalg.norm(vt[0])
-        c = c * np.sign(c[np.argmax(np.abs(c))])
-        w = np.linspace(-6.0, 6.0, 241)
-        wx, wxd = _split(w[:, None] * c[None, :], n, k)
-        rho = _batch(system.f, wx, wxd, np.zeros((w.size, p)))[:, comp] - (w[:, None] * c[None, :]) @ G[comp]
-        fits = [(_fit_ridge(w, rho, phi), phi) for phi in cands]
-        (_, b, resid), phi = min(fits, key=lambda item: item[0][2])
-        if resid > 1e-4:
-            failed.append(
-                f"component {comp + 1} ({system.state_names[comp]}'): the nonlinear part along its direction matches "
-                f"none of {[q.name for q in cands]} (best {phi.name}, relative residual {resid:.2g})"
-            )
-            continue
-        channels.append((phi, b * c, comp))
-    if failed:
-        return fail()
-
-    # 4. merge channels that share phi and argument; refit the linear part and E, refine the arguments
-    merged: list[tuple[Nonlinearity, np.ndarray, set[int]]] = []
-    for phi, row, comp in channels:
-        for mphi, mrow, comps in merged:
-            if mphi is phi and np.allclose(mrow, row, rtol=1e-6, atol=1e-9):
-                comps.add(comp)
-                break
-        else:
-            merged.append((phi, row, {comp}))
-    r = len(merged)
-    phis = tuple(phi for phi, _, _ in merged)
-    members = [[j for j, (_, _, comps) in enumerate(merged) if comp in comps] for comp in range(n)]
-
-    def linear_solve(Cflat: np.ndarray, V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Given the arguments C, the best A and E by least squares (variable projection); and the residual."""
-        Cm = Cflat.reshape(r, N)
-        W = np.stack([phis[j](V @ Cm[j]) for j in range(r)], axis=-1) if r else np.zeros((V.shape[0], 0))
-        A_full, E, resid = np.zeros((n, N)), np.zeros((n, r)), []
-        for comp in range(n):
-            feats = np.concatenate([V, W[:, members[comp]]], axis=1)
-            coef = np.linalg.lstsq(feats, F[:, comp], rcond=None)[0]
-            A_full[comp], E[comp, members[comp]] = coef[:N], coef[N:]
-            resid.append(feats @ coef - F[:, comp])
-        return A_full, E, np.concatenate(resid)
-
-    C0_flat = np.concatenate([row for _, row, _ in merged]) if r else np.zeros(0)
-    if r:  # refine the arguments: the probes above are accurate to the finite-difference error only
-        C0_flat = scipy.optimize.least_squares(
-            lambda c: linear_solve(c, V, f_v0)[2], C0_flat, xtol=1e-15, ftol=1e-15, gtol=1e-15
-        ).x
-    A_full, E, _ = linear_solve(C0_flat, V, f_v0)
-    Cfull = C0_flat.reshape(r, N)
-    A = np.stack([A_full[:, j * n : (j + 1) * n] for j in range(k + 1)])
-    C = np.stack([Cfull[:, j * n : (j + 1) * n] for j in range(k + 1)])
-    H = None
-    notes = []
-    if system.h is not None:
-        eye = np.eye(n)
-        h0 = np.asarray(system.h(np.zeros((1, n))), dtype=float)[0]
-        H = (np.asarray(system.h(eye), dtype=float) - h0).T
-        Xs = _samples(rng, n_samples, n)
-        hy = np.asarray(system.h(Xs), dtype=float)
-        hgap = float(np.max(np.abs(hy - Xs @ H.T))) / (1.0 + float(np.max(np.abs(hy))))
-        if hgap > tol:
-            notes.append(f"h is not linear (y differs from H x by {hgap:.3g}): no H, so no observer certificate")
-            H = None
+    try:
+        B = _input_matrix(system, tol)
+        V = _samples(rng, n_samples, N)
+        f_v0, scale = _input_enters_linearly(system, B, V, _samples(rng, n_samples, system.p), tol)
+        G = _jacobian(system, np.zeros(N))
+        channels = _channels(system, f_v0 - V @ G.T, G, rng, cands, scale)
+    except _NotFound as why:
+        return LureInference(False, None, None, why.reasons, float("nan"), 0, "")
+    A, E, C, phis = _fit_structure(system, channels, V, f_v0)
+    H, notes = _output_matrix(system, rng, n_samples, tol)
     for arr in (A, B, E, C) + ((H,) if H is not None else ()):
         arr.setflags(write=False)
     structure = LureStructure(A=A, B=B, E=E, C=C, phi=phis, H=H)
-
-    # 5. validation on fresh samples
-    V2 = _samples(rng, n_samples, N)
-    U2 = _samples(rng, n_samples, p)
-    X2, XD2 = _split(V2, n, k)
-    actual = _batch(system.f, X2, XD2, U2)
-    mine = structure.f(X2, XD2, U2)
-    err = float(np.max(np.abs(actual - mine))) / (1.0 + float(np.max(np.abs(actual))))
-    count = V2.shape[0]
+    err, count = _validation_error(system, structure, rng, n_samples)
     if not err <= tol:
-        return LureInference(
-            False,
-            None,
-            None,
-            (f"the recovered form differs from f by {err:.3g} (relative) on {count} random samples",),
-            err,
-            count,
-            "",
-        )
-    recovered = RetardedSystem(
-        f=system.f,
-        n=n,
-        p=p,
-        delays=system.delays,
-        h=system.h,
-        q=system.q,
-        name=system.name,
-        structure=structure,
-        state_names=system.state_names,
-        state_units=system.state_units,
-        input_names=system.input_names,
-        input_units=system.input_units,
-        output_names=system.output_names,
-        output_units=system.output_units,
+        reason = f"the recovered form differs from f by {err:.3g} (relative) on {count} random samples"
+        return LureInference(False, None, None, (reason,), err, count, "")
+    return LureInference(
+        True, _with_structure(system, structure), structure, tuple(notes), err, count, _code(system, structure)
     )
-    return LureInference(True, recovered, structure, tuple(notes), err, count, _code(system, structure))
