@@ -306,6 +306,72 @@ def _delay_map(argument: str, value: object, fix: str) -> list[tuple[float, obje
     return [(d, M) for d, (_, M) in zip(delays, items, strict=True)]
 
 
+def _plant_matrices(A0: object, B: object) -> tuple[np.ndarray, np.ndarray]:
+    """``A0`` (square) and ``B`` (a vector is one input column) of :func:`lure_system`, checked."""
+    A0m = as_array("A0", A0, ndim=2)
+    n = A0m.shape[0]
+    if A0m.shape != (n, n):
+        raise InputError("A0", A0m, f"must be square, got {A0m.shape}", "pass an (n, n) matrix")
+    Bm = as_array("B", B)
+    if Bm.ndim == 1:
+        Bm = Bm[:, None]
+    if Bm.ndim != 2 or Bm.shape[0] != n:
+        raise InputError("B", Bm, f"must have shape ({n}, p)", "pass an (n, p) input matrix")
+    return A0m, Bm
+
+
+def _argument_delays(
+    C_delayed: Sequence[object] | Mapping[float, object] | None, delays: list[float], r: int, n: int
+) -> dict[float, np.ndarray]:
+    """The delayed arguments ``{delta_j: C_j}`` of phi; a delay keyed in a mapping is appended to ``delays``."""
+    try:
+        mats: list[Any] = list(C_delayed.values()) if isinstance(C_delayed, Mapping) else list(C_delayed or ())
+    except TypeError:
+        raise InputError(
+            "C_delayed", C_delayed, "must be a mapping {delta_j: C_j} or a sequence of matrices", "pass e.g. {1.0: C1}"
+        ) from None
+    if not r and any(_given(M) for M in mats):
+        raise InputError("C_delayed", C_delayed, "needs a nonlinearity phi", "pass phi=..., or leave C_delayed out")
+    if not r or C_delayed is None:
+        return {}
+    if isinstance(C_delayed, Mapping):
+        by_delay = {}
+        for d, M in _delay_map("C_delayed", C_delayed, "pass e.g. C_delayed={1.0: C1}"):
+            by_delay[d] = as_array(f"C_delayed[{d:g}]", M, shape=(r, n))
+            if d not in delays:
+                delays.append(d)
+        return by_delay
+    if len(mats) != len(delays):
+        raise InputError(
+            "C_delayed",
+            C_delayed,
+            f"must have one matrix per delay of `delayed` ({len(delays)}) when given as a sequence",
+            "key them by the delay instead: C_delayed={delta: C}",
+        )
+    return {d: as_array(f"C_delayed[{j}]", M, shape=(r, n)) for j, (d, M) in enumerate(zip(delays, mats, strict=True))}
+
+
+def _nonlinear_part(
+    E: object | None, C0: object | None, by_delay: dict[float, np.ndarray], delays: list[float], r: int, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """``E`` (n, r) and the stacked arguments ``C`` (k + 1, r, n); empty when there is no phi (then none given)."""
+    if not r:
+        for argument, value in (("E", E), ("C0", C0)):
+            if value is not None and _given(value):
+                raise InputError(argument, value, "needs a nonlinearity phi", f"pass phi=..., or leave {argument} out")
+        return np.zeros((n, 0)), np.zeros((len(delays) + 1, 0, n))
+    Em = as_array("E", E, shape=(n, r))
+    C0m = np.zeros((r, n)) if C0 is None else as_array("C0", C0, shape=(r, n))
+    return Em, np.stack([C0m] + [by_delay.get(d, np.zeros((r, n))) for d in delays])
+
+
+def _output_matrix(H: object | None, n: int) -> np.ndarray | None:
+    Hm = None if H is None else as_array("H", H, ndim=2)
+    if Hm is not None and Hm.shape[1] != n:
+        raise InputError("H", H, f"must have shape (q, {n})", "pass a (q, n) output matrix")
+    return Hm
+
+
 def lure_system(
     A0: object,
     B: object,
@@ -357,65 +423,23 @@ def lure_system(
 
         lure_system([[-1.0]], [[1.0]], E=[[0.5]], C_delayed={1.0: [[1.0]]}, phi=TANH)
     """
-    A0 = as_array("A0", A0, ndim=2)
-    n = A0.shape[0]
-    if A0.shape != (n, n):
-        raise InputError("A0", A0, f"must be square, got {A0.shape}", "pass an (n, n) matrix")
-    B = as_array("B", B)
-    if B.ndim == 1:
-        B = B[:, None]
-    if B.ndim != 2 or B.shape[0] != n:
-        raise InputError("B", B, f"must have shape ({n}, p)", "pass an (n, p) input matrix")
+    A0m, Bm = _plant_matrices(A0, B)
+    n = A0m.shape[0]
     linear = _delay_map("delayed", delayed, "pass e.g. delayed={1.0: A1} or delayed=[(1.0, A1)]")
     delays = [d for d, _ in linear]
     phis = (phi,) if isinstance(phi, Nonlinearity) else tuple(phi)
-    r = len(phis)
-    by_delay: dict[float, np.ndarray] = {}
-    try:
-        mats: list[Any] = list(C_delayed.values()) if isinstance(C_delayed, Mapping) else list(C_delayed or ())
-    except TypeError:
-        raise InputError(
-            "C_delayed", C_delayed, "must be a mapping {delta_j: C_j} or a sequence of matrices", "pass e.g. {1.0: C1}"
-        ) from None
-    if not r and any(_given(M) for M in mats):
-        raise InputError("C_delayed", C_delayed, "needs a nonlinearity phi", "pass phi=..., or leave C_delayed out")
-    if r and isinstance(C_delayed, Mapping):
-        for d, M in _delay_map("C_delayed", C_delayed, "pass e.g. C_delayed={1.0: C1}"):
-            by_delay[d] = as_array(f"C_delayed[{d:g}]", M, shape=(r, n))
-            if d not in delays:
-                delays.append(d)
-    elif r and C_delayed is not None:
-        if len(mats) != len(linear):
-            raise InputError(
-                "C_delayed",
-                C_delayed,
-                f"must have one matrix per delay of `delayed` ({len(linear)}) when given as a sequence",
-                "key them by the delay instead: C_delayed={delta: C}",
-            )
-        by_delay = {
-            d: as_array(f"C_delayed[{j}]", M, shape=(r, n)) for j, (d, M) in enumerate(zip(delays, mats, strict=True))
-        }
+    by_delay = _argument_delays(C_delayed, delays, len(phis), n)
     A_of = {d: as_array(f"A_{j + 1}", M, shape=(n, n)) for j, (d, M) in enumerate(linear)}
-    A = np.stack([A0] + [A_of.get(d, np.zeros((n, n))) for d in delays])
-    if r:
-        E = as_array("E", E, shape=(n, r))
-        C0 = np.zeros((r, n)) if C0 is None else as_array("C0", C0, shape=(r, n))
-        C = np.stack([C0] + [by_delay.get(d, np.zeros((r, n))) for d in delays])
-    else:
-        for argument, value in (("E", E), ("C0", C0)):
-            if value is not None and _given(value):
-                raise InputError(argument, value, "needs a nonlinearity phi", f"pass phi=..., or leave {argument} out")
-        E, C = np.zeros((n, 0)), np.zeros((len(delays) + 1, 0, n))
-    Hm = None if H is None else as_array("H", H, ndim=2)
-    if Hm is not None and Hm.shape[1] != n:
-        raise InputError("H", H, f"must have shape (q, {n})", "pass a (q, n) output matrix")
-    for arr in (A, B, E, C) + ((Hm,) if Hm is not None else ()):
+    A = np.stack([A0m] + [A_of.get(d, np.zeros((n, n))) for d in delays])
+    Em, C = _nonlinear_part(E, C0, by_delay, delays, len(phis), n)
+    Hm = _output_matrix(H, n)
+    for arr in (A, Bm, Em, C) + ((Hm,) if Hm is not None else ()):
         arr.setflags(write=False)
-    s = LureStructure(A=A, B=B, E=E, C=C, phi=phis, H=Hm)
+    s = LureStructure(A=A, B=Bm, E=Em, C=C, phi=phis, H=Hm)
     return RetardedSystem(
         f=s.f,
         n=n,
-        p=B.shape[1],
+        p=Bm.shape[1],
         delays=tuple(delays),
         h=None if Hm is None else s.h,
         q=0 if Hm is None else Hm.shape[0],
