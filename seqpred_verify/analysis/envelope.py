@@ -174,6 +174,76 @@ def _describe(kind: str, fit: dict[str, float], floor_hit: bool) -> str:
     return f"exponential: {verb} at rate {abs(fit['rate']):.6g}, {head}{tail}"
 
 
+def _check_series(t: object, norm: object) -> tuple[np.ndarray, np.ndarray]:
+    """``t`` (1-D, strictly increasing) and ``norm`` (``(..., S)``, non-negative) of :func:`fit_envelope`."""
+    tv = as_array("t", t, ndim=1)
+    if tv.size < 2 or np.any(np.diff(tv) <= 0):
+        raise InputError("t", t, "must hold at least 2 strictly increasing times", "pass the sample times in order")
+    try:
+        nv = np.asarray(norm, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("norm", norm, "must be a real numeric array", "pass norms of shape (..., S)") from None
+    if nv.ndim < 1 or nv.shape[-1] != tv.size:
+        raise InputError(
+            "norm",
+            nv,
+            f"must have shape (..., {tv.size}) (last axis = time)",
+            "pass norms with the time axis last, batch axes first",
+        )
+    if np.any(nv < 0):
+        raise InputError("norm", nv, "must be >= 0", "pass norms (absolute values), not signed errors")
+    return tv, nv
+
+
+def _check_floor(floor: object, shape: tuple[int, ...], rows: int) -> np.ndarray | None:
+    """The absolute floor broadcast to ``shape`` and flattened to ``(rows, S)``; ``None`` for the default."""
+    if floor is None:
+        return None
+    fv = as_array("floor", floor)
+    if np.any(fv < 0):
+        raise InputError("floor", floor, "must be >= 0", "pass an absolute floor (a norm level)")
+    try:
+        return np.broadcast_to(fv, shape).reshape(rows, shape[-1])
+    except ValueError:
+        raise InputError(
+            "floor",
+            floor,
+            f"must broadcast to the shape of norm {shape}",
+            "pass a scalar, one value per sample (S,) or an array of norm's shape",
+        ) from None
+
+
+def _fit_lines(tv: np.ndarray, logs: np.ndarray, window: np.ndarray, valid: np.ndarray) -> dict[str, np.ndarray]:
+    """The exponential and power-law upper lines of the valid members (NaN elsewhere), keyed as :func:`_describe`."""
+    nan = np.full(logs.shape[0], np.nan)
+    fit = {key: nan.copy() for key in ("C", "rate", "gap", "max_gap", "t_start", "t_end", "p", "pC", "pgap")}
+    if not np.any(valid):
+        return fit
+    v = np.flatnonzero(valid)
+    line = _upper_line(tv, logs[v], window[v])
+    fit["C"][v], fit["rate"][v], fit["gap"][v], fit["max_gap"][v] = np.exp(line.c), line.r, line.mean_gap, line.max_gap
+    fit["t_start"][v] = tv[np.argmax(window[v], axis=1)]
+    fit["t_end"][v] = tv[tv.size - 1 - np.argmax(window[v][:, ::-1], axis=1)]
+    positive_t = tv > 0
+    pw = window[v] & positive_t[None, :]
+    fits = pw.sum(axis=1) >= MIN_POINTS
+    if np.any(fits):
+        sel = v[fits]
+        keep = np.flatnonzero(positive_t)
+        pline = _upper_line(np.log(tv[keep]), logs[sel][:, keep], pw[fits][:, keep])
+        fit["p"][sel], fit["pC"][sel], fit["pgap"][sel] = pline.r, np.exp(pline.c), pline.mean_gap
+    return fit
+
+
+def _kind(fit: dict[str, float]) -> str:
+    """``"power"`` when the power law fits clearly better, ``"flat"`` when no decay is resolved, else exponential."""
+    if np.isfinite(fit["pgap"]) and fit["pgap"] < _POWER_RATIO * fit["gap"]:
+        return "power"
+    if abs(fit["rate"]) * (fit["t_end"] - fit["t_start"]) < _FLAT_DECAY:
+        return "flat"
+    return "exponential"
+
+
 def fit_envelope(t: object, norm: object, *, floor: object = None, t_min: float = 0.0) -> EnvelopeFit:
     """Fit the tightest exponential upper envelope ``||e(t)|| <= C exp(-r t)`` to each norm series.
 
@@ -202,39 +272,11 @@ def fit_envelope(t: object, norm: object, *, floor: object = None, t_min: float 
         For ``t`` not 1-D, finite and strictly increasing, ``norm`` not of shape ``(..., S)``, a
         negative norm, or a negative, non-finite or non-broadcastable ``floor``.
     """
-    tv = as_array("t", t, ndim=1)
-    if tv.size < 2 or np.any(np.diff(tv) <= 0):
-        raise InputError("t", t, "must hold at least 2 strictly increasing times", "pass the sample times in order")
-    try:
-        nv = np.asarray(norm, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError("norm", norm, "must be a real numeric array", "pass norms of shape (..., S)") from None
-    if nv.ndim < 1 or nv.shape[-1] != tv.size:
-        raise InputError(
-            "norm",
-            nv,
-            f"must have shape (..., {tv.size}) (last axis = time)",
-            "pass norms with the time axis last, batch axes first",
-        )
-    if np.any(nv < 0):
-        raise InputError("norm", nv, "must be >= 0", "pass norms (absolute values), not signed errors")
+    tv, nv = _check_series(t, norm)
     t_min_v = float(as_array("t_min", t_min, ndim=0))
     batch = nv.shape[:-1]
     flat = nv.reshape(-1, tv.size)
-    floor_v = None
-    if floor is not None:
-        fv = as_array("floor", floor)
-        if np.any(fv < 0):
-            raise InputError("floor", floor, "must be >= 0", "pass an absolute floor (a norm level)")
-        try:
-            floor_v = np.broadcast_to(fv, nv.shape).reshape(flat.shape)
-        except ValueError:
-            raise InputError(
-                "floor",
-                floor,
-                f"must broadcast to the shape of norm {nv.shape}",
-                "pass a scalar, one value per sample (S,) or an array of norm's shape",
-            ) from None
+    floor_v = _check_floor(floor, nv.shape, flat.shape[0])
     after = np.broadcast_to(tv >= t_min_v, flat.shape)
     finite = np.all(np.isfinite(flat) | ~after, axis=1)
     clean = np.where(np.isfinite(flat), flat, 0.0)
@@ -242,78 +284,41 @@ def fit_envelope(t: object, norm: object, *, floor: object = None, t_min: float 
     window &= finite[:, None]
     n_points = window.sum(axis=1)
     valid = finite & (n_points >= MIN_POINTS)
-    logs = np.log(np.where(window, clean, 1.0))
-
-    rows = flat.shape[0]
-    nan = np.full(rows, np.nan)
-    C, rate, gap, max_gap, t_start, t_end = (nan.copy() for _ in range(6))
-    p_exp, p_C, p_gap = nan.copy(), nan.copy(), nan.copy()
-    if np.any(valid):
-        v = np.flatnonzero(valid)
-        line = _upper_line(tv, logs[v], window[v])
-        C[v], rate[v], gap[v], max_gap[v] = np.exp(line.c), line.r, line.mean_gap, line.max_gap
-        t_start[v] = tv[np.argmax(window[v], axis=1)]
-        t_end[v] = tv[tv.size - 1 - np.argmax(window[v][:, ::-1], axis=1)]
-        positive_t = tv > 0
-        pw = window[v] & positive_t[None, :]
-        fits = pw.sum(axis=1) >= MIN_POINTS
-        if np.any(fits):
-            sel = v[fits]
-            keep = np.flatnonzero(positive_t)
-            pline = _upper_line(np.log(tv[keep]), logs[sel][:, keep], pw[fits][:, keep])
-            p_exp[sel], p_C[sel], p_gap[sel] = pline.r, np.exp(pline.c), pline.mean_gap
-
+    fits = _fit_lines(tv, np.log(np.where(window, clean, 1.0)), window, valid)
+    fits["n"] = n_points
     floor_hit = valid & ~window[:, -1]
     kinds, messages = [], []
-    for k in range(rows):
+    for k in range(flat.shape[0]):
+        fit = {key: value[k] for key, value in fits.items()}
         if not finite[k]:
             bad = np.flatnonzero(~np.isfinite(flat[k]) & after[k])[0]
             kinds.append("insufficient")
             messages.append(f"insufficient: non-finite norm from t = {tv[bad]:.6g} (blown-up trajectory?); no rate")
-            continue
-        if not valid[k]:
+        elif not valid[k]:
             kinds.append("insufficient")
             messages.append(
                 f"insufficient: {int(n_points[k])} sample(s) above the floor (min {level[k].min():.3g}) on "
                 f"t >= {t_min_v:.6g} (need {MIN_POINTS}); no rate"
             )
-            continue
-        if np.isfinite(p_gap[k]) and p_gap[k] < _POWER_RATIO * gap[k]:
-            kind = "power"
-        elif abs(rate[k]) * (t_end[k] - t_start[k]) < _FLAT_DECAY:
-            kind = "flat"
         else:
-            kind = "exponential"
-        fit = {
-            "C": C[k],
-            "rate": rate[k],
-            "t_start": t_start[k],
-            "t_end": t_end[k],
-            "n": n_points[k],
-            "gap": gap[k],
-            "max_gap": max_gap[k],
-            "p": p_exp[k],
-            "pC": p_C[k],
-            "pgap": p_gap[k],
-        }
-        kinds.append(kind)
-        messages.append(_describe(kind, fit, bool(floor_hit[k])))
+            kinds.append(_kind(fit))
+            messages.append(_describe(kinds[-1], fit, bool(floor_hit[k])))
 
     def shaped(a: np.ndarray) -> np.ndarray:
         return a.reshape(batch)
 
     return EnvelopeFit(
-        C=shaped(C),
-        rate=shaped(rate),
-        t_start=shaped(t_start),
-        t_end=shaped(t_end),
+        C=shaped(fits["C"]),
+        rate=shaped(fits["rate"]),
+        t_start=shaped(fits["t_start"]),
+        t_end=shaped(fits["t_end"]),
         n_points=shaped(n_points),
-        tightness=shaped(gap),
-        max_gap=shaped(max_gap),
+        tightness=shaped(fits["gap"]),
+        max_gap=shaped(fits["max_gap"]),
         kind=shaped(np.array(kinds, dtype=object)),
-        power_exponent=shaped(p_exp),
-        power_C=shaped(p_C),
-        power_tightness=shaped(p_gap),
+        power_exponent=shaped(fits["p"]),
+        power_C=shaped(fits["pC"]),
+        power_tightness=shaped(fits["pgap"]),
         message=shaped(np.array(messages, dtype=object)),
         valid=shaped(valid),
         floor=level.reshape(nv.shape),
