@@ -461,23 +461,14 @@ def _sub(
     return parser
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="seqpred-verify",
-        description="Verify delay-compensating controllers (chains of sequential predictors) for nonlinear retarded "
-        "systems, after Yu & Lin: check a design's assumptions and certificates, simulate it, write stability "
-        "reports, sweep parameters, run the paper's proof obligations.",
-        epilog=_EPILOG + "\n\nper command: seqpred-verify COMMAND --help",
-        formatter_class=_Formatter,
-    )
-    p.add_argument("--version", action="version", version=f"seqpred-verify {__version__}")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_examples(sub: Any) -> None:
     e = _sub(
         sub, "examples", "list the built-in cases", "List the built-in cases (their names are DESIGNs).", _cmd_examples
     )
     e.add_argument("--json", action="store_true", help=_JSON_HELP)
 
+
+def _add_check(sub: Any) -> None:
     c = _sub(
         sub,
         "check",
@@ -489,6 +480,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=_SEED, default=0, help="seed of the sampled Lipschitz lower bounds")
     c.add_argument("--json", action="store_true", help=_JSON_HELP)
 
+
+def _add_simulate(sub: Any) -> None:
     s = _sub(
         sub,
         "simulate",
@@ -502,34 +495,43 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--h-max", type=_POSITIVE, default=0.01, help="largest integration step in seconds")
     s.add_argument("--json", action="store_true", help=_JSON_HELP)
 
-    for name, helptext, description, func in (
-        (
-            "report",
-            "write a stability report of a design",
-            "Write a stability report of a design: data.json, figures (PNG), report.md and a self-contained "
-            "report.html.",
-            _cmd_report,
-        ),
-        (
-            "reproduce",
-            "write the paper's reports into OUT/<name>/",
-            "Write the paper's stability reports (pendulum S1, S2, O1 of Section VI and Section V's scalar example).",
-            _cmd_reproduce,
-        ),
-    ):
-        r = _sub(sub, name, helptext, description, func)
-        if name == "report":
-            r.add_argument("design", metavar="DESIGN", help=_DESIGN_HELP)
-            r.add_argument("--out", default=None, help="output folder (default reports/NAME, NAME the case's name)")
-        else:
-            r.add_argument("--out", default="reports", help="root folder of the reports")
-            r.add_argument("--only", nargs="+", choices=sorted(EXAMPLES), metavar="NAME", help="only these examples")
-        r.add_argument("--T", type=_POSITIVE, default=None, help="horizon in seconds (default: the case's report_T)")
-        r.add_argument("--random", type=_COUNT, default=12, help="random histories of the property runs")
-        r.add_argument("--no-m-search", action="store_true", help="skip the scan for the empirical minimal m")
-        r.add_argument("--seed", type=_SEED, default=0, help="seed of the random histories")
-        r.add_argument("--json", action="store_true", help=_JSON_HELP)
 
+def _report_arguments(r: argparse.ArgumentParser) -> None:
+    """The options ``report`` and ``reproduce`` share, after their own."""
+    r.add_argument("--T", type=_POSITIVE, default=None, help="horizon in seconds (default: the case's report_T)")
+    r.add_argument("--random", type=_COUNT, default=12, help="random histories of the property runs")
+    r.add_argument("--no-m-search", action="store_true", help="skip the scan for the empirical minimal m")
+    r.add_argument("--seed", type=_SEED, default=0, help="seed of the random histories")
+    r.add_argument("--json", action="store_true", help=_JSON_HELP)
+
+
+def _add_report(sub: Any) -> None:
+    r = _sub(
+        sub,
+        "report",
+        "write a stability report of a design",
+        "Write a stability report of a design: data.json, figures (PNG), report.md and a self-contained report.html.",
+        _cmd_report,
+    )
+    r.add_argument("design", metavar="DESIGN", help=_DESIGN_HELP)
+    r.add_argument("--out", default=None, help="output folder (default reports/NAME, NAME the case's name)")
+    _report_arguments(r)
+
+
+def _add_reproduce(sub: Any) -> None:
+    r = _sub(
+        sub,
+        "reproduce",
+        "write the paper's reports into OUT/<name>/",
+        "Write the paper's stability reports (pendulum S1, S2, O1 of Section VI and Section V's scalar example).",
+        _cmd_reproduce,
+    )
+    r.add_argument("--out", default="reports", help="root folder of the reports")
+    r.add_argument("--only", nargs="+", choices=sorted(EXAMPLES), metavar="NAME", help="only these examples")
+    _report_arguments(r)
+
+
+def _add_sweep(sub: Any) -> None:
     sw = _sub(
         sub,
         "sweep",
@@ -565,6 +567,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("--json", action="store_true", help=_JSON_HELP)
 
+
+def _add_warmup(sub: Any) -> None:
     w = _sub(
         sub,
         "warmup",
@@ -576,6 +580,8 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--only", nargs="+", choices=sorted(EXAMPLES), metavar="NAME", help="only these examples")
     w.add_argument("--json", action="store_true", help=_JSON_HELP)
 
+
+def _add_proofs(sub: Any) -> None:
     pr = _sub(
         sub,
         "proofs",
@@ -584,6 +590,34 @@ def _parser() -> argparse.ArgumentParser:
         _cmd_proofs,
     )
     pr.add_argument("args", nargs=argparse.REMAINDER, help="options of python -m proofs.run (--only, --list, ...)")
+
+
+#: The sub-commands in the order ``--help`` lists them.
+_COMMANDS = (
+    _add_examples,
+    _add_check,
+    _add_simulate,
+    _add_report,
+    _add_reproduce,
+    _add_sweep,
+    _add_warmup,
+    _add_proofs,
+)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="seqpred-verify",
+        description="Verify delay-compensating controllers (chains of sequential predictors) for nonlinear retarded "
+        "systems, after Yu & Lin: check a design's assumptions and certificates, simulate it, write stability "
+        "reports, sweep parameters, run the paper's proof obligations.",
+        epilog=_EPILOG + "\n\nper command: seqpred-verify COMMAND --help",
+        formatter_class=_Formatter,
+    )
+    p.add_argument("--version", action="version", version=f"seqpred-verify {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in _COMMANDS:
+        add(sub)
     return p
 
 
