@@ -136,39 +136,62 @@ class Layout:
 
 
 # --------------------------------------------------------------------------------------------- tagged JSON
-def _to_json(value: Any, where: str) -> Any:
-    """A JSON-able image of ``value`` that :func:`_from_json` turns back into an equal value."""
-    if isinstance(value, enum.Enum):
-        kind = type(value)
-        if not kind.__module__.startswith("seqpred_verify."):
-            raise InputError(where, value, "is an enum from outside seqpred_verify", "store its value")
-        return {"__enum__": f"{kind.__module__}:{kind.__qualname__}", "name": value.name}
+_SCALARS = (bool, str, np.bool_, int, np.integer, float, np.floating)
+
+
+def _class_ref(value: Any, where: str, what: str, fix: str) -> str:
+    """``module:qualname`` of ``value``'s class, which must be this package's (a file restores nothing else)."""
+    cls = type(value)
+    if not cls.__module__.startswith("seqpred_verify."):
+        raise InputError(where, value, f"is {what} from outside seqpred_verify", fix)
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def _scalar_json(value: Any) -> Any:
+    """``None``, a bool, string or number (numpy's included); a non-finite float as ``{"__float__": "nan"}``."""
     if value is None or isinstance(value, (bool, str)):
         return value
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, (int, np.integer)):
         return int(value)
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        return v if math.isfinite(v) else {"__float__": repr(v)}
+    v = float(value)
+    return v if math.isfinite(v) else {"__float__": repr(v)}
+
+
+def _array_json(value: np.ndarray, where: str) -> dict[str, Any]:
+    if value.dtype.kind not in "biufU":
+        raise InputError(where, value, f"has dtype {value.dtype}, which a file cannot hold", "store numbers")
+    flat = [_to_json(v, where) for v in value.ravel().tolist()]
+    return {"__ndarray__": flat, "dtype": value.dtype.str, "shape": list(value.shape)}
+
+
+def _mapping_json(value: Mapping[Any, Any], where: str) -> dict[str, Any]:
+    if not all(isinstance(k, str) for k in value):
+        raise InputError(where, value, "must have string keys to be saved", "use string keys")
+    return {k: _to_json(v, f"{where}[{k!r}]") for k, v in value.items()}
+
+
+def _dataclass_json(value: Any, where: str) -> dict[str, Any]:
+    ref = _class_ref(value, where, "a dataclass", "store plain values")
+    fields = {f.name: _to_json(getattr(value, f.name), f"{where}.{f.name}") for f in dataclasses.fields(value)}
+    return {"__dataclass__": ref, "fields": fields}
+
+
+def _to_json(value: Any, where: str) -> Any:
+    """A JSON-able image of ``value`` that :func:`_from_json` turns back into an equal value."""
+    if isinstance(value, enum.Enum):
+        return {"__enum__": _class_ref(value, where, "an enum", "store its value"), "name": value.name}
+    if value is None or isinstance(value, _SCALARS):
+        return _scalar_json(value)
     if isinstance(value, np.ndarray):
-        if value.dtype.kind not in "biufU":
-            raise InputError(where, value, f"has dtype {value.dtype}, which a file cannot hold", "store numbers")
-        flat = [_to_json(v, where) for v in value.ravel().tolist()]
-        return {"__ndarray__": flat, "dtype": value.dtype.str, "shape": list(value.shape)}
+        return _array_json(value, where)
     if isinstance(value, (list, tuple)):
         return [_to_json(v, where) for v in value]
     if isinstance(value, Mapping):
-        if not all(isinstance(k, str) for k in value):
-            raise InputError(where, value, "must have string keys to be saved", "use string keys")
-        return {k: _to_json(v, f"{where}[{k!r}]") for k, v in value.items()}
+        return _mapping_json(value, where)
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        cls = type(value)
-        if not cls.__module__.startswith("seqpred_verify."):
-            raise InputError(where, value, "is a dataclass from outside seqpred_verify", "store plain values")
-        fields = {f.name: _to_json(getattr(value, f.name), f"{where}.{f.name}") for f in dataclasses.fields(value)}
-        return {"__dataclass__": f"{cls.__module__}:{cls.__qualname__}", "fields": fields}
+        return _dataclass_json(value, where)
     if callable(value):
         return {"__callable__": f"{getattr(value, '__module__', '?')}:{getattr(value, '__qualname__', '?')}"}
     raise InputError(where, value, f"is a {type(value).__name__}, which a file cannot hold", "store plain values")
