@@ -229,6 +229,134 @@ def _anchor_line(a: Axes, t: np.ndarray, C: float, rate: float, **style: Any) ->
     return a.plot(t, C * np.exp(-rate * t), **style)
 
 
+_RATE_WORDS = {
+    "exact": "exact (linearised cascade, spectral)",
+    "printed": "guaranteed, printed constants",
+    "corrected": "guaranteed, corrected constants",
+    "certified": "certified (cascade of block certificates)",
+}
+
+
+def _stage_lines(
+    top: Axes, table: StageTable, cmap: ListedColormap, name: str, keyed: bool
+) -> tuple[list[Artist], float, float]:
+    """Every stage's ``||e_i(t)||`` with its fitted envelope dashed in the same colour; the data's range."""
+    drawn: list[Artist] = []
+    floor, peak = np.inf, 0.0
+    for pos, row in enumerate(table.rows):
+        colour = cmap(pos)
+        norm = table.errors.norm(row.stage)[0]
+        keep = np.isfinite(norm) & (norm > 0)
+        t = table.errors.t[keep]
+        if keep.any():
+            floor = min(floor, float(norm[keep].min()))
+            peak = max(peak, float(norm[keep].max()))
+        drawn += top.semilogy(
+            t, norm[keep], color=colour, lw=1.1, label=f"||{name}_{row.stage}||" if keyed else "_nolegend_"
+        )
+        if np.isfinite(row.rate) and t.size:
+            drawn += _anchor_line(top, t, row.C, row.rate, color=colour, lw=0.8, ls="--", label="_nolegend_")
+    return drawn, floor, peak
+
+
+def _reference_slopes(top: Axes, table: StageTable, certified: Sequence[float | None] | None) -> list[Artist]:
+    """Through the first stage's ``C``: its exact, corrected guaranteed and certified slopes."""
+    first = table.rows[0] if table.rows else None
+    if first is None or not np.isfinite(first.rate):
+        return []
+    t = table.errors.t[np.isfinite(table.errors.norm(first.stage)[0])]
+    lines = [("exact", first.cascade, (0, (1, 1))), ("corrected", first.guaranteed_corrected, "-.")]
+    drawn: list[Artist] = []
+    for key, rate, ls in lines + ([("certified", certified[0], "-")] if certified else []):
+        if rate is not None and np.isfinite(rate):
+            label = f"{key} rate {rate:.3g} (stage {first.stage})"
+            drawn += _anchor_line(top, t, first.C, rate, color=_RATE_STYLES[key][1], lw=1.0, ls=ls, label=label)
+    return drawn
+
+
+def _stage_colour_bar(fig: Figure, top: Axes, table: StageTable, cmap: ListedColormap) -> Axes:
+    """The colour bar of the stage index beside the top panel (more stages than legend entries)."""
+    stages = [r.stage for r in table.rows]
+    bounds = np.arange(stages[0] - 0.5, stages[-1] + 1.0)
+    mappable = ScalarMappable(norm=BoundaryNorm(bounds, cmap.N), cmap=cmap)
+    cax = top.inset_axes((1.015, 0.0, 0.025, 1.0))  # beside the panel, in the margin the legends use
+    bar = fig.colorbar(mappable, cax=cax)
+    bar.set_label("stage i", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
+    bar.locator = MaxNLocator(integer=True)
+    bar.update_ticks()
+    return bar.ax
+
+
+def _error_panel(
+    fig: Figure, top: Axes, table: StageTable, certified: Sequence[float | None] | None, name: str
+) -> tuple[list[Artist], Any]:
+    """The top panel: stage errors, envelopes, reference slopes, their legend and (many stages) the colour bar."""
+    count = len(table.rows)
+    cmap = ListedColormap([colormaps["viridis"](v) for v in np.linspace(0.0, 0.92, max(count, 1))])
+    keyed = count <= _STAGE_LEGEND_MAX
+    drawn, floor, peak = _stage_lines(top, table, cmap, name, keyed)
+    handles = [Line2D([], [], color="0.3", lw=0.8, ls="--", label="fitted envelope C exp(-r t), same colour")]
+    drawn += _reference_slopes(top, table, certified)
+    if np.isfinite(floor):  # the data set the range; envelopes extrapolated outside their window are clipped
+        top.set_ylim(max(floor, 1e-16) * 0.5, peak * 10.0)
+    top.set_xlabel("t (s)")
+    top.set_ylabel(f"||{name}_i(t)|| (log scale)")
+    top.grid(alpha=0.3, which="both")
+    existing, names_ = top.get_legend_handles_labels()
+    place = (
+        {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0)}
+        if keyed
+        else {"loc": "lower left", "bbox_to_anchor": (0.0, 1.01), "ncol": 2}  # the colour bar takes the right side
+    )
+    legend = top.legend(
+        existing + handles, names_ + [h.get_label() for h in handles], fontsize=7, borderaxespad=0.0, **place
+    )
+    if not keyed:
+        drawn.append(_stage_colour_bar(fig, top, table, cmap))
+    return drawn, legend
+
+
+def _rate_panel(bottom: Axes, table: StageTable, certified: Sequence[float | None] | None) -> tuple[list[Artist], Any]:
+    """The bottom panel: fitted, exact, printed, corrected and certified rates against the stage index."""
+    rows = table.rows
+    idx = np.array([r.stage for r in rows])
+    style = _RATE_STYLES["fitted"]
+    drawn: list[Artist] = []
+    drawn += bottom.plot(idx, [r.rate for r in rows], style[0], color=style[1], ms=4, label="fitted (simulation)")
+    series: dict[str, list[float | None]] = {
+        "exact": [r.cascade for r in rows],
+        "printed": [r.guaranteed_stated for r in rows],
+        "corrected": [r.guaranteed_corrected for r in rows],
+    }
+    if certified is not None:
+        series["certified"] = list(certified)
+    for key, values in series.items():
+        vals = np.array([np.nan if v is None else float(v) for v in values])
+        if np.isfinite(vals).any():
+            drawn += bottom.plot(
+                idx, vals, _RATE_STYLES[key][0], color=_RATE_STYLES[key][1], ms=4, label=_RATE_WORDS[key]
+            )
+    if all(v is None for v in series["printed"] + series["corrected"]):
+        drawn.append(
+            bottom.text(
+                0.02,
+                0.05,
+                "no guaranteed rate: Halanay's condition a > b fails with the design's\n"
+                "constants, printed and corrected (the proof gives no rate)",
+                transform=bottom.transAxes,
+                fontsize=7,
+                color=_RATE_STYLES["corrected"][1],
+            )
+        )
+    bottom.axhline(0.0, color="0.3", lw=0.6)
+    bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
+    bottom.set_xlabel("stage i (0 = observer)" if table.errors.kind == "output" else "stage i")
+    bottom.set_ylabel("decay rate (1/s)")
+    bottom.grid(alpha=0.3)
+    return drawn, bottom.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+
+
 def plot_stage_envelopes(
     table: StageTable,
     *,
@@ -261,118 +389,10 @@ def plot_stage_envelopes(
     if not isinstance(table, StageTable):
         raise InputError("table", table, "must be a StageTable", "pass the output of stage_table(...)")
     fig, axes, new = _axes(ax, 2, height=3.0)
-    top, bottom = axes
-    errors, rows = table.errors, table.rows
-    count = len(rows)
-    observer = errors.kind == "output"
-    name = "e~" if observer else "e"
-    cmap = ListedColormap([colormaps["viridis"](v) for v in np.linspace(0.0, 0.92, max(count, 1))])
-    drawn: list[list[Artist]] = [[], []]
-    floor, peak = np.inf, 0.0
-    keyed = count <= _STAGE_LEGEND_MAX
-    for pos, row in enumerate(rows):
-        colour = cmap(pos)
-        norm = errors.norm(row.stage)[0]
-        keep = np.isfinite(norm) & (norm > 0)
-        t = errors.t[keep]
-        if keep.any():
-            floor = min(floor, float(norm[keep].min()))
-            peak = max(peak, float(norm[keep].max()))
-        drawn[0] += top.semilogy(
-            t, norm[keep], color=colour, lw=1.1, label=f"||{name}_{row.stage}||" if keyed else "_nolegend_"
-        )
-        if np.isfinite(row.rate) and t.size:
-            drawn[0] += _anchor_line(top, t, row.C, row.rate, color=colour, lw=0.8, ls="--", label="_nolegend_")
-    handles = [Line2D([], [], color="0.3", lw=0.8, ls="--", label="fitted envelope C exp(-r t), same colour")]
-    first = rows[0] if rows else None
-    if first is not None and np.isfinite(first.rate):
-        t = errors.t[np.isfinite(errors.norm(first.stage)[0])]
-        lines = [("exact", first.cascade, (0, (1, 1))), ("corrected", first.guaranteed_corrected, "-.")]
-        for key, rate, ls in lines + ([("certified", certified[0], "-")] if certified else []):
-            if rate is not None and np.isfinite(rate):
-                drawn[0] += _anchor_line(
-                    top,
-                    t,
-                    first.C,
-                    rate,
-                    color=_RATE_STYLES[key][1],
-                    lw=1.0,
-                    ls=ls,
-                    label=f"{key} rate {rate:.3g} (stage {first.stage})",
-                )
-    if np.isfinite(floor):  # the data set the range; envelopes extrapolated outside their window are clipped
-        top.set_ylim(max(floor, 1e-16) * 0.5, peak * 10.0)
-    top.set_xlabel("t (s)")
-    top.set_ylabel(f"||{name}_i(t)|| (log scale)")
-    top.grid(alpha=0.3, which="both")
-    legends = []
-    existing, names_ = top.get_legend_handles_labels()
-    place = (
-        {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0)}
-        if keyed
-        else {"loc": "lower left", "bbox_to_anchor": (0.0, 1.01), "ncol": 2}  # the colour bar takes the right side
-    )
-    legends.append(
-        top.legend(
-            existing + handles, names_ + [h.get_label() for h in handles], fontsize=7, borderaxespad=0.0, **place
-        )
-    )
-    if not keyed:
-        stages = [r.stage for r in rows]
-        bounds = np.arange(stages[0] - 0.5, stages[-1] + 1.0)
-        mappable = ScalarMappable(norm=BoundaryNorm(bounds, cmap.N), cmap=cmap)
-        cax = top.inset_axes((1.015, 0.0, 0.025, 1.0))  # beside the panel, in the margin the legends use
-        bar = fig.colorbar(mappable, cax=cax)
-        bar.set_label("stage i", fontsize=8)
-        bar.ax.tick_params(labelsize=7)
-        bar.locator = MaxNLocator(integer=True)
-        bar.update_ticks()
-        drawn[0].append(bar.ax)
-    idx = np.array([r.stage for r in rows])
-    drawn[1] += bottom.plot(
-        idx,
-        [r.rate for r in rows],
-        _RATE_STYLES["fitted"][0],
-        color=_RATE_STYLES["fitted"][1],
-        ms=4,
-        label="fitted (simulation)",
-    )
-    series: dict[str, list[float | None]] = {
-        "exact": [r.cascade for r in rows],
-        "printed": [r.guaranteed_stated for r in rows],
-        "corrected": [r.guaranteed_corrected for r in rows],
-    }
-    if certified is not None:
-        series["certified"] = list(certified)
-    words = {
-        "exact": "exact (linearised cascade, spectral)",
-        "printed": "guaranteed, printed constants",
-        "corrected": "guaranteed, corrected constants",
-        "certified": "certified (cascade of block certificates)",
-    }
-    for key, values in series.items():
-        vals = np.array([np.nan if v is None else float(v) for v in values])
-        if np.isfinite(vals).any():
-            drawn[1] += bottom.plot(idx, vals, _RATE_STYLES[key][0], color=_RATE_STYLES[key][1], ms=4, label=words[key])
-    if all(v is None for v in series["printed"] + series["corrected"]):
-        drawn[1].append(
-            bottom.text(
-                0.02,
-                0.05,
-                "no guaranteed rate: Halanay's condition a > b fails with the design's\n"
-                "constants, printed and corrected (the proof gives no rate)",
-                transform=bottom.transAxes,
-                fontsize=7,
-                color=_RATE_STYLES["corrected"][1],
-            )
-        )
-    bottom.axhline(0.0, color="0.3", lw=0.6)
-    bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
-    bottom.set_xlabel("stage i (0 = observer)" if observer else "stage i")
-    bottom.set_ylabel("decay rate (1/s)")
-    bottom.grid(alpha=0.3)
-    legends.append(bottom.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0))
-    return _finish(fig, axes, drawn, legends, title if new else None)
+    name = "e~" if table.errors.kind == "output" else "e"
+    top, top_legend = _error_panel(fig, axes[0], table, certified, name)
+    bottom, bottom_legend = _rate_panel(axes[1], table, certified)
+    return _finish(fig, axes, [top, bottom], [top_legend, bottom_legend], title if new else None)
 
 
 def plot_property_runs(
@@ -429,6 +449,88 @@ def _own_delays(result: SweepResult) -> str:
     return ", ".join(f"{v:g}" for v in delays) or "none"
 
 
+def _sweep_axes(ax: object, count: int) -> tuple[Figure, np.ndarray, bool]:
+    """One panel per ``(delta, eps)`` side by side: square panels in a new figure, or the given axes."""
+    if ax is not None:
+        return _axes(ax, count, height=4.2)
+    fig = Figure(figsize=(4.8 * count, 4.8), layout="constrained")
+    return fig, np.array(fig.subplots(1, count, squeeze=False)[0], dtype=object), True
+
+
+def _cell_mesh(a: Axes, group: list[Any], code: dict[str, float], cmap: ListedColormap) -> tuple[Artist, np.ndarray]:
+    """The (d x m) cells of one panel coloured by verdict (``code``), white where not run; returns the m values."""
+    ds = np.array([c.d for c in group])
+    ms = np.array(sorted({m for c in group for m in c.m}))
+    grid = np.full((ms.size, ds.size), np.nan)
+    for j, c in enumerate(group):
+        for m, v in zip(c.m, c.verdicts, strict=True):
+            grid[np.searchsorted(ms, m), j] = code[v]
+    mesh = a.pcolormesh(
+        _edges(ds),
+        _edges(ms.astype(float)),
+        np.ma.masked_invalid(grid),
+        cmap=cmap,
+        vmin=-0.5,
+        vmax=len(code) - 0.5,
+        edgecolors="white",
+        linewidth=0.5,
+    )
+    return mesh, ms
+
+
+def _bound_lines(a: Axes, group: list[Any], top: float) -> list[Artist]:
+    """The stated and corrected bounds ``m > value(d)`` (named in the legend when above the panel), and m_min."""
+    ds = np.array([c.d for c in group])
+    drawn: list[Artist] = []
+    for kind, style in (("stated", "k-"), ("corrected", "b--")):
+        values = np.array([c.stated_bound if kind == "stated" else c.corrected_bound for c in group])
+        label = f"{group[0].label} {kind} bound" + ("" if values.min() < top else f" (above: m > {values.min():.3g})")
+        drawn += a.plot(ds, values, style, marker="o", label=label)
+    m_min = [c.m_min if c.m_min else np.nan for c in group]
+    drawn += a.plot(ds, m_min, "w*", markersize=10, markeredgecolor="k", label="empirical m_min")
+    return drawn
+
+
+def _panel_title(delta: float | None, coef: float | None, coef_name: str, own: str) -> str:
+    """``"delta = 1, eps = 0.3"``; the system's own delays (``own``, from :func:`_own_delays`) when delta is None."""
+    if delta is not None:
+        where = f"delta = {delta:g}"
+    elif own == "none":
+        where = "no state delay"
+    else:
+        where = f"delta = {own} (the system's own)" if own else "delta: the system's own"
+    return f"{where}, {coef_name} = {'-' if coef is None else f'{coef:g}'}"
+
+
+def _verdict_legend(a: Axes, verdicts: list[str]) -> Any:
+    """The panel's legend below it: its lines, then the colour key of the cells."""
+    key: list[Artist] = [
+        Patch(facecolor=_VERDICT_COLOURS.get(v, "0.6"), label=_VERDICT_WORDS.get(v, v)) for v in verdicts
+    ]
+    key.append(Patch(facecolor="white", edgecolor="0.5", label="not run"))
+    handles, labels = a.get_legend_handles_labels()
+    labels += [k.get_label() for k in key]
+    return a.legend(handles + key, labels, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
+
+
+def _sweep_panel(
+    a: Axes, delta: float | None, coef: float | None, group: list[Any], verdicts: list[str], own: str
+) -> tuple[list[Artist], Any]:
+    """One stability map: cells, bound lines, axes labels, title and legend."""
+    group = sorted(group, key=lambda c: c.d)
+    code = {v: float(i) for i, v in enumerate(verdicts)}
+    cmap = ListedColormap([_VERDICT_COLOURS.get(v, "0.6") for v in verdicts] or ["0.6"])
+    mesh, ms = _cell_mesh(a, group, code, cmap)
+    top = ms[-1] + 0.5
+    artists = [mesh] + _bound_lines(a, group, top)
+    a.set_ylim(ms[0] - 0.5, top)
+    a.yaxis.set_major_locator(MaxNLocator(integer=True))
+    a.set_xlabel("input delay d (s)")
+    a.set_ylabel("number of predictors m")
+    a.set_title(_panel_title(delta, coef, group[0].coef_name, own), fontsize=10)
+    return artists, _verdict_legend(a, verdicts)
+
+
 def plot_sweep(result: SweepResult, *, ax: object = None) -> Plot:
     """Stability maps (d x m) of a sweep, one panel per ``(delta, eps)``, with the bounds on m drawn over them.
 
@@ -453,81 +555,16 @@ def plot_sweep(result: SweepResult, *, ax: object = None) -> Plot:
     panels: dict[tuple[float | None, float | None], list[Any]] = {}
     for c in result.minimal_m():
         panels.setdefault((c.delta, c.coef), []).append(c)
-    count = max(len(panels), 1)
-    if ax is None:
-        fig = Figure(figsize=(4.8 * count, 4.8), layout="constrained")
-        axes = np.array(fig.subplots(1, count, squeeze=False)[0], dtype=object)
-        new = True
-    else:
-        fig, axes, new = _axes(ax, count, height=4.2)
+    fig, axes, _ = _sweep_axes(ax, max(len(panels), 1))
     seen = {v for group in panels.values() for c in group for v in c.verdicts}
     verdicts = [v for v in _VERDICT_COLOURS if v in seen] + sorted(seen - set(_VERDICT_COLOURS))
-    code = {v: float(i) for i, v in enumerate(verdicts)}
-    cmap = ListedColormap([_VERDICT_COLOURS.get(v, "0.6") for v in verdicts] or ["0.6"])
     own = _own_delays(result)
     drawn: list[list[Artist]] = []
     legends = []
     for a, ((delta, coef), group) in zip(axes, panels.items(), strict=False):
-        group = sorted(group, key=lambda c: c.d)
-        ds = np.array([c.d for c in group])
-        ms = np.array(sorted({m for c in group for m in c.m}))
-        grid = np.full((ms.size, ds.size), np.nan)
-        for j, c in enumerate(group):
-            for m, v in zip(c.m, c.verdicts, strict=True):
-                grid[np.searchsorted(ms, m), j] = code[v]
-        artists: list[Artist] = [
-            a.pcolormesh(
-                _edges(ds),
-                _edges(ms.astype(float)),
-                np.ma.masked_invalid(grid),
-                cmap=cmap,
-                vmin=-0.5,
-                vmax=len(verdicts) - 0.5,
-                edgecolors="white",
-                linewidth=0.5,
-            )
-        ]
-        top = ms[-1] + 0.5
-        for kind, style in (("stated", "k-"), ("corrected", "b--")):
-            values = np.array([c.stated_bound if kind == "stated" else c.corrected_bound for c in group])
-            label = f"{group[0].label} {kind} bound" + (
-                "" if values.min() < top else f" (above: m > {values.min():.3g})"
-            )
-            artists += a.plot(ds, values, style, marker="o", label=label)
-        artists += a.plot(
-            ds,
-            [c.m_min if c.m_min else np.nan for c in group],
-            "w*",
-            markersize=10,
-            markeredgecolor="k",
-            label="empirical m_min",
-        )
-        a.set_ylim(ms[0] - 0.5, top)
-        a.yaxis.set_major_locator(MaxNLocator(integer=True))
-        a.set_xlabel("input delay d (s)")
-        a.set_ylabel("number of predictors m")
-        where = (
-            "no state delay"
-            if delta is None and own == "none"
-            else f"delta = {delta:g}"
-            if delta is not None
-            else (f"delta = {own} (the system's own)" if own else "delta: the system's own")
-        )
-        a.set_title(f"{where}, {group[0].coef_name} = {'-' if coef is None else f'{coef:g}'}", fontsize=10)
-        key = [Patch(facecolor=_VERDICT_COLOURS.get(v, "0.6"), label=_VERDICT_WORDS.get(v, v)) for v in verdicts]
-        key.append(Patch(facecolor="white", edgecolor="0.5", label="not run"))
-        handles, labels = a.get_legend_handles_labels()
-        legends.append(
-            a.legend(
-                handles + key,
-                labels + [k.get_label() for k in key],
-                fontsize=7,
-                loc="upper center",
-                bbox_to_anchor=(0.5, -0.16),
-                ncol=2,
-            )
-        )
+        artists, legend = _sweep_panel(a, delta, coef, group, verdicts, own)
         drawn.append(artists)
+        legends.append(legend)
     return _finish(fig, axes[: len(drawn)] if drawn else axes, drawn or [[]], legends, None)
 
 
