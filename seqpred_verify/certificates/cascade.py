@@ -573,49 +573,75 @@ def cascade_certificate(
     CascadeCertificate
     """
     start = time.perf_counter()
+    _check_arguments(design, fraction)
+    opts = dict(DEFAULT_OPTIONS if options is None else options)
+    if not _structured(design):
+        return _lipschitz_route(design, lipschitz, start, fraction)
+    dyn = stage_dynamics(design)
+    stage_b, obs, pl = _block_bounds(design, dyn, opts, stage, observer, plant)
+    hyp = _hypotheses(dyn, design)
+    windows = _windows(dyn, design)
+    verdict, message = _cascade_verdict([b for b in (obs, stage_b, pl) if b is not None])
+    composed = _compose(dyn, stage_b, obs, pl, fraction) if verdict == "holds" else None
+    return _result(design, verdict, composed, dyn.blocks, windows, stage_b, obs, pl, hyp, start, message, fraction)
+
+
+def _check_arguments(design: object, fraction: object) -> None:
     if not isinstance(design, (StateFeedbackDesign, OutputFeedbackDesign)):
         raise InputError(
             "design", design, "must be a StateFeedbackDesign or OutputFeedbackDesign", "build it with state_feedback"
         )
     if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0 < fraction < 1:
         raise InputError("fraction", fraction, "must be a number in (0, 1)", "pass e.g. fraction=0.5")
-    opts = dict(DEFAULT_OPTIONS if options is None else options)
-    system = design.system
-    output = isinstance(design, OutputFeedbackDesign)
-    general_observer = isinstance(design, OutputFeedbackDesign) and design.observer.L is None
-    if system.structure is None or (output and system.structure.H is None) or general_observer:
-        return _lipschitz_route(design, lipschitz, start, fraction)
-    dyn = stage_dynamics(design)
+
+
+def _structured(design: Design) -> bool:
+    """The blocks have the structured form: a Lur'e system (with ``H`` for output feedback), a Luenberger observer."""
+    structure = design.system.structure
+    if isinstance(design, OutputFeedbackDesign):
+        return structure is not None and structure.H is not None and design.observer.L is not None
+    return structure is not None
+
+
+def _block_bounds(
+    design: Design,
+    dyn: StageDynamics,
+    opts: dict[str, Any],
+    stage: StabilityCertificate | None,
+    observer: StabilityCertificate | None,
+    plant: StabilityCertificate | None,
+) -> tuple[BlockBound, BlockBound | None, BlockBound]:
+    """The stage, observer (output feedback) and plant blocks, each from its given or a new certificate."""
     cert_s = _matching(stage, dyn.block, "stage") or krasovskii_certificate(dyn.block, **opts)
-    label = "(de1')/(dei')" if output else "(e1)/(ei)"
-    stage_bound = _block("stage", label, cert_s, 0.0, dyn.gain, "slope bounds (incremental sector)")
+    label = "(de1')/(dei')" if isinstance(design, OutputFeedbackDesign) else "(e1)/(ei)"
+    stage_b = _block("stage", label, cert_s, 0.0, dyn.gain, "slope bounds (incremental sector)")
     obs = None
     if dyn.observer is not None:
         cert0 = _matching(observer, dyn.observer, "observer") or _certify(dyn.observer, opts, True)
         obs = _block("observer", "(de0)", cert0, dyn.observer_start, 0.0, "slope bounds (incremental sector)")
     if dyn.plant is None:
-        pl = _missing("plant", "(s2)", "the plant (s2) needs a linear controller u = K x for a certificate")
-    else:
-        certp = _matching(plant, dyn.plant, "plant") or _certify(dyn.plant, opts, True)
-        gain_p = float(np.linalg.norm(np.asarray(dyn.plant_input), 2))
-        pl = _block("plant", "(s2)", certp, dyn.d, gain_p, "the sector of phi(v)/v")
-    stage_b = stage_bound
-    blocks = [b for b in (obs, stage_b, pl) if b is not None]
-    hyp = _hypotheses(dyn, design)
-    windows = _windows(dyn, design)
+        return (
+            stage_b,
+            obs,
+            _missing("plant", "(s2)", "the plant (s2) needs a linear controller u = K x for a certificate"),
+        )
+    certp = _matching(plant, dyn.plant, "plant") or _certify(dyn.plant, opts, True)
+    gain_p = float(np.linalg.norm(np.asarray(dyn.plant_input), 2))
+    return stage_b, obs, _block("plant", "(s2)", certp, dyn.d, gain_p, "the sector of phi(v)/v")
+
+
+def _cascade_verdict(blocks: list[BlockBound]) -> tuple[VerdictValue, str]:
+    """Holds when every block holds; violated when a block's linearisation has an unstable root; else inconclusive."""
     if all(b.verdict == "holds" for b in blocks):
-        composed = _compose(dyn, stage_b, obs, pl, fraction)
-        return _result(design, "holds", composed, dyn.blocks, windows, stage_b, obs, pl, hyp, start, "", fraction)
+        return "holds", ""
     unstable = [b for b in blocks if b.linearised_unstable]
     if unstable:
-        message = (
+        return "violated", (
             f"not GAS: {unstable[0].message}; the loop's linearisation at the origin has that root (for generic "
             "initial histories), so the origin is not asymptotically stable."
         )
-        return _result(design, "violated", None, dyn.blocks, windows, stage_b, obs, pl, hyp, start, message, fraction)
     missing = "; ".join(b.message for b in blocks if b.verdict != "holds")
-    message = f"the cascade does not certify the loop: {missing}."
-    return _result(design, "inconclusive", None, dyn.blocks, windows, stage_b, obs, pl, hyp, start, message, fraction)
+    return "inconclusive", f"the cascade does not certify the loop: {missing}."
 
 
 def _matching(cert: StabilityCertificate | None, dde: LureDDE, name: str) -> StabilityCertificate | None:
@@ -842,16 +868,45 @@ def scan_m(
     m_max = max(4 * design.m, 40) if m_max is None else int(m_max)
     if m_max < 1:
         raise InputError("m_max", m_max, "must be >= 1", "pass a positive m_max")
-    system = design.system
+    spacing = design.d + design.tau
+    rows, frozen_limit, found, cert = _scan_stage(design, spacing, m_max, opts)
+    if command is None:
+        command = f"switching_counterexample(stage_block(system, {design.gain:g}, {spacing:g} / {{m}}))"
+    cascade = None
+    if found is not None:
+        cascade = cascade_certificate(_with_m(design, found), options=opts, plant=plant, observer=observer, stage=cert)
+        if cascade.verdict != "holds":
+            found = None
+    limit, counterexample = frozen_limit, None
+    if found is not None and lower_limit:
+        limit, counterexample = _switching_limit(design, spacing, found, frozen_limit, command)
+    seconds = time.perf_counter() - start
     stated_m = next((b.m_min for b in design.bounds if b.kind == "stated"), None)
     corrected_m = next((b.m_min for b in design.bounds if b.kind == "corrected"), None)
-    spacing = design.d + design.tau
+    if found is None:
+        why = "the plant or observer is not certified" if cascade is not None else f"no m <= {m_max} certified"
+        message = f"the cascade certifies no m for this gain and these delays ({why})."
+    else:
+        message = (
+            f"the cascade certifies m = {found} (the smallest from 1; design m = {design.m}, stated bound m >= "
+            f"{stated_m}, corrected m >= {corrected_m}); {_below(limit, counterexample)}."
+        )
+    return MScan(
+        found, limit, counterexample, frozen_limit, stated_m, corrected_m, tuple(rows), cascade, seconds, message
+    )
+
+
+def _scan_stage(
+    design: Design, spacing: float, m_max: int, opts: dict[str, Any]
+) -> tuple[list[ScanRow], int | None, int | None, StabilityCertificate | None]:
+    """``m = 1, 2, ...``: exact frozen rates, then the stage certificate where every vertex is stable, up to the
+    first that holds. Returns the rows, the largest ``m`` with an unstable vertex, that first ``m`` and its
+    certificate (None, None when none holds up to ``m_max``)."""
     rows: list[ScanRow] = []
     frozen_limit = None
-    found = None
     for m in range(1, m_max + 1):
         tick = time.perf_counter()
-        block = stage_block(system, design.gain, spacing / m)
+        block = stage_block(design.system, design.gain, spacing / m)
         rates = linearisation_rates(block)
         if rates.converged and rates.ceiling <= 0:
             frozen_limit = m
@@ -863,46 +918,29 @@ def scan_m(
             ScanRow(m, rates.ceiling, rates.linearised, cert.verdict, cert.rate, cert.c, time.perf_counter() - tick)
         )
         if cert.verdict == "holds":
-            found = m
-            break
-    if command is None:
-        command = f"switching_counterexample(stage_block(system, {design.gain:g}, {spacing:g} / {{m}}))"
-    cascade = None
-    if found is not None:
-        cascade = cascade_certificate(
-            _with_m(design, found),
-            options=opts,
-            plant=plant,
-            observer=observer,
-            stage=cert,  # the cert at found
-        )
-        if cascade.verdict != "holds":
-            found = None
-    limit, counterexample = frozen_limit, None
-    if found is not None and lower_limit:
-        for m in range(found - 1, (frozen_limit or 0), -1):
-            block = stage_block(system, design.gain, spacing / m)
-            result = switching_counterexample(block, command=command.format(m=m))
-            if result.verdict == "violated":
-                limit, counterexample = m, result
-                break
-    seconds = time.perf_counter() - start
-    if found is None:
-        why = "the plant or observer is not certified" if cascade is not None else f"no m <= {m_max} certified"
-        message = f"the cascade certifies no m for this gain and these delays ({why})."
-    else:
-        below = (
-            f"at m = {limit} a {'switching signal' if counterexample is not None else 'frozen slope vertex'} makes "
-            "the stage block grow (no certificate valid for all slopes exists there)"
-            if limit is not None
-            else "no lower limit was found"
-        )
-        message = (
-            f"the cascade certifies m = {found} (the smallest from 1; design m = {design.m}, stated bound m >= "
-            f"{stated_m}, corrected m >= {corrected_m}); {below}."
-        )
-    return MScan(
-        found, limit, counterexample, frozen_limit, stated_m, corrected_m, tuple(rows), cascade, seconds, message
+            return rows, frozen_limit, m, cert
+    return rows, frozen_limit, None, None
+
+
+def _switching_limit(
+    design: Design, spacing: float, found: int, frozen_limit: int | None, command: str
+) -> tuple[int | None, SwitchingResult | None]:
+    """The largest ``m < found`` (above ``frozen_limit``) with a destabilising switching signal, or ``frozen_limit``."""
+    for m in range(found - 1, (frozen_limit or 0), -1):
+        block = stage_block(design.system, design.gain, spacing / m)
+        result = switching_counterexample(block, command=command.format(m=m))
+        if result.verdict == "violated":
+            return m, result
+    return frozen_limit, None
+
+
+def _below(limit: int | None, counterexample: SwitchingResult | None) -> str:
+    """What bounds the certified ``m`` from below, in words."""
+    if limit is None:
+        return "no lower limit was found"
+    return (
+        f"at m = {limit} a {'switching signal' if counterexample is not None else 'frozen slope vertex'} makes "
+        "the stage block grow (no certificate valid for all slopes exists there)"
     )
 
 
