@@ -30,6 +30,7 @@ from hypothesis import strategies as st
 
 from .._validate import positive
 from ..control.design import (
+    Controller,
     OutputFeedbackDesign,
     StateFeedbackDesign,
     linear_controller,
@@ -515,44 +516,61 @@ def designs(
 
     @st.composite
     def draw(data: st.DrawFn) -> StateFeedbackDesign | OutputFeedbackDesign:
-        system = data(systems)
-        if system.structure is None:
-            raise InputError(
-                "systems",
-                system.name,
-                "must draw Lur'e systems (with a structure)",
-                "build them with lure_system or structured_systems",
-            )
-        gains = st.lists(st.floats(-1.0, 1.0), min_size=system.p * system.n, max_size=system.p * system.n)
-        controller = linear_controller(np.array(data(gains), dtype=float).reshape(system.p, system.n))
+        system = _lure(data(systems))
+        controller = linear_controller(_gain_matrix(data, system.p, system.n))
         eps, count = data(st.floats(e_lo, e_hi)), data(st.sampled_from(ms))
         tau = data(_grid(t_lo, t_hi, DELAY_GRID)) if kind == "output" else 0.0
         spacing = data(_grid((d_lo + tau) / count, (d_hi + tau) / count, DELAY_GRID))  # (d + tau) / m
         d = round(count * spacing - tau, 12)
+        if kind == "output":
+            return _output_design(data, system, controller, d, tau, count, eps)
         s = system.structure
-        if kind == "state":
-            return state_feedback(system, controller, d=d, L_f=_lipschitz_upper(system, s.A[0], s.B), m=count, eps=eps)
-        if system.h is None or s.H is None:
-            raise InputError(
-                "systems",
-                system.name,
-                "must draw systems with an output for output feedback",
-                "pass structured_systems(q=1)",
-            )
-        Lg = np.array(
-            data(st.lists(st.floats(-1.0, 1.0), min_size=system.n * system.q, max_size=system.n * system.q)),
-            dtype=float,
-        ).reshape(system.n, system.q)
-        return output_feedback(
-            system,
-            controller,
-            luenberger(system, Lg),
-            d=d,
-            tau=tau,
-            L_F=_lipschitz_upper(system, s.A[0] - Lg @ s.H, Lg),
-            L_h=float(np.linalg.norm(s.H, 2)),
-            m=count,
-            eps=eps,
-        )
+        assert s is not None
+        return state_feedback(system, controller, d=d, L_f=_lipschitz_upper(system, s.A[0], s.B), m=count, eps=eps)
 
     return draw()
+
+
+def _lure(system: RetardedSystem) -> RetardedSystem:
+    """A drawn system, which :func:`designs` needs with the structured form."""
+    if system.structure is None:
+        raise InputError(
+            "systems",
+            system.name,
+            "must draw Lur'e systems (with a structure)",
+            "build them with lure_system or structured_systems",
+        )
+    return system
+
+
+def _gain_matrix(data: st.DrawFn, rows: int, cols: int) -> np.ndarray:
+    """A drawn ``(rows, cols)`` matrix with entries in ``[-1, 1]`` (a controller or observer gain)."""
+    return np.array(
+        data(st.lists(st.floats(-1.0, 1.0), min_size=rows * cols, max_size=rows * cols)), dtype=float
+    ).reshape(rows, cols)
+
+
+def _output_design(
+    data: st.DrawFn, system: RetardedSystem, controller: Controller, d: float, tau: float, m: int, eps: float
+) -> OutputFeedbackDesign:
+    """Output feedback (Theorem 4) with a drawn Luenberger gain and the valid bounds of (LF'), (Lh)."""
+    s = system.structure
+    if system.h is None or s is None or s.H is None:
+        raise InputError(
+            "systems",
+            system.name,
+            "must draw systems with an output for output feedback",
+            "pass structured_systems(q=1)",
+        )
+    Lg = _gain_matrix(data, system.n, system.q)
+    return output_feedback(
+        system,
+        controller,
+        luenberger(system, Lg),
+        d=d,
+        tau=tau,
+        L_F=_lipschitz_upper(system, s.A[0] - Lg @ s.H, Lg),
+        L_h=float(np.linalg.norm(s.H, 2)),
+        m=m,
+        eps=eps,
+    )
