@@ -298,31 +298,10 @@ def certify_slopes(
     """
     smin, smax = float(slope_min), float(slope_max)
     search = _Search(smin, smax)
-    lo, hi = _initial_cells()
-    try:
-        edges = np.concatenate([_EDGES, 1.37 * _EDGES])
-        failure = _consistent(func, np.concatenate([-edges, [0.0], edges]))
-        for _ in range(_ROUNDS):
-            if failure or not lo.size or search.cells + lo.size > _MAX_CELLS:
-                break
-            found = search.round(func, lo, hi)
-            if isinstance(found, dict):
-                return SlopeCertificate(
-                    "violated",
-                    "interval",
-                    smin,
-                    smax,
-                    None,
-                    (),
-                    search.cells,
-                    found,
-                    f"refuted: {_witness_text(found)} (in a cell that interval arithmetic could not certify)",
-                )
-            lo, hi, s_lo, s_hi = _split(*found)
-            search.stuck.append((s_lo, s_hi))
-    except Exception as exc:  # any failure of the user's function on intervals: intervals certify nothing
-        failure = f"interval evaluation failed ({type(exc).__name__}: {exc})"
-    search.stuck.append((lo, hi))
+    failure, witness = _run_search(func, search)
+    if witness is not None:
+        message = f"refuted: {_witness_text(witness)} (in a cell that interval arithmetic could not certify)"
+        return SlopeCertificate("violated", "interval", smin, smax, None, (), search.cells, witness, message)
     left_lo = np.concatenate([c[0] for c in search.stuck])
     left_hi = np.concatenate([c[1] for c in search.stuck])
     enclosure = search.enclosure if search.enclosure[0] <= search.enclosure[1] else None
@@ -339,40 +318,55 @@ def certify_slopes(
             f"certified on the whole real line (tails [2**40, inf] included) by interval arithmetic on "
             f"{search.cells} cells; the derivative enclosures span [{enclosure[0]:.9g}, {enclosure[1]:.9g}]",
         )
-    if failure:
-        uncertified: tuple[tuple[float, float], ...] = ((-math.inf, math.inf),)
-    else:
-        near = np.minimum(np.abs(left_lo), np.abs(left_hi))
-        order = np.argsort(near, kind="stable")[:_REPORTED_CELLS]
-        uncertified = tuple((float(left_lo[i]), float(left_hi[i])) for i in order)
-        failure = (
-            f"interval arithmetic left {left_lo.size} cell(s) uncertified, the closest to 0 at |v| = "
-            f"{float(near.min()):.6g}: " + ", ".join(f"[{a:.6g}, {b:.6g}]" for a, b in uncertified[:3])
-        )
+    uncertified, failure = _left_cells(left_lo, left_hi, failure)
+    verdict: SlopeStatus
     if proven:
-        return SlopeCertificate(
-            "declared",
-            "declaration",
-            smin,
-            smax,
-            enclosure,
-            uncertified,
-            search.cells,
-            None,
-            f"declared proven by the user (proven=True); not certified here: {failure}",
+        verdict, method = "declared", "declaration"
+        message = f"declared proven by the user (proven=True); not certified here: {failure}"
+    else:
+        verdict, method = "sampled", "sampling"
+        message = (
+            f"not certified: {failure}; sampling found no violation. Write phi with the numpy functions of "
+            "seqpred_verify.model.intervals (continuous ones: np.clip, np.maximum, np.abs rather than np.where) for "
+            "a certificate, or declare Nonlinearity(..., proven=True) if you have a proof"
         )
-    return SlopeCertificate(
-        "sampled",
-        "sampling",
-        smin,
-        smax,
-        enclosure,
-        uncertified,
-        search.cells,
-        None,
-        f"not certified: {failure}; sampling found no violation. Write phi with the numpy functions of "
-        "seqpred_verify.model.intervals (continuous ones: np.clip, np.maximum, np.abs rather than np.where) for a "
-        "certificate, or declare Nonlinearity(..., proven=True) if you have a proof",
+    return SlopeCertificate(verdict, method, smin, smax, enclosure, uncertified, search.cells, None, message)
+
+
+def _run_search(func: Callable[[np.ndarray], np.ndarray], search: _Search) -> tuple[str, dict[str, float] | None]:
+    """The rounds of cell refinement (module docstring, step 2): ``(failure, witness)``.
+
+    ``failure`` is empty unless the interval evaluation disagrees with ``func`` or raises; ``witness`` refutes the
+    bounds (None when none was found). The cells left uncertified are in ``search.stuck``.
+    """
+    lo, hi = _initial_cells()
+    try:
+        edges = np.concatenate([_EDGES, 1.37 * _EDGES])
+        failure = _consistent(func, np.concatenate([-edges, [0.0], edges]))
+        for _ in range(_ROUNDS):
+            if failure or not lo.size or search.cells + lo.size > _MAX_CELLS:
+                break
+            found = search.round(func, lo, hi)
+            if isinstance(found, dict):
+                return failure, found
+            lo, hi, s_lo, s_hi = _split(*found)
+            search.stuck.append((s_lo, s_hi))
+    except Exception as exc:  # any failure of the user's function on intervals: intervals certify nothing
+        failure = f"interval evaluation failed ({type(exc).__name__}: {exc})"
+    search.stuck.append((lo, hi))
+    return failure, None
+
+
+def _left_cells(left_lo: np.ndarray, left_hi: np.ndarray, failure: str) -> tuple[tuple[tuple[float, float], ...], str]:
+    """The uncertified cells closest to 0 (the whole line after a failure), and why the search did not certify."""
+    if failure:
+        return ((-math.inf, math.inf),), failure
+    near = np.minimum(np.abs(left_lo), np.abs(left_hi))
+    order = np.argsort(near, kind="stable")[:_REPORTED_CELLS]
+    uncertified = tuple((float(left_lo[i]), float(left_hi[i])) for i in order)
+    return uncertified, (
+        f"interval arithmetic left {left_lo.size} cell(s) uncertified, the closest to 0 at |v| = "
+        f"{float(near.min()):.6g}: " + ", ".join(f"[{a:.6g}, {b:.6g}]" for a, b in uncertified[:3])
     )
 
 
