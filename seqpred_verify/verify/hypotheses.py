@@ -284,6 +284,82 @@ def _f_terms(s: LureStructure, x: np.ndarray, xd: np.ndarray, u: np.ndarray) -> 
     return out
 
 
+def _identity_or_compare(id: str, statement: str, own: bool, why: str, *compare: Any) -> Hypothesis:
+    """``certified`` by identity when the map is the package's own (``why``), else :func:`_compare` (``compare``:
+    its ``got, want, terms, point, fix``)."""
+    if own:
+        return Hypothesis(id, statement, "certified", "identity", why)
+    return _compare(id, statement, *compare)
+
+
+_Points = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _f_hypothesis(system: RetardedSystem, s: LureStructure, points: _Points) -> Hypothesis:
+    x, xd, u, _ = points
+    return _identity_or_compare(
+        "structure.f",
+        "f(x, xd, u) is the structured (Lur'e) field of system.structure",
+        _own_method(system.f, s, LureStructure.f),
+        "f is the structure's own f (built by lure_system)",
+        lambda: system.f(x, xd, u),
+        lambda: s.f(x, xd, u),
+        lambda: _f_terms(s, x, xd, u),
+        lambda i: {"x": x[i], "xd": xd[i], "u": u[i]},
+        "build the system with lure_system so that f is the structure's own",
+    )
+
+
+def _h_hypothesis(system: RetardedSystem, s: LureStructure, H: np.ndarray, points: _Points) -> Hypothesis:
+    x = points[0]
+    return _identity_or_compare(
+        "structure.h",
+        "h(x) = H x with system.structure.H",
+        _own_method(system.h, s, LureStructure.h),
+        "h is the structure's own H x (lure_system)",
+        lambda: system.h(x),  # type: ignore[misc]
+        lambda: x @ H.T,
+        lambda: np.abs(x) @ np.abs(H).T,
+        lambda i: {"x": x[i]},
+        "build the system with lure_system(..., H=H)",
+    )
+
+
+def _alpha_hypothesis(controller: Controller, points: _Points) -> Hypothesis:
+    x = points[0]
+    K = np.asarray(controller.K, dtype=float)
+    cells = _closure(controller.alpha, _constructor_code()[0])
+    return _identity_or_compare(
+        "structure.alpha",
+        "alpha(x) = K x with controller.K",
+        cells is not None and cells.get("Km") is controller.K,
+        "alpha is linear_controller(K)'s x -> K x",
+        lambda: controller.alpha(x),
+        lambda: x @ K.T,
+        lambda: np.abs(x) @ np.abs(K).T,
+        lambda i: {"x": x[i]},
+        "use linear_controller(K)",
+    )
+
+
+def _F_hypothesis(system: RetardedSystem, observer: Observer, h: Callable[..., Any], points: _Points) -> Hypothesis:
+    x, xd, u, y = points
+    L = np.asarray(observer.L, dtype=float)
+    cells = _closure(observer.F, _constructor_code()[1])
+    own = cells is not None and cells.get("f") is system.f and cells.get("h") is h and cells.get("Lm") is observer.L
+    return _identity_or_compare(
+        "structure.F",
+        "F(x, xd, u, y) = f(x, xd, u) + L (y - h(x)) with observer.L",
+        own,
+        "F is luenberger(system, L)'s map",
+        lambda: observer.F(x, xd, u, y),
+        lambda: system.f(x, xd, u) + (y - h(x)) @ L.T,
+        lambda: np.abs(system.f(x, xd, u)) + (np.abs(y) + np.abs(h(x))) @ np.abs(L).T,
+        lambda i: {"x": x[i], "xd": xd[i], "u": u[i], "y": y[i]},
+        "use luenberger(system, L)",
+    )
+
+
 def structure_hypotheses(
     system: RetardedSystem, controller: Controller | None, observer: Observer | None, *, seed: int = 0
 ) -> dict[str, Hypothesis]:
@@ -301,77 +377,16 @@ def structure_hypotheses(
     dict of str to Hypothesis
     """
     out: dict[str, Hypothesis] = {}
-    x, xd, u, y = _points(system, seed)
+    points = _points(system, seed)
     s = system.structure
     if s is not None:
-        statement = "f(x, xd, u) is the structured (Lur'e) field of system.structure"
-        if _own_method(system.f, s, LureStructure.f):
-            out["structure.f"] = Hypothesis(
-                "structure.f", statement, "certified", "identity", "f is the structure's own f (built by lure_system)"
-            )
-        else:
-            out["structure.f"] = _compare(
-                "structure.f",
-                statement,
-                lambda: system.f(x, xd, u),
-                lambda: s.f(x, xd, u),
-                lambda: _f_terms(s, x, xd, u),
-                lambda i: {"x": x[i], "xd": xd[i], "u": u[i]},
-                "build the system with lure_system so that f is the structure's own",
-            )
+        out["structure.f"] = _f_hypothesis(system, s, points)
         if s.H is not None and system.h is not None:
-            H = s.H
-            statement = "h(x) = H x with system.structure.H"
-            if _own_method(system.h, s, LureStructure.h):
-                out["structure.h"] = Hypothesis(
-                    "structure.h", statement, "certified", "identity", "h is the structure's own H x (lure_system)"
-                )
-            else:
-                out["structure.h"] = _compare(
-                    "structure.h",
-                    statement,
-                    lambda: system.h(x),  # type: ignore[misc]
-                    lambda: x @ H.T,
-                    lambda: np.abs(x) @ np.abs(H).T,
-                    lambda i: {"x": x[i]},
-                    "build the system with lure_system(..., H=H)",
-                )
+            out["structure.h"] = _h_hypothesis(system, s, s.H, points)
     if controller is not None and controller.K is not None:
-        K = np.asarray(controller.K, dtype=float)
-        statement = "alpha(x) = K x with controller.K"
-        cells = _closure(controller.alpha, _constructor_code()[0])
-        if cells is not None and cells.get("Km") is controller.K:
-            out["structure.alpha"] = Hypothesis(
-                "structure.alpha", statement, "certified", "identity", "alpha is linear_controller(K)'s x -> K x"
-            )
-        else:
-            out["structure.alpha"] = _compare(
-                "structure.alpha",
-                statement,
-                lambda: controller.alpha(x),
-                lambda: x @ K.T,
-                lambda: np.abs(x) @ np.abs(K).T,
-                lambda i: {"x": x[i]},
-                "use linear_controller(K)",
-            )
+        out["structure.alpha"] = _alpha_hypothesis(controller, points)
     if observer is not None and observer.L is not None and system.h is not None:
-        L, h = np.asarray(observer.L, dtype=float), system.h
-        statement = "F(x, xd, u, y) = f(x, xd, u) + L (y - h(x)) with observer.L"
-        cells = _closure(observer.F, _constructor_code()[1])
-        if cells is not None and cells.get("f") is system.f and cells.get("h") is h and cells.get("Lm") is observer.L:
-            out["structure.F"] = Hypothesis(
-                "structure.F", statement, "certified", "identity", "F is luenberger(system, L)'s map"
-            )
-        else:
-            out["structure.F"] = _compare(
-                "structure.F",
-                statement,
-                lambda: observer.F(x, xd, u, y),
-                lambda: system.f(x, xd, u) + (y - h(x)) @ L.T,
-                lambda: np.abs(system.f(x, xd, u)) + (np.abs(y) + np.abs(h(x))) @ np.abs(L).T,
-                lambda i: {"x": x[i], "xd": xd[i], "u": u[i], "y": y[i]},
-                "use luenberger(system, L)",
-            )
+        out["structure.F"] = _F_hypothesis(system, observer, system.h, points)
     return out
 
 
