@@ -306,6 +306,33 @@ def _candidates(
     return out
 
 
+def _search_grid(
+    dde: LureDDE, periods: Sequence[float] | None, duties: Sequence[float] | None, step: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The periods (default log-spaced from 4 steps to 4 times the largest delay) and duties of the search."""
+    r = max(dde.delays)
+    grid_T = (
+        np.geomspace(4 * step, 4 * r, _PERIODS)
+        if periods is None
+        else np.array([positive("periods[i]", p) for p in periods])
+    )
+    grid_D = _DUTIES if duties is None else np.asarray(duties, dtype=float)
+    if grid_D.ndim != 1 or grid_D.size == 0 or np.any((grid_D <= 0) | (grid_D >= 1)):
+        raise InputError("duties", duties, "must be a non-empty sequence of fractions in (0, 1)", "pass e.g. (0.5,)")
+    return grid_T, grid_D
+
+
+def _refine(
+    dde: LureDDE, best: tuple[np.ndarray, np.ndarray, int, int], step: float, fine: float, horizon: float
+) -> tuple[list[tuple[np.ndarray, np.ndarray, int, int]], np.ndarray]:
+    """The signals around the best coarse one (period x 0.8 .. 1.25, duty +- 0.1) on the finer grid, and their rates."""
+    a, b, nT, nA = best
+    T0, D0 = nT * step, nA / nT
+    duties_local = np.clip(D0 + np.linspace(-0.1, 0.1, 5), 0.02, 0.98)
+    local = _candidates([(a, b)], T0 * np.geomspace(0.8, 1.25, 7), duties_local, fine)
+    return local, _rates(dde, local, fine, horizon)
+
+
 def switching_counterexample(
     dde: LureDDE,
     *,
@@ -333,16 +360,8 @@ def switching_counterexample(
     """
     start = time.perf_counter()
     dde = _check_dde(dde)
-    r = max(dde.delays)
     step = _grid_step(dde, _SEARCH_STEPS)
-    grid_T = (
-        np.geomspace(4 * step, 4 * r, _PERIODS)
-        if periods is None
-        else np.array([positive("periods[i]", p) for p in periods])
-    )
-    grid_D = _DUTIES if duties is None else np.asarray(duties, dtype=float)
-    if grid_D.ndim != 1 or grid_D.size == 0 or np.any((grid_D <= 0) | (grid_D >= 1)):
-        raise InputError("duties", duties, "must be a non-empty sequence of fractions in (0, 1)", "pass e.g. (0.5,)")
+    grid_T, grid_D = _search_grid(dde, periods, duties, step)
     pairs = _pairs(dde)
     how = command or "switching_counterexample(dde)"
     if not pairs:
@@ -352,16 +371,12 @@ def switching_counterexample(
         )  # fmt: skip
     cands = _candidates(pairs, grid_T, grid_D, step)
     vertices = [(a, a, 2, 1) for a, _ in pairs] + [(b, b, 2, 1) for _, b in pairs]
-    horizon = _HORIZON * r
+    horizon = _HORIZON * max(dde.delays)
     rates = _rates(dde, cands + vertices, step, horizon)
     frozen, rates = float(np.max(rates[len(cands) :])), rates[: len(cands)]
     a, b, nT, nA = cands[int(np.argmax(rates))]
-    # refine around the best on a finer grid
     fine = _grid_step(dde, _FINE_STEPS)
-    T0, D0 = nT * step, nA / nT
-    duties_local = np.clip(D0 + np.linspace(-0.1, 0.1, 5), 0.02, 0.98)
-    local = _candidates([(a, b)], T0 * np.geomspace(0.8, 1.25, 7), duties_local, fine)
-    local_rates = _rates(dde, local, fine, horizon)
+    local, local_rates = _refine(dde, (a, b, nT, nA), step, fine, horizon)
     pick = int(np.argmax(local_rates))
     _, _, nT, nA = local[pick]
     signal = SwitchingSignal(a, b, nT * fine, nA / nT)
