@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
-from ..errors import InputError
+from ..errors import InputError, SeqpredError
 from .system import SAT, SIN, TANH, LureStructure, Nonlinearity, RetardedSystem
 
 __all__ = ["LureInference", "infer_lure"]
@@ -161,8 +161,9 @@ def _code(system: RetardedSystem, s: LureStructure) -> str:
     return "lure_system(\n    " + ",\n    ".join(parts) + ",\n)"
 
 
-class _NotFound(Exception):
-    """A probing step found no Lur'e form; ``reasons`` says which step, for which component, with the numbers."""
+class _NotFound(SeqpredError):
+    """A probing step found no Lur'e form; ``reasons`` says which step, for which component, with the numbers
+    (caught by :func:`infer_lure`, which returns them in :attr:`LureInference.reasons`)."""
 
     def __init__(self, *reasons: str) -> None:
         super().__init__(*reasons)
