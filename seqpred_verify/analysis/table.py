@@ -16,7 +16,9 @@ pendulum-o1, scalar-cubic).
 from __future__ import annotations
 
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -26,6 +28,7 @@ from ..verdict import Check
 from .envelope import EnvelopeFit, fit_envelope
 from .stages import (
     EstimateCheck,
+    ExactRates,
     InequalityCheck,
     StageErrors,
     check_increment_estimate,
@@ -168,42 +171,50 @@ def stage_table(
     )
     by_stage = {(c.stage, c.kind): c for c in checks}
     increments = {(c.stage, c.kind): c.violations.count for c in estimates}
-    rows = []
-    for i in errors.stages:
-        norm, floor = errors.norm(i)[0], significance * np.nan_to_num(errors.uncertainty(i)[0][0])
-        fit = fit_envelope(errors.t, norm, floor=floor, t_min=errors.defined_from(i))
-        late = (
-            fit_envelope(errors.t, norm, floor=floor, t_min=0.5 * (float(fit.t_start) + float(fit.t_end)))
-            if fit.valid
-            else fit
-        )
-        stated, corrected = by_stage.get((i, "stated")), by_stage.get((i, "corrected"))
-        rows.append(
-            StageRow(
-                stage=i,
-                kind=str(fit.kind),
-                C=float(fit.C),
-                rate=float(fit.rate),
-                t_end=float(fit.t_end),
-                guaranteed_stated=stated.norm_rate if stated else None,
-                guaranteed_corrected=corrected.norm_rate if corrected else None,
-                exact=rates.rate(i),
-                cascade=rates.cascade_rate(i),
-                violations_stated=stated.violations.count if stated else None,
-                violations_corrected=corrected.violations.count if corrected else None,
-                halanay_stated=_count(stated),
-                halanay_corrected=_count(corrected),
-                increment_stated=increments.get((i, "stated")),
-                increment_corrected=increments.get((i, "corrected")),
-                late_rate=float(late.rate),
-            )
-        )
+    rows = [_row(errors, i, significance, rates, by_stage, increments) for i in errors.stages]
     pred = np.linalg.norm(errors.prediction_error[0], axis=-1)
     prediction = fit_envelope(errors.prediction_t, pred, floor=significance * errors.prediction_error_estimate[0])
     return StageTable(
         ex.name, ex.title, tuple(rows), prediction, errors, checks, estimates, errors.identity, horizon, main.raw.h,
         main.engine,
     )  # fmt: skip
+
+
+def _row(
+    errors: StageErrors,
+    i: int,
+    significance: float,
+    rates: ExactRates,
+    by_stage: Mapping[tuple[int, Literal["stated", "corrected"]], InequalityCheck],
+    increments: Mapping[tuple[int, Literal["stated", "corrected"]], int],
+) -> StageRow:
+    """Stage ``i``'s row: the fitted envelope (whole window and its later half) beside the guaranteed rates."""
+    norm, floor = errors.norm(i)[0], significance * np.nan_to_num(errors.uncertainty(i)[0][0])
+    fit = fit_envelope(errors.t, norm, floor=floor, t_min=errors.defined_from(i))
+    late = (
+        fit_envelope(errors.t, norm, floor=floor, t_min=0.5 * (float(fit.t_start) + float(fit.t_end)))
+        if fit.valid
+        else fit
+    )
+    stated, corrected = by_stage.get((i, "stated")), by_stage.get((i, "corrected"))
+    return StageRow(
+        stage=i,
+        kind=str(fit.kind),
+        C=float(fit.C),
+        rate=float(fit.rate),
+        t_end=float(fit.t_end),
+        guaranteed_stated=stated.norm_rate if stated else None,
+        guaranteed_corrected=corrected.norm_rate if corrected else None,
+        exact=rates.rate(i),
+        cascade=rates.cascade_rate(i),
+        violations_stated=stated.violations.count if stated else None,
+        violations_corrected=corrected.violations.count if corrected else None,
+        halanay_stated=_count(stated),
+        halanay_corrected=_count(corrected),
+        increment_stated=increments.get((i, "stated")),
+        increment_corrected=increments.get((i, "corrected")),
+        late_rate=float(late.rate),
+    )
 
 
 def _count(check: InequalityCheck | None) -> int | None:

@@ -177,6 +177,17 @@ def schema_errors(
         allowed = [types] if isinstance(types, str) else list(types)
         if not any(_TYPES[t](value) for t in allowed):
             return [f"{path}: {type(value).__name__} is not of type {allowed}"]
+    out = _scalar_errors(value, schema, path)
+    if isinstance(value, dict):
+        out += _object_errors(value, schema, path, root)
+    if isinstance(value, list) and "items" in schema:
+        for i, item in enumerate(value):
+            out += schema_errors(item, schema["items"], f"{path}[{i}]", root)
+    return out
+
+
+def _scalar_errors(value: Any, schema: Mapping[str, Any], path: str) -> list[str]:
+    """``enum``, ``const``, ``minimum``, ``minLength`` and ``pattern`` of :func:`schema_errors`."""
     out: list[str] = []
     if "enum" in schema and value not in schema["enum"]:
         out.append(f"{path}: {value!r} is not one of {schema['enum']}")
@@ -189,20 +200,21 @@ def schema_errors(
             out.append(f"{path}: shorter than {schema['minLength']}")
         if "pattern" in schema and re.search(schema["pattern"], value) is None:
             out.append(f"{path}: {value!r} does not match {schema['pattern']!r}")
-    if isinstance(value, dict):
-        out += [f"{path}: missing required key {key!r}" for key in schema.get("required", ()) if key not in value]
-        props = schema.get("properties", {})
-        extra = schema.get("additionalProperties", True)
-        for key, item in value.items():
-            if key in props:
-                out += schema_errors(item, props[key], f"{path}.{key}", root)
-            elif extra is False:
-                out.append(f"{path}: unexpected key {key!r}")
-            elif isinstance(extra, dict):
-                out += schema_errors(item, extra, f"{path}.{key}", root)
-    if isinstance(value, list) and "items" in schema:
-        for i, item in enumerate(value):
-            out += schema_errors(item, schema["items"], f"{path}[{i}]", root)
+    return out
+
+
+def _object_errors(value: dict[str, Any], schema: Mapping[str, Any], path: str, root: Mapping[str, Any]) -> list[str]:
+    """``required``, ``properties`` and ``additionalProperties`` of :func:`schema_errors`."""
+    out = [f"{path}: missing required key {key!r}" for key in schema.get("required", ()) if key not in value]
+    props = schema.get("properties", {})
+    extra = schema.get("additionalProperties", True)
+    for key, item in value.items():
+        if key in props:
+            out += schema_errors(item, props[key], f"{path}.{key}", root)
+        elif extra is False:
+            out.append(f"{path}: unexpected key {key!r}")
+        elif isinstance(extra, dict):
+            out += schema_errors(item, extra, f"{path}.{key}", root)
     return out
 
 
@@ -655,6 +667,64 @@ def report_steps(example: Example, m_search: bool = True) -> int:
     return 5 + (2 * example.design.m if m_search else 0)
 
 
+def _case_and_random_histories(example: Example, n_random: int, seed: int) -> tuple[History, History]:
+    """The plant and predictor (observer) histories of a report's runs: the case's data first, then ``n_random``
+    random ones (x, every predictor and the observer nonzero), seeded by ``seed``."""
+    design, n = example.design, example.design.system.n
+    rng = np.random.default_rng(seed)
+    xs = stack_histories([example.x_history, random_histories(rng, n_random, n, design.window, 1.0)])
+    blocks = [random_histories(rng, n_random, n, design.window, 0.5) for _ in range(design.blocks)]
+    zs = stack_histories([_z_blocks(example.z_history, design), concat_histories(blocks)])
+    return xs, zs
+
+
+def _simulation_record(ev: GasEvidence, exponential: bool, t_min: float) -> dict[str, Any]:
+    """The ``simulation`` entry of ``data.json``: the case's run (batch member 0) and its GAS judgement."""
+    result = ev.result
+    norm = result.state_norm[0]
+    case_ok = bool(all(sig.passed[0] for sig in ev.signals))
+    return {
+        "T": float(result.t[-1]),
+        "h": result.raw.h,
+        "samples": int(result.t.size),
+        "message": result.message,
+        "engine": result.engine,
+        "status": "converged" if case_ok else ("blew up" if result.blown_up[0] else "not converged"),
+        "final_state_norm": float(norm[-1]),
+        "max_state_norm": float(np.nanmax(norm)),
+        "final_prediction_error": float(np.linalg.norm(result.prediction_error[0, -1])),
+        "plant_envelope": _envelope_record(result.t, norm, t_min),
+        "criterion": f"GAS evidence (seqpred_verify.verify.gas.gas_evidence): no blow-up, final/peak <= "
+        f"{_FINAL_RATIO[exponential]:g}, a fitted decay "
+        f"({'exponential' if exponential else 'exponential or power-law'}) of the plant and every stage",
+        "evidence": "simulation (supports, does not certify)",
+    }
+
+
+def _example_record(example: Example) -> dict[str, Any]:
+    """The ``example`` entry of ``data.json``: what the case is, where it comes from, its data and signals."""
+    design, system = example.design, example.design.system
+    return {
+        "name": example.name,
+        "title": example.title,
+        "description": example.description,
+        "reference": example.reference,
+        "source": example.source,
+        "from_paper": example.from_paper,
+        "notes": list(example.notes),
+        "parameters": _parameters(design),
+        "initial_data": {"x": _describe(example.x_history), "z": _describe(example.z_history)},
+        "units": system.units_summary,
+        "signals": _signals(system),
+    }
+
+
+def _is_certificate(check_id: str) -> bool:
+    """Whether a check id is one the report lists with the certificates."""
+    prefixes = ("assumption1", "assumption2", "assumption4", "linearisation.")
+    return check_id.startswith(prefixes) or check_id in ("gas.certificate", "stage.certificate", "m.certified")
+
+
 def collect(
     example: str | Example | StateFeedbackDesign | OutputFeedbackDesign,
     *,
@@ -695,105 +765,58 @@ def collect(
     """
     example = load_example(example) if isinstance(example, str) else as_example(example)
     design = example.design
-    system = design.system
     T = example.report_T if T is None else positive("T", T)
     n_random = positive_int("n_random", n_random)
     progress = progress or Progress(report_steps(example, m_search), example.name, enabled=False)
-    n, tau = system.n, design.tau
 
     progress.step("checks")
     checks = design_checks(design, seed=seed)
     exponential = all(c.verdict == "holds" for c in checks if c.id.startswith("linearisation."))
 
     progress.step("simulate the case's data and the property runs")
-    rng = np.random.default_rng(seed)
-    window = design.window
-    xs = stack_histories([example.x_history, random_histories(rng, n_random, n, window, 1.0)])
-    zs = stack_histories(
-        [
-            _z_blocks(example.z_history, design),
-            concat_histories([random_histories(rng, n_random, n, window, 0.5) for _ in range(design.blocks)]),
-        ]
-    )
+    xs, zs = _case_and_random_histories(example, n_random, seed)
     ev = _gas(design, xs, zs, T, exponential, h_max)
-    result = ev.result
-    t_min = design.d + tau
 
     progress.step("stage errors and rates")
     table = stage_table(example, T=T, h_max=h_max, engine=report_engine(design, T, h_max))
     stages, inequalities = stage_records(table), _inequalities(table)
-    norm = result.state_norm[0]
-    case_ok = bool(all(sig.passed[0] for sig in ev.signals))
-    simulation = {
-        "T": float(result.t[-1]),
-        "h": result.raw.h,
-        "samples": int(result.t.size),
-        "message": result.message,
-        "engine": result.engine,
-        "status": "converged" if case_ok else ("blew up" if result.blown_up[0] else "not converged"),
-        "final_state_norm": float(norm[-1]),
-        "max_state_norm": float(np.nanmax(norm)),
-        "final_prediction_error": float(np.linalg.norm(result.prediction_error[0, -1])),
-        "plant_envelope": _envelope_record(result.t, norm, t_min),
-        "criterion": f"GAS evidence (seqpred_verify.verify.gas.gas_evidence): no blow-up, final/peak <= "
-        f"{_FINAL_RATIO[exponential]:g}, a fitted decay "
-        f"({'exponential' if exponential else 'exponential or power-law'}) of the plant and every stage",
-        "evidence": "simulation (supports, does not certify)",
-    }
+    simulation = _simulation_record(ev, exponential, design.d + design.tau)
     properties, _ = _property_runs(ev, xs, zs, seed=seed, T=T)
 
+    m_max = 2 * design.m
     empirical = (
-        _empirical_m(example, T, exponential, h_max, seed, m_search_random, 2 * design.m, progress)
-        if m_search
-        else None
+        _empirical_m(example, T, exponential, h_max, seed, m_search_random, m_max, progress) if m_search else None
     )
 
     progress.step("figures")
     figs = _figures(example, ev, table, T=T, seed=seed, certified=_certified_rates(checks, table))
 
     progress.step("data")
-    lipschitz = [check_record(c) for c in checks if c.id.startswith("lipschitz.")]
-    certificates = [
-        check_record(c)
-        for c in checks
-        if c.id.startswith(("assumption1", "assumption2", "assumption4", "linearisation."))
-        or c.id in ("gas.certificate", "stage.certificate", "m.certified")
-    ]
     data = {
         "schema_version": SCHEMA_VERSION,
         "package_version": __version__,
-        "example": {
-            "name": example.name,
-            "title": example.title,
-            "description": example.description,
-            "reference": example.reference,
-            "source": example.source,
-            "from_paper": example.from_paper,
-            "notes": list(example.notes),
-            "parameters": _parameters(design),
-            "initial_data": {"x": _describe(example.x_history), "z": _describe(example.z_history)},
-            "units": system.units_summary,
-            "signals": _signals(system),
-        },
+        "example": _example_record(example),
         "simulation": simulation,
         "stages": stages,
         "inequalities": inequalities,
         "checks": [c.to_json() for c in checks],
-        "lipschitz": lipschitz,
-        "certificates": certificates,
+        "lipschitz": [check_record(c) for c in checks if c.id.startswith("lipschitz.")],
+        "certificates": [check_record(c) for c in checks if _is_certificate(c.id)],
         "verdicts": {v: sum(c.verdict == v for c in checks) for v in ("holds", "violated", "inconclusive")},
         "bounds": {"design": [b.to_json() for b in design.bounds], "empirical": empirical},
         "property_runs": properties,
-        "figures": [
-            {"id": f.id, "file": f.file, "title": f.title, "caption": f.caption, "paper_figure": f.paper_figure}
-            for f in figs
-        ],
+        "figures": [{k: getattr(f, k) for k in ("id", "file", "title", "caption", "paper_figure")} for f in figs],
     }
+    return Report(example.name, _validated(data), tuple(figs))
+
+
+def _validated(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` in canonical form, checked against ``schema.json`` (a mismatch is a bug here, not bad input)."""
     data = canonical(data)
     problems = validate(data)
-    if problems:  # a bug here, not bad input: the layout and schema.json disagree
+    if problems:
         raise RuntimeError(f"data.json does not match schema {SCHEMA_VERSION}: {problems[:5]}")
-    return Report(example.name, data, tuple(figs))
+    return data
 
 
 # ------------------------------------------------------------------------------------------------ writing
