@@ -38,6 +38,16 @@ from seqpred_verify.report import build
 from seqpred_verify.report.document import Report
 from seqpred_verify.verify.sweep import SweepSpec, load_records, run_sweep
 
+
+@pytest.fixture(autouse=True)
+def _python_sigint_handler():
+    """Python's own SIGINT handler during each test: a process started with SIGINT ignored (a background job of a
+    non-interactive shell, as some CI runners start their steps) never gets KeyboardInterrupt otherwise."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
 ROOT = Path(__file__).resolve().parents[1]
 ATOMIC = str(Path(_atomic.__file__).resolve())
 WRITE_REPORT = build.write_report.__code__
@@ -335,9 +345,20 @@ def _run(args: list[str], cwd: Path) -> float:
     return time.perf_counter() - start
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt(args: list[str], cwd: Path, delay: float) -> int:
     """Start the command line, send it SIGINT after ``delay`` seconds, return its exit code."""
-    proc = subprocess.Popen([*CLI, *args], cwd=cwd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [*CLI, *args],
+        cwd=cwd,
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        preexec_fn=_default_sigint,  # a child inherits an ignored SIGINT (a shell's background job): undo it
+    )
     try:
         proc.wait(timeout=delay)
     except subprocess.TimeoutExpired:
