@@ -62,13 +62,7 @@ def simulate(
     """
     if engine not in ENGINES:
         raise InputError("engine", engine, f"must be one of {', '.join(ENGINES)}", "pick one (default 'auto')")
-    if not isinstance(design, StateFeedbackDesign | OutputFeedbackDesign):
-        raise InputError(
-            "design",
-            design,
-            "must be a StateFeedbackDesign or OutputFeedbackDesign",
-            "build it with state_feedback(...) or output_feedback(...)",
-        )
+    _check_design(design)
     if plant_tau is not None and isinstance(design, StateFeedbackDesign):
         raise InputError("plant_tau", plant_tau, "applies to output feedback only", "drop plant_tau")
     hist = initial_histories(design.system, x_history, z_history, design.blocks)
@@ -92,6 +86,16 @@ def simulate(
         # the trace was fine but numba could not compile it: "auto" promises a result, so the numpy engine runs
         return simulate_numpy(
             design, plan, hist, x_history, save_derivative=save_derivative, blowup_threshold=blowup_threshold
+        )
+
+
+def _check_design(design: object) -> None:
+    if not isinstance(design, StateFeedbackDesign | OutputFeedbackDesign):
+        raise InputError(
+            "design",
+            design,
+            "must be a StateFeedbackDesign or OutputFeedbackDesign",
+            "build it with state_feedback(...) or output_feedback(...)",
         )
 
 
@@ -162,13 +166,7 @@ def engine_for(
     -------
     {"lure", "compiled", "numpy"}
     """
-    if not isinstance(design, StateFeedbackDesign | OutputFeedbackDesign):
-        raise InputError(
-            "design",
-            design,
-            "must be a StateFeedbackDesign or OutputFeedbackDesign",
-            "build it with state_feedback(...) or output_feedback(...)",
-        )
+    _check_design(design)
     plan = loop_plan(design, T=T, h=h, h_max=h_max, save_dt=h_max, batch=1, save_derivative=False)
     found = _applicable(design, plan, "auto")[0]
     return found if found and (traced or found == "lure") else "numpy"
