@@ -765,8 +765,7 @@ def collect(
     """
     example = load_example(example) if isinstance(example, str) else as_example(example)
     design = example.design
-    T = example.report_T if T is None else positive("T", T)
-    n_random = positive_int("n_random", n_random)
+    T, n_random = (example.report_T if T is None else positive("T", T)), positive_int("n_random", n_random)
     progress = progress or Progress(report_steps(example, m_search), example.name, enabled=False)
 
     progress.step("checks")
@@ -783,10 +782,8 @@ def collect(
     simulation = _simulation_record(ev, exponential, design.d + design.tau)
     properties, _ = _property_runs(ev, xs, zs, seed=seed, T=T)
 
-    m_max = 2 * design.m
-    empirical = (
-        _empirical_m(example, T, exponential, h_max, seed, m_search_random, m_max, progress) if m_search else None
-    )
+    scan = (example, T, exponential, h_max, seed, m_search_random, 2 * design.m, progress)
+    empirical = _empirical_m(*scan) if m_search else None
 
     progress.step("figures")
     figs = _figures(example, ev, table, T=T, seed=seed, certified=_certified_rates(checks, table))
