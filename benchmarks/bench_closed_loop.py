@@ -79,8 +79,10 @@ def ours(case: str, h: float, xh=None):
 
 
 def states(res) -> np.ndarray:
-    """All states of a single-trajectory result at its saved times, shape (S, N)."""
-    return res.raw.y[0]
+    """All states of a single-trajectory result at the comparison grid's times, shape (S, N) (simulate saves at
+    most every predictor spacing, finer than the grid for CUBIC's 0.025)."""
+    on_grid = np.abs(res.t / GRID - np.rint(res.t / GRID)) < 1e-9
+    return res.raw.y[0][on_grid]
 
 
 def reference(case: str) -> tuple[np.ndarray, float]:
