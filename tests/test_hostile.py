@@ -17,9 +17,8 @@ the histories). The oracle:
   exactly unstable one (spectral abscissa of the linearised loop), or ``inconclusive``;
 * nothing is lost: the points a sweep finished before an error stay in its results file, which stays valid.
 
-Open defects in other engineers' files are listed in :data:`KNOWN`: examples that hit one are rejected (so
-that new defects still fail the properties), and each has an ``xfail(strict=True)`` test with its minimal
-reproducer that flips when it is fixed (then move it from ``KNOWN`` to ``FIXED``, whose reproducers are plain tests).
+Every defect this suite found is fixed; each has its minimal reproducer in :data:`FIXED`, a plain test. A new
+defect fails the properties: fix it and add its reproducer there.
 
 Profiles: the default suite runs each property on a fixed set of examples (``derandomize=True``); the slow set
 (``-m slow``) runs each again on random examples, 10x as many. ``SEQPRED_HOSTILE_TALLY=path`` writes the count
@@ -38,7 +37,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, given, reject, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 import seqpred_verify as sv
@@ -83,6 +82,34 @@ class Misbehaviour:
     def applies(self, call: int) -> bool:
         return call == self.at if self.kind in ("raise", "nonfinite") else call >= self.at
 
+    def misbehave(self, out: np.ndarray, call: int, clean: bool, written: tuple[Any, ...], spoilt: Any) -> Any:
+        """``out`` as this misbehaviour returns it at call number ``call``, or (``clean``) its float64 twin.
+
+        ``written`` are the inputs a "mutate" writes into, ``spoilt`` the mask of the one value a "one-nan" spoils.
+        """
+        if not self.applies(call):
+            return out
+        if not clean:
+            self.fired.append(call)
+        if self.kind == "dtype":
+            return _dtype(out, self.detail, clean)
+        if clean:
+            return out
+        if self.kind == "shape":
+            return _shape(out, self.detail)
+        if self.kind == "mutate":
+            for a in written:
+                if isinstance(a, np.ndarray):
+                    a *= 0.5
+            return out
+        if self.kind == "raise":
+            raise UserBug(f"call {call}")
+        value = {"nan": np.nan, "inf": np.inf, "-inf": -np.inf, "one-nan": np.nan}[self.detail]
+        if self.detail == "one-nan":
+            return np.where(spoilt, value, out)
+        with np.errstate(invalid="ignore"):  # inf * 0
+            return out * value
+
     def wrap(self, func: Callable[..., Any], clean: bool) -> Callable[..., Any]:
         """The misbehaving function, or (``clean``) its well-behaved twin: the same values as float64."""
         calls = [0]
@@ -91,31 +118,9 @@ class Misbehaviour:
         def user_function(*args: Any) -> Any:
             calls[0] += 1
             out = np.asarray(func(*args), dtype=float)
-            if not mis.applies(calls[0]):
-                return out
-            if not clean:
-                mis.fired.append(calls[0])
-            if mis.kind == "dtype":
-                return _dtype(out, mis.detail, clean)
-            if clean:
-                return out
-            if mis.kind == "shape":
-                return _shape(out, mis.detail)
-            if mis.kind == "mutate":
-                target = {"first": args[0], "all": None, "last": args[-1]}[mis.detail]
-                for a in args if target is None else (target,):
-                    if isinstance(a, np.ndarray):
-                        a *= 0.5
-                return out
-            if mis.kind == "raise":
-                raise UserBug(f"call {calls[0]}")
-            value = {"nan": np.nan, "inf": np.inf, "-inf": -np.inf, "one-nan": np.nan}[mis.detail]
-            if mis.detail == "one-nan":
-                out = out.copy()
-                out.flat[-1] = value
-                return out
-            with np.errstate(invalid="ignore"):  # inf * 0
-                return out * value
+            written = {"first": args[:1], "all": args, "last": args[-1:]}.get(mis.detail, ())
+            last = np.arange(out.size).reshape(out.shape) == out.size - 1
+            return mis.misbehave(out, calls[0], clean, written, last)
 
         return user_function
 
@@ -192,7 +197,7 @@ def _user_frame(exc: BaseException) -> bool:
     last = None
     while tb is not None:
         last, tb = tb, tb.tb_next
-    return last is not None and last.tb_frame.f_code.co_name in ("user_function", "history_function")
+    return last is not None and last.tb_frame.f_code.co_name in ("user_function", "history_function", "misbehave")
 
 
 def outcome(api: str, call: Callable[[], Any]) -> tuple[str, Any]:
@@ -207,10 +212,6 @@ def outcome(api: str, call: Callable[[], Any]) -> tuple[str, Any]:
         if isinstance(exc, UserBug) or _user_frame(exc):
             TALLY[f"{api}: user's own {type(exc).__name__}"] += 1
             return "user", exc
-        for name, matches, _ in KNOWN:
-            if matches(api, exc):
-                TALLY[f"{api}: known defect ({name})"] += 1
-                reject()
         TALLY[f"{api}: CRASH {type(exc).__name__}"] += 1
         raise AssertionError(f"{api} crashed outside seqpred_verify.errors: {type(exc).__name__}: {exc}") from exc
     TALLY[f"{api}: results"] += 1
@@ -218,10 +219,6 @@ def outcome(api: str, call: Callable[[], Any]) -> tuple[str, Any]:
 
 
 def false_result(api: str, detail: str) -> None:
-    for name, matches, _ in KNOWN:
-        if matches(api, detail):
-            TALLY[f"{api}: known defect ({name})"] += 1
-            reject()
     TALLY[f"{api}: FALSE RESULT"] += 1
     raise AssertionError(f"{api}: a wrong result was returned: {detail}")
 
@@ -238,26 +235,6 @@ def _same(a: sv.ClosedLoopResult, b: sv.ClosedLoopResult, mis: Misbehaviour | No
 
 
 # ------------------------------------------------------------------------------------------------ known defects
-
-
-def _innermost(exc: BaseException) -> tuple[str, str]:
-    """File name and function of the innermost Python frame that raised ``exc``."""
-    tb = exc.__traceback__
-    while tb is not None and tb.tb_next is not None:
-        tb = tb.tb_next
-    return ("", "") if tb is None else (Path(tb.tb_frame.f_code.co_filename).name, tb.tb_frame.f_code.co_name)
-
-
-def _raised_in(where: str, *kinds: type[BaseException], text: str = "") -> Callable[[str, object], bool]:
-    """Matches an exception of ``kinds`` raised in the module file or function ``where``, its message with ``text``."""
-    return lambda api, exc: (
-        isinstance(exc, kinds) and where in _innermost(exc) and text in str(exc)  # type: ignore[arg-type]
-    )
-
-
-def _false(*fragments: str) -> Callable[[str, object], bool]:
-    """Matches a wrong result whose description contains every fragment."""
-    return lambda api, detail: isinstance(detail, str) and all(f in f"{api} {detail}" for f in fragments)
 
 
 def _simulates_like_its_twin(target: str, mis: Misbehaviour, batch: int = 1) -> Callable[[], object]:
@@ -332,9 +309,6 @@ def _checks_like_its_twin(target: str, mis: Misbehaviour) -> Callable[[], object
 
 
 ENGINE = "outputs are validated on the first call only (issue #18 items 9-10: h/engine)"
-KNOWN: list[tuple[str, Callable[[str, object], bool], Callable[[], object]]] = []
-"""(defect, matcher of (api, exception or detail), minimal reproducer) of the open defects (each has an xfail)."""
-
 FIXED: list[tuple[str, Callable[[], object]]] = [
     (
         f"closed loop: an f returning int64 crashes with UFuncTypeError in closedloop.py ({ENGINE})",
@@ -401,18 +375,6 @@ FIXED: list[tuple[str, Callable[[], object]]] = [
 
 
 @pytest.mark.parametrize(
-    "reproducer",
-    [
-        pytest.param(fn, id=f"{i}-{name.split(':')[0]}", marks=pytest.mark.xfail(strict=True, reason=name))
-        for i, (name, _, fn) in enumerate(KNOWN)
-    ],
-)
-def test_known_defect(reproducer: Callable[[], object]) -> None:
-    """Each reproducer must pass once its defect is fixed (until then: xfail, strict)."""
-    reproducer()
-
-
-@pytest.mark.parametrize(
     "reproducer", [pytest.param(fn, id=f"{i}-{name.split(':')[0]}") for i, (name, fn) in enumerate(FIXED)]
 )
 def test_fixed_defect(reproducer: Callable[[], object]) -> None:
@@ -463,23 +425,7 @@ def _history(mis: Misbehaviour, clean: bool, batch: int) -> sv.CallableHistory:
 
     def history_function(s: np.ndarray) -> Any:
         calls[0] += 1
-        out = np.array(base(s))
-        if not mis.applies(calls[0]):
-            return out
-        if not clean:
-            mis.fired.append(calls[0])
-        if mis.kind == "dtype":
-            return _dtype(out, mis.detail, clean)
-        if clean:
-            return out
-        if mis.kind == "shape":
-            return _shape(out, mis.detail)
-        if mis.kind == "mutate":
-            s *= 0.5
-            return out
-        if mis.kind == "raise":
-            raise UserBug(f"history call {calls[0]}")
-        return out * np.nan if mis.detail != "one-nan" else np.where(s[None, :, None] == s.min(), np.nan, out)
+        return mis.misbehave(np.array(base(s)), calls[0], clean, (s,), s[None, :, None] == s.min())
 
     return sv.CallableHistory(history_function, batch, 1)
 
