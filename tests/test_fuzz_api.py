@@ -9,11 +9,8 @@ limit (no wall-clock assertion in the default suite: performance lives in ``benc
 derandomised, so CI runs the same calls every time. Misbehaving user functions and histories are the subject of
 ``tests/test_hostile.py``.
 
-Open crashes are listed in ``KNOWN_CRASHES`` (entry point, exception type, message): the fuzz tests *reject*
-examples that hit a listed crash (so that new crashes still fail them), and each has an
-``xfail(strict=True)`` test with its minimal reproducer, which flips (XPASS -> failure) when the crash is
-fixed -- then move it to ``FIXED`` and drop its ``KNOWN_CRASHES`` entry. None is open today; ``FIXED``
-holds the crashes found earlier by this suite and fixed since, as regression tests.
+``FIXED`` holds the crashes found earlier by this suite and fixed since, as regression tests. A new crash fails
+the fuzz tests: fix it and add its minimal reproducer there.
 """
 
 from __future__ import annotations
@@ -22,7 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, reject, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -43,9 +40,6 @@ FUZZ = settings(
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
 
-KNOWN_CRASHES: tuple[tuple[str, type[BaseException], str], ...] = ()
-"""(entry point or "*", exception type, message fragment) of the open crashes (each has an xfail test)."""
-
 
 def call(name: str, fn: Callable[..., object], *args: object, **kwargs: object) -> object:
     """Call ``fn``; return its value, or None after a well-formed InputError. Fail on any other exception."""
@@ -56,10 +50,6 @@ def call(name: str, fn: Callable[..., object], *args: object, **kwargs: object) 
         assert exc.argument and "Fix:" in text and len(text) > 20, f"{name}: uninformative InputError {text!r}"
         return None
     except Exception as exc:  # noqa: BLE001  (the point: anything else is a crash)
-        if any(
-            where in ("*", name) and isinstance(exc, kind) and text in str(exc) for where, kind, text in KNOWN_CRASHES
-        ):
-            reject()  # an open crash with an xfail reproducer below
         raise AssertionError(f"{name} crashed with {type(exc).__name__}: {exc}") from exc
 
 
@@ -461,7 +451,7 @@ def test_fuzz_counterexample_search(theorem, trials, seed, bound) -> None:
 
 
 # ------------------------------------------------------------------------------------------------
-# The crashes found: fixed ones as regressions, open ones with their minimal reproducer (xfail until fixed)
+# The crashes found (fixed, as regressions) and the known slow calls (xfail until fixed)
 # ------------------------------------------------------------------------------------------------
 
 FIXED: list[tuple[str, Callable[[], object]]] = [
