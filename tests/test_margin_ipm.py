@@ -20,7 +20,7 @@ from seqpred_verify.certificates import (
     linear_dde,
     linearisation_rates,
 )
-from seqpred_verify.certificates.conic import MarginLmi, _Problem, solve_margin
+from seqpred_verify.certificates.conic import MarginLmi, _DenseProblem, _Problem, solve_margin
 from seqpred_verify.certificates.lmi import Functional, RateLmi
 from seqpred_verify.control.design import linear_controller
 from seqpred_verify.control.examples import PENDULUM_ALPHA, pendulum, random_lure_system
@@ -58,11 +58,16 @@ def random_lure_dde(seed: int, n: int = 10):
     return closed_loop_dde(system, linear_controller(np.zeros((2, system.n))))
 
 
-def test_adjoint_and_schur_complement_against_dense_brute_force():
+@pytest.mark.parametrize("kind", [_Problem, _DenseProblem])
+def test_adjoint_and_schur_complement_against_dense_brute_force(kind):
     """<A^*(B), y> = sum_k tr(A_k(y) B_k), and M_ij = sum_k tr(A_{k,i} X_k A_{k,j} S_k^{-1}) built column by column
-    from the map itself (no Kronecker algebra), for variables of sizes 4, 2, 3."""
+    from the map itself (no Kronecker algebra), for variables of sizes 4, 2, 3; the dense small-problem map has the
+    slacks of the structured one."""
     rng = np.random.default_rng(1)
-    prob = _Problem(random_problem(0))
+    prob = kind(random_problem(0))
+    y0 = rng.normal(size=prob.m)
+    for mine, ref in zip(prob.slack(y0), _Problem(random_problem(0)).slack(y0), strict=True):
+        np.testing.assert_allclose(mine, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
     B = blocks(rng, prob)
     y = rng.normal(size=prob.m)
     A = a_map(prob, y)

@@ -99,12 +99,16 @@ __all__ = [
 Design = StateFeedbackDesign | OutputFeedbackDesign
 BlockName = Literal["stage", "observer", "plant"]
 
-DEFAULT_OPTIONS: Mapping[str, Any] = {"delay_dependent": True, "rtol": 1e-2}
+DEFAULT_OPTIONS: Mapping[str, Any] = {"delay_dependent": True, "rtol": 1e-2, "solver": "IPM"}
 """Options of :func:`~seqpred_verify.certificates.krasovskii_certificate` for every block: the delay-dependent
 functional of order :data:`~seqpred_verify.certificates.DEFAULT_ORDER` (Wirtinger), which the stage blocks need
 (their delayed term ``-k e(t - h)`` stabilises), with the rate searched to 1 % of the frozen ceiling (about 30 %
 fewer solves than 0.1 %; ``nu`` is a fraction of the smallest rate anyway). The plant and the observer take the
-delay-independent functional first: its overshoot ``c`` is far smaller."""
+delay-independent functional first: its overshoot ``c`` is far smaller. The package's interior-point method
+(Clarabel as the fallback) for every block, also the small ones where ``solver="auto"`` takes Clarabel: with its
+dense small-problem map (:mod:`.conic`) it is faster there (25 against about 60 ms a solve on the stage blocks),
+and its central solutions have smaller overshoots (the pendulum stage blocks: ``c`` 60 against 1330 at S1's
+m = 4, 6.7e6 against 5.4e7 at O1's m = 20, so ``log10 C`` 12.3 against 17.7 and 142.8 against 161.0)."""
 _MAX_VERTICES = 10  # sector vertices enumerated for the growth bound (2**10); beyond, a norm bound
 _LOG10_MAX = 300.0  # C above 10**300 is reported as inf (log10_C keeps it)
 

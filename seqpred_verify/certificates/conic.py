@@ -40,7 +40,13 @@ the stacked ``L_a, R_a``): for ``A = sym(L_a^T dX R_a)`` and ``B = sym(L_b^T dY 
 (``p'`` the other side of the pair), so an iteration costs a few products of ``(2 T n) x N`` matrices and one
 Cholesky factorisation of ``M``, of size ``sum_v n_v (n_v + 1) / 2 + r + 1`` (170 for the n = 10, 2-delay
 Krasovskii LMI). The own blocks ``S_v`` are kept as one block-diagonal matrix (products, inverses and Cholesky
-factors of block-diagonal matrices stay block-diagonal, with exact zeros off the blocks).
+factors of block-diagonal matrices stay block-diagonal, with exact zeros off the blocks). For small problems
+(``m <= 100`` coordinates) the Python loop over the variable pairs costs more than the arithmetic, and the map is
+kept as its dense basis ``A(e_i)`` instead (``_DenseProblem``: the Schur complement is two matrix products a block).
+Measured per solve (one process, best of 3, ``OPENBLAS_NUM_THREADS=1``, same iterates to 1e-13), structured against
+dense: 76 against 25 ms on the Wirtinger LMI of a pendulum stage block (``m = 35``, ``N = 11``), 125 against 52 ms at
+order 2 (``m = 69``), 76 against 42 ms (``m = 73``, ``random_lure_system(1, n=3)``, Wirtinger), but 156 against
+283 ms at ``m = 185`` and 81 against 237 ms at ``m = 170`` (n = 5 Wirtinger, n = 10 delay-independent).
 
 The barrier problem (:func:`solve_barrier`)
 -------------------------------------------
@@ -61,6 +67,7 @@ import scipy.linalg
 __all__ = ["MarginLmi", "MarginSolution", "solve_margin", "BarrierSolution", "solve_barrier"]
 
 _STEP = 0.9  # least fraction of the step to the boundary of the cone
+_DENSE_M = 100  # coordinates ``m`` up to which the dense map (_DenseProblem) is used (module docstring)
 
 
 @dataclass(frozen=True, eq=False)
@@ -251,6 +258,47 @@ class _Problem:
         return y
 
 
+class _DenseProblem(_Problem):
+    """:class:`_Problem` with the map stored as its dense basis ``A(e_i)`` (``i < m``), for small problems.
+
+    Each operation is then one or two matrix products instead of a loop over the variable pairs in Python, which
+    costs more than the arithmetic up to :data:`_DENSE_M` coordinates (module docstring: measured figures).
+    """
+
+    def __init__(self, lmi: MarginLmi) -> None:
+        super().__init__(lmi)
+        m, N, D = self.m, self.N, int(sum(self.sizes))
+        self.A0, self.Ad, self.At = np.zeros((m, N, N)), np.zeros((m, D, D)), np.zeros((m, self.r))
+        for v, f in enumerate(lmi.factors):  # x_v on the symmetric basis e_a e_b^T + e_b e_a^T (e_a e_a^T)
+            i, j = self.iu[v]
+            half = np.einsum("tan,tbk->abnk", f[:, 0], f[:, 1])  # sum_t L_t^T e_a e_b^T R_t
+            g = half[i, j] + self.off[v][:, None, None] * half[j, i]
+            rows = slice(self.cuts[v], self.cuts[v + 1])
+            self.A0[rows] = g + g.transpose(0, 2, 1)
+            o = self.own[v].start
+            k = np.arange(len(i))
+            self.Ad[rows.start + k, o + i, o + j] = -1.0
+            self.Ad[rows.start + k, o + j, o + i] = -1.0
+        self.A0[self.vm : -1] = lmi.sigma
+        self.At[self.vm + np.arange(self.r), np.arange(self.r)] = -1.0
+        self.A0[-1] = np.eye(N)
+        self.Ad[-1] = np.diag(self.e_own)
+
+    def slack(self, y: np.ndarray) -> Blocks:
+        return -np.tensordot(y, self.A0, 1), -np.tensordot(y, self.Ad, 1), -(y @ self.At)
+
+    def adjoint(self, B0: np.ndarray, Bd: np.ndarray, bt: np.ndarray) -> np.ndarray:
+        m = self.m
+        return self.A0.reshape(m, -1) @ B0.ravel() + self.Ad.reshape(m, -1) @ Bd.ravel() + self.At @ bt
+
+    def schur(self, X: Blocks, Si: Blocks) -> np.ndarray:
+        m = self.m
+        M = (self.At * (X[2] * Si[2])) @ self.At.T
+        for basis, x, si in ((self.A0, X[0], Si[0]), (self.Ad, X[1], Si[1])):
+            M += (basis @ x).reshape(m, -1) @ (basis @ si).transpose(0, 2, 1).reshape(m, -1).T
+        return (M + M.T) / 2
+
+
 def _inner(x: Blocks, y: Blocks) -> float:
     return float(sum(np.sum(a * b) for a, b in zip(x, y, strict=True)))
 
@@ -320,7 +368,13 @@ def solve_margin(
     max_iter : int
         Iterations allowed; ``"iteration limit"`` beyond (unless ``tol`` was reached).
     """
-    return _run(_Problem(lmi), tol, tol if refine is None else min(refine, tol), max_iter)
+    prob = _DenseProblem(lmi) if _coordinates(lmi) <= _DENSE_M else _Problem(lmi)
+    return _run(prob, tol, tol if refine is None else min(refine, tol), max_iter)
+
+
+def _coordinates(lmi: MarginLmi) -> int:
+    """``m``, the length of ``y = (x_0, ..., x_{V-1}, t, s)``."""
+    return sum(n * (n + 1) // 2 for n in lmi.sizes) + lmi.sigma.shape[0] + 1
 
 
 def _run(prob: _Problem, tol: float, target: float, max_iter: int) -> MarginSolution:
