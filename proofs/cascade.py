@@ -13,8 +13,10 @@ analysis:
 * ``cascade.growth``: Step 4, the open-loop Gronwall bound with the logarithmic norm on simulated histories;
 * ``cascade.compose``: Step 5, the composed bound, the block bounds and the predictor bound against simulated
   trajectories of S1 (m = 5) and O1 (m = 20) from random nonzero initial histories;
-* ``cascade.S1``, ``cascade.S2``, ``cascade.O1``: the Section VI designs at the paper's m, the certified minimal m
-  and the robust lower limit (:func:`seqpred_verify.certificates.scan_m`).
+* ``cascade.S1``, ``cascade.S2``, ``cascade.O1``: the Section VI designs at the paper's m, the certified minimal m,
+  the robust lower limit (:func:`seqpred_verify.certificates.scan_m`) and the largest m at which no certificate of
+  the LMI class exists (the small-gain witness of :func:`seqpred_verify.certificates.sector_gain`, re-evaluated
+  in 50-digit arithmetic by :func:`witness_mp`).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import functools
 import math
 from dataclasses import dataclass
 
+import mpmath
 import numpy as np
 import sympy as sp
 
@@ -38,13 +41,14 @@ from seqpred_verify.certificates import (
     switching_counterexample,
 )
 from seqpred_verify.certificates.cascade import _with_m
+from seqpred_verify.certificates.lure import LureDDE
 from seqpred_verify.control.design import OutputFeedbackDesign, StateFeedbackDesign
 from seqpred_verify.integrate import Lag, solve_dde
 from seqpred_verify.model.history import History, PiecewiseLinearHistory, random_histories
 
 from ._obligation import Finding, Obligation, obligation, unchecked, verified
 
-__all__ = ["OBLIGATIONS", "LoopErrors", "loop_errors", "certified_design", "section6_scan"]
+__all__ = ["OBLIGATIONS", "LoopErrors", "loop_errors", "certified_design", "section6_scan", "witness_mp"]
 
 SRC = "Cascade certificate (seqpred_verify.certificates.cascade)"
 _SEED = 14  # issue #14
@@ -543,6 +547,27 @@ def section6_scan(name: str) -> MScan:
     return scan_m(get_example(name).design, command=command)
 
 
+def witness_mp(block: LureDDE, omega: float, digits: int = 50) -> float:
+    """Spectral radius of the block's ``G(i omega)`` (:mod:`seqpred_verify.certificates.rates`) in ``digits``-digit
+    arithmetic (mpmath), from the block's matrices: an evaluation independent of the numpy one."""
+    with mpmath.workdps(digits):
+        w = mpmath.mpf(omega)
+        mid = [(mpmath.mpf(a) + mpmath.mpf(b)) / 2 for a, b in zip(block.sector_min, block.sector_max, strict=True)]
+        rad = [(mpmath.mpf(b) - mpmath.mpf(a)) / 2 for a, b in zip(block.sector_min, block.sector_max, strict=True)]
+        lags = [mpmath.exp(-1j * w * h) for h in (0.0, *block.delays)]
+        E = mpmath.matrix(block.E.tolist())
+        Cs = sum(
+            (lag * mpmath.matrix(c.tolist()) for lag, c in zip(lags, block.C, strict=True)),
+            mpmath.zeros(*block.C[0].shape),
+        )
+        Ms = sum((lag * mpmath.matrix(a.tolist()) for lag, a in zip(lags, block.A, strict=True)), mpmath.zeros(block.n))
+        Ms += E * mpmath.diag(mid) * Cs
+        G = mpmath.diag(rad) * Cs * mpmath.inverse(1j * w * mpmath.eye(block.n) - Ms) * E
+        if G.rows == 1:  # mpmath's eig returns its vectors for a 1 x 1 matrix whatever the flags
+            return float(abs(G[0, 0]))
+        return float(max(abs(ev) for ev in mpmath.eig(G, left=False, right=False)))
+
+
 def _timeless(value: object) -> object:
     """``value`` without its wall-clock entries (key ``seconds``): the report is deterministic."""
     if isinstance(value, dict):
@@ -570,6 +595,11 @@ def _section6(name: str) -> Finding:
     }
     if scan.counterexample is not None:
         ev["counterexample"] = _timeless(scan.counterexample.to_json())
+    ev["obstruction_limit"] = scan.obstruction_limit
+    if scan.obstruction is not None and scan.obstruction_limit is not None:
+        block = stage_block(design.system, design.gain, (design.d + design.tau) / scan.obstruction_limit)
+        ev["obstruction"] = scan.obstruction.to_json()
+        ev["obstruction_mp50"] = witness_mp(block, scan.obstruction.omega)
     at_paper = None
     if cert.verdict != "holds":
         block = stage_block(design.system, design.gain, design.spacing)
@@ -583,6 +613,11 @@ def _section6(name: str) -> Finding:
         f"the cascade certifies m >= {scan.m_certified} (scanned from 1); robust lower limit m = {scan.lower_limit} "
         f"({'switching signal' if scan.counterexample is not None else 'frozen vertex'}), gap {gap}"
     )
+    if "obstruction_mp50" in ev:
+        tail += (
+            f"; no certificate of the LMI class exists at m = {scan.obstruction_limit} (|G(i omega)| = "
+            f"{ev['obstruction_mp50']:.6g} at omega = {scan.obstruction.omega:.6g}, 50 digits)"  # type: ignore[union-attr]
+        )
     if cert.verdict == "holds":
         return verified(
             f"{name} at the paper's m = {design.m}: GES certified, {cert.statement}; {tail}", ev, certified=False

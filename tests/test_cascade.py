@@ -11,11 +11,13 @@ import pytest
 
 from seqpred_verify import get_example, linear_controller, lure_system, simulate, state_feedback
 from seqpred_verify.certificates import (
+    LureDDE,
     closed_loop_dde,
     growth_bound,
     halanay_rate,
     krasovskii_certificate,
     scalar_roots_lambertw,
+    sector_gain,
     spectral_abscissa,
     stage_block,
 )
@@ -236,3 +238,53 @@ def test_scan_finds_the_smallest_certified_m_and_a_lower_limit():
     check = scan.to_check(design.m)
     assert check.id == "m.certified" and check.evidence["m"] == scan.m_certified
     assert check.evidence["lower_limit"] == 3
+
+
+def _resonant_block(rho: float, zeta: float):
+    """x'' + 2 zeta x' + x = w, w = theta(t) x, theta in [-rho, rho] (no delay): G(s) = rho / (s^2 + 2 zeta s + 1)."""
+    A = np.array([[[0.0, 1.0], [-1.0, -2 * zeta]]])
+    E, C = np.array([[0.0], [1.0]]), np.array([[[1.0, 0.0]]])
+    return LureDDE(A, E, C, (), np.array([-rho]), np.array([rho]), np.zeros(1), "linear", "resonant")
+
+
+@pytest.mark.parametrize("peak,holds", [(0.95, True), (1.05, False)])
+def test_sector_gain_against_the_resonance_peak_and_the_kyp_lemma(peak, holds):
+    """The peak of |G(i omega)| against the closed form rho / (2 zeta sqrt(1 - zeta^2)) at omega = sqrt(1 - 2 zeta^2);
+    without delays the LMI (V = x^T P x with the sector S-procedure) is feasible iff the peak is below 1 (KYP lemma, an
+    independent criterion): a certificate just below, the witness and no certificate just above, although every
+    frozen vertex (theta = +-rho < 1) is exponentially stable."""
+    zeta = 0.3
+    rho = peak * 2 * zeta * math.sqrt(1 - zeta**2)
+    dde = _resonant_block(rho, zeta)
+    gain = sector_gain(dde)
+    assert gain.peak == pytest.approx(peak, rel=1e-9) and gain.omega == pytest.approx(math.sqrt(1 - 2 * zeta**2), 1e-5)
+    assert gain.obstructed is not holds and gain.centre_rate == pytest.approx(zeta, rel=1e-9)
+    cert = krasovskii_certificate(dde)
+    assert cert.rates.ceiling > 0
+    assert (cert.verdict == "holds") is holds
+
+
+def test_s2_at_m7_no_lmi_certificate_exists_and_no_switching_signal_grows():
+    """S2 (d = 4, gain 1.3): at m = 7 the stage block's G(i omega) = 0.98 / (a b), a = s + k e^{-s h}, b = s + 0.05
+    e^{-2 s} + k e^{-s h} (the block written out by hand), exceeds 1 at the witness frequency, so no certificate of
+    the LMI class exists there; at m = 8 the peak is 0.8013 and the certificate holds. The switching search finds no
+    growing signal at m = 7 (the lower limit stays 6), so m = 7 is open between the two routes."""
+    design = get_example("pendulum-s2").design
+    scan = scan_m(design, m_max=10)
+
+    def by_hand(m: int, omega: float) -> float:
+        s, h = 1j * omega, 4.0 / m
+        return abs(0.98 / ((s + 1.3 * np.exp(-s * h)) * (s + 0.05 * np.exp(-2 * s) + 1.3 * np.exp(-s * h))))
+
+    assert (scan.m_certified, scan.obstruction_limit, scan.lower_limit, scan.frozen_limit) == (8, 7, 6, 5)
+    witness = scan.obstruction
+    assert witness.obstructed and witness.centre_rate > 0
+    assert by_hand(7, witness.omega) == pytest.approx(witness.peak, rel=1e-12) and witness.peak > 1.08
+    row7, row8 = scan.rows[6], scan.rows[7]
+    assert row7.m == 7 and row7.verdict == "inconclusive" and row7.gain_peak == pytest.approx(witness.peak, rel=1e-9)
+    assert row8.verdict == "holds" and row8.gain_peak < 0.802
+    grid = np.linspace(0.0, 10.0, 20001)
+    assert row8.gain_peak == pytest.approx(max(by_hand(8, w) for w in grid), rel=1e-6)
+    assert scan.counterexample is not None and scan.counterexample.spectral_radius > 1  # at m = 6
+    check = scan.to_check(design.m)
+    assert check.evidence["obstruction_limit"] == 7 and check.evidence["obstruction"]["peak"] == witness.peak

@@ -44,7 +44,7 @@ from .lyapunov import (
     overshoot,
     stability_certificate,
 )
-from .rates import LinearisationRates, linearisation_rates
+from .rates import LinearisationRates, SectorGain, linearisation_rates, sector_gain
 from .spectral import SpectralResult, scalar_roots_lambertw, spectral_abscissa
 from .stage_dde import StageDynamics, open_loop_dde, stage_block, stage_dynamics
 from .switching import SwitchingResult, SwitchingSignal, monodromy, simulate_switched, switching_counterexample
@@ -69,6 +69,8 @@ __all__ = [
     "observer_error_dde",
     "LinearisationRates",
     "linearisation_rates",
+    "SectorGain",
+    "sector_gain",
     "Functional",
     "LmiSolution",
     "DEFAULT_ORDER",

@@ -80,7 +80,7 @@ from ..verdict import Check, VerdictValue
 from .halanay import HalanayCertificate, halanay_certificate
 from .lure import LureDDE
 from .lyapunov import StabilityCertificate, krasovskii_certificate
-from .rates import linearisation_rates
+from .rates import SectorGain, linearisation_rates, sector_gain
 from .stage_dde import StageDynamics, stage_block, stage_dynamics
 from .switching import SwitchingResult, switching_counterexample
 
@@ -740,7 +740,11 @@ def _halanay_stage(design: Design, lipschitz: float | tuple[float, float], label
 
 @dataclass(frozen=True)
 class ScanRow:
-    """One ``m`` of :func:`scan_m`: the frozen ceiling, and the stage certificate where it was tried."""
+    """One ``m`` of :func:`scan_m`: the frozen ceiling, and the stage certificate where it was tried.
+
+    ``gain_peak`` is the largest spectral radius of the stage block's ``G(i omega)`` found
+    (:func:`~seqpred_verify.certificates.sector_gain`; nan where a vertex is unstable): ``>= 1`` proves that no
+    certificate of the LMI class exists at this ``m``."""
 
     m: int
     ceiling: float
@@ -748,6 +752,7 @@ class ScanRow:
     verdict: VerdictValue
     rate: float
     c: float
+    gain_peak: float
     seconds: float
 
     def to_json(self) -> dict[str, Any]:
@@ -769,6 +774,12 @@ class MScan:
         switching signal of :mod:`.switching`): there no certificate valid for all slopes exists.
     counterexample : SwitchingResult or None
         The switching signal at ``lower_limit`` (None when it is a frozen vertex or none was found).
+    obstruction_limit : int or None
+        The largest ``m < m_certified`` at which no certificate of the LMI class exists
+        (:func:`~seqpred_verify.certificates.sector_gain`: a frequency with ``|G(i omega)| >= 1``), so that the
+        certified ``m`` cannot be lowered by any functional of :mod:`.lmi`; None when there is none.
+    obstruction : SectorGain or None
+        The witness at ``obstruction_limit``.
     frozen_limit : int or None
         The largest ``m`` whose frozen vertices are not all exponentially stable (exact rates).
     stated_m, corrected_m : int or None
@@ -783,6 +794,8 @@ class MScan:
     m_certified: int | None
     lower_limit: int | None
     counterexample: SwitchingResult | None
+    obstruction_limit: int | None
+    obstruction: SectorGain | None
     frozen_limit: int | None
     stated_m: int | None
     corrected_m: int | None
@@ -805,6 +818,8 @@ class MScan:
             "corrected_m": self.corrected_m,
             "design_m": design_m,
             "counterexample": None if self.counterexample is None else self.counterexample.to_json(),
+            "obstruction_limit": self.obstruction_limit,
+            "obstruction": None if self.obstruction is None else self.obstruction.to_json(),
             "rows": [r.to_json() for r in self.rows],
             "rate": None if self.cascade is None else self.cascade.rate,
             "log10_C": None if self.cascade is None else self.cascade.log10_C,
@@ -877,27 +892,44 @@ def scan_m(
     if command is None:
         command = f"switching_counterexample(stage_block(system, {design.gain:g}, {spacing:g} / {{m}}))"
     cascade = None
-    if found is not None:
+    contradiction = next((r for r in rows if r.verdict == "holds" and r.gain_peak >= 1.0), None)
+    if found is not None and contradiction is None:
         cascade = cascade_certificate(_with_m(design, found), options=opts, plant=plant, observer=observer, stage=cert)
         if cascade.verdict != "holds":
             found = None
+    elif contradiction is not None:
+        found = None
     limit, counterexample = frozen_limit, None
     if found is not None and lower_limit:
         limit, counterexample = _switching_limit(design, spacing, found, frozen_limit, command)
+    obstructed = [r.m for r in rows if found is not None and r.m < found and r.gain_peak >= 1.0]
+    obstruction_limit = max(obstructed, default=None)
+    obstruction = (
+        None
+        if obstruction_limit is None
+        else sector_gain(stage_block(design.system, design.gain, spacing / obstruction_limit))
+    )
     seconds = time.perf_counter() - start
     stated_m = next((b.m_min for b in design.bounds if b.kind == "stated"), None)
     corrected_m = next((b.m_min for b in design.bounds if b.kind == "corrected"), None)
     if found is None:
         why = "the plant or observer is not certified" if cascade is not None else f"no m <= {m_max} certified"
+        if contradiction is not None:
+            why = (
+                f"contradiction at m = {contradiction.m}: the stage certificate re-checked, but |G(i omega)| = "
+                f"{contradiction.gain_peak:.6g} >= 1 says none can exist (sector_gain); report it"
+            )
         message = f"the cascade certifies no m for this gain and these delays ({why})."
     else:
         message = (
             f"the cascade certifies m = {found} (the smallest from 1; design m = {design.m}, stated bound m >= "
-            f"{stated_m}, corrected m >= {corrected_m}); {_below(limit, counterexample)}."
+            f"{stated_m}, corrected m >= {corrected_m}); {_below(limit, counterexample)}"
+            f"{_obstructed(obstruction_limit, obstruction)}."
         )
     return MScan(
-        found, limit, counterexample, frozen_limit, stated_m, corrected_m, tuple(rows), cascade, seconds, message
-    )
+        found, limit, counterexample, obstruction_limit, obstruction, frozen_limit, stated_m, corrected_m,
+        tuple(rows), cascade, seconds, message,
+    )  # fmt: skip
 
 
 def _scan_stage(
@@ -915,11 +947,14 @@ def _scan_stage(
         if rates.converged and rates.ceiling <= 0:
             frozen_limit = m
             seconds = time.perf_counter() - tick
-            rows.append(ScanRow(m, rates.ceiling, rates.linearised, "violated", 0.0, math.inf, seconds))
+            rows.append(ScanRow(m, rates.ceiling, rates.linearised, "violated", 0.0, math.inf, math.nan, seconds))
             continue
+        peak = sector_gain(block).peak
         cert = krasovskii_certificate(block, rates=rates, **opts)
         rows.append(
-            ScanRow(m, rates.ceiling, rates.linearised, cert.verdict, cert.rate, cert.c, time.perf_counter() - tick)
+            ScanRow(
+                m, rates.ceiling, rates.linearised, cert.verdict, cert.rate, cert.c, peak, time.perf_counter() - tick
+            )
         )
         if cert.verdict == "holds":
             return rows, frozen_limit, m, cert
@@ -946,6 +981,13 @@ def _below(limit: int | None, counterexample: SwitchingResult | None) -> str:
         f"at m = {limit} a {'switching signal' if counterexample is not None else 'frozen slope vertex'} makes "
         "the stage block grow (no certificate valid for all slopes exists there)"
     )
+
+
+def _obstructed(limit: int | None, witness: SectorGain | None) -> str:
+    """The small-gain obstruction below the certified ``m``, in words (empty when there is none)."""
+    if limit is None or witness is None:
+        return ""
+    return f"; at m = {limit} {witness.message}"
 
 
 def cascade_checks(
