@@ -12,15 +12,17 @@ Write the slopes as ``s = c + diag(rho) delta`` (``c`` the centre of the box, ``
 ``|delta_i| <= 1``), ``w~ = w - diag(c) v``. The S-procedure terms of :mod:`.lmi` are then
 ``t_i (rho_i^2 v_i^2 - w~_i^2)``, so a solution at a rate ``mu >= 0`` (``Theta <= -s I``, ``s > 0``) gives, for
 ``V`` of ``z = e^{mu t} x`` along the centre system driven by a free input ``w~`` (any functional of the class:
-every order, any added delay slots, ``V >= 0`` and ``V = 0`` on the zero history),
+every order, any added delay slots, ``V >= 0`` and ``V = 0`` on the zero history; the Halanay form
+``V' <= -a V + b sum_j V(t - h_j)`` with ``a > k b`` integrates to the same inequality),
 ``V' <= sum_i t_i (w~_i^2 - rho_i^2 v_i^2) - s |w~|^2`` with every ``t_i > 0`` (the ``w~ w~`` block of
 ``Theta`` is ``-diag(t) + E^T (sum_j h_j^2 R_j) E``, negative only so). Integrated from the zero history:
 ``||T^{1/2} diag(rho) v||_2 < ||T^{1/2} w~||_2``, the bounded-real inequality of
 ``G(s) = diag(rho) C(s) (s I - M(s))^{-1} E`` (``M(s) = sum_j (A_j + E diag(c) C_j) e^{-s h_j}``,
 ``C(s) = sum_j C_j e^{-s h_j}``, ``h_0 = 0``) scaled by ``T = diag(t)``: ``||T^{1/2} G(i omega - mu)
-T^{-1/2}|| < 1``. Hence the spectral radius of ``G`` is below 1 on the line ``Re s = -mu`` and, by the maximum
-modulus principle (``G`` is analytic and vanishes at infinity right of the centre system's roots, which the
-certificate puts left of ``-mu``), on the imaginary axis. **One frequency with spectral radius
+T^{-1/2}|| < 1``. The certificate puts the centre system's roots left of ``-mu``, so ``G`` is analytic and
+vanishes at infinity on ``Re s >= -mu``, and the maximum modulus principle (for the norm of an analytic matrix
+function, a subharmonic function) carries the bound to the imaginary axis; the spectral radius of ``G(i omega)`` is
+at most that scaled norm, whatever ``T``. **One frequency with spectral radius
 ``>= 1`` therefore proves that no certificate of :mod:`.lmi` exists at any rate** (a witness, not a sample:
 sampling only fails to find one). For ``omega > W = sum_j ||M_j|| + ||E diag(rho)|| sum_j ||C_j||`` the Neumann
 series gives ``||G(i omega)|| < 1``, so the witness is searched on ``[0, W]``.
