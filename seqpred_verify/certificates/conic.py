@@ -64,7 +64,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-__all__ = ["MarginLmi", "MarginSolution", "solve_margin", "BarrierSolution", "solve_barrier"]
+__all__ = ["MarginLmi", "MarginSolution", "solve_margin", "theta_basis", "BarrierSolution", "solve_barrier"]
 
 _STEP = 0.9  # least fraction of the step to the boundary of the cone
 _DENSE_M = 100  # coordinates ``m`` up to which the dense map (_DenseProblem) is used (module docstring)
@@ -269,20 +269,13 @@ class _DenseProblem(_Problem):
         super().__init__(lmi)
         m, N, D = self.m, self.N, int(sum(self.sizes))
         self.A0, self.Ad, self.At = np.zeros((m, N, N)), np.zeros((m, D, D)), np.zeros((m, self.r))
-        for v, f in enumerate(lmi.factors):  # x_v on the symmetric basis e_a e_b^T + e_b e_a^T (e_a e_a^T)
-            i, j = self.iu[v]
-            half = np.einsum("tan,tbk->abnk", f[:, 0], f[:, 1])  # sum_t L_t^T e_a e_b^T R_t
-            g = half[i, j] + self.off[v][:, None, None] * half[j, i]
-            rows = slice(self.cuts[v], self.cuts[v + 1])
-            self.A0[rows] = g + g.transpose(0, 2, 1)
-            o = self.own[v].start
-            k = np.arange(len(i))
-            self.Ad[rows.start + k, o + i, o + j] = -1.0
-            self.Ad[rows.start + k, o + j, o + i] = -1.0
-        self.A0[self.vm : -1] = lmi.sigma
-        self.At[self.vm + np.arange(self.r), np.arange(self.r)] = -1.0
+        self.A0[:-1] = theta_basis(lmi)
         self.A0[-1] = np.eye(N)
+        for v, (i, j) in enumerate(self.iu):  # -X_v on its own block
+            rows, o = self.cuts[v] + np.arange(len(i)), self.own[v].start
+            self.Ad[rows, o + i, o + j] = self.Ad[rows, o + j, o + i] = -1.0
         self.Ad[-1] = np.diag(self.e_own)
+        self.At[self.vm + np.arange(self.r), np.arange(self.r)] = -1.0
 
     def slack(self, y: np.ndarray) -> Blocks:
         return -np.tensordot(y, self.A0, 1), -np.tensordot(y, self.Ad, 1), -(y @ self.At)
@@ -297,6 +290,18 @@ class _DenseProblem(_Problem):
         for basis, x, si in ((self.A0, X[0], Si[0]), (self.Ad, X[1], Si[1])):
             M += (basis @ x).reshape(m, -1) @ (basis @ si).transpose(0, 2, 1).reshape(m, -1).T
         return (M + M.T) / 2
+
+
+def theta_basis(lmi: MarginLmi) -> np.ndarray:
+    """``Theta`` of each coordinate: shape ``(sum_v n_v (n_v + 1) / 2 + r, N, N)``, the upper triangles of ``X_v``
+    on the symmetric basis ``e_a e_b^T + e_b e_a^T`` (``e_a e_a^T`` on the diagonal) in turn, then ``t``."""
+    out = []
+    for f in lmi.factors:
+        i, j = np.triu_indices(f.shape[2])
+        half = np.einsum("tan,tbk->abnk", f[:, 0], f[:, 1])  # sum_t L_t^T e_a e_b^T R_t
+        g = half[i, j] + (i != j)[:, None, None] * half[j, i]
+        out.append(g + g.transpose(0, 2, 1))
+    return np.concatenate(out + [lmi.sigma])
 
 
 def _inner(x: Blocks, y: Blocks) -> float:
@@ -520,7 +525,8 @@ def solve_barrier(
             g_inv = np.linalg.inv(np.tensordot(z, basis, 1) - kmat)
             prod = g_inv @ basis
             grad = cost / mu - np.trace(prod, axis1=1, axis2=2)
-            hess = np.einsum("aij,bji->ab", prod, prod)
+            flat = prod.reshape(len(prod), -1)
+            hess = flat @ prod.transpose(0, 2, 1).reshape(len(prod), -1).T  # tr(prod_a prod_b), one product
             dz = -np.linalg.lstsq(hess, grad, rcond=None)[0]
             dec2 = max(float(-grad @ dz), 0.0)
             if dec2 < (1e-12 if final else 1e-2):

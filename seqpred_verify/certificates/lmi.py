@@ -61,6 +61,7 @@ SOLVERS = ("IPM", "CLARABEL", "SCS")  # IPM: the dedicated interior-point method
 # the highest order shipped: on the classical benchmark (tests/test_bessel_legendre.py) order 3 certifies the delay
 # 6.17234 of the exact 6.17258 and order 7 6.17249; the rates reach 0.9995 of the exact ones from order 2 on
 MAX_ORDER = 6
+_DENSE_PIECES = 2_000_000  # entries of a dense kron block up to which RateLmi.pieces builds them with numpy
 _MARGIN = 1e-9  # required -lambda_max of the LMI (and lambda_min of Ptilde), relative to the size of its terms
 
 Pair = tuple[np.ndarray, np.ndarray]  # (L, R) of a congruence term L^T X R + R^T X L
@@ -322,6 +323,16 @@ class RateLmi:
         """
         k1 = self.k + 1
         base, steps = self.terms(np.zeros(k1)), [self.terms(e) for e in np.eye(k1)]
+        widest = max(terms[0][0].shape[0] for terms in base) ** 2
+        if self.size**2 * widest <= _DENSE_PIECES:  # numpy's kron: the sparse one costs more in Python than it saves
+
+            def kron(a: np.ndarray, b: np.ndarray) -> Any:
+                return np.kron(a, b)
+        else:
+
+            def kron(a: np.ndarray, b: np.ndarray) -> Any:
+                return scipy.sparse.kron(scipy.sparse.csr_matrix(a), scipy.sparse.csr_matrix(b))
+
         per_variable = []
         for v, terms in enumerate(base):
             blocks: dict[tuple[int, ...], Any] = {}
@@ -333,14 +344,13 @@ class RateLmi:
                 pairs += [(tuple(sorted((i, j))), dL[i], dR[j]) for i in range(k1) for j in range(k1)]
                 for key, L, R in pairs:
                     if np.any(L) and np.any(R):
-                        Lt, Rt = scipy.sparse.csr_matrix(L.T), scipy.sparse.csr_matrix(R.T)
-                        blocks[key] = blocks.get(key, 0) + scipy.sparse.kron(Rt, Lt) + scipy.sparse.kron(Lt, Rt)
+                        blocks[key] = blocks.get(key, 0) + kron(R.T, L.T) + kron(L.T, R.T)
             per_variable.append((terms[0][0].shape[0] ** 2, blocks))
         keys = sorted({key for _, blocks in per_variable for key in blocks}, key=lambda key: (len(key), key))
         rows = self.size**2
         return {
             key: scipy.sparse.hstack(
-                [blocks.get(key, scipy.sparse.csr_matrix((rows, width))) for width, blocks in per_variable]
+                [scipy.sparse.csr_matrix(blocks.get(key, (rows, width))) for width, blocks in per_variable]
             ).tocsr()
             for key in keys
         }
