@@ -525,8 +525,7 @@ def solve_barrier(
             g_inv = np.linalg.inv(np.tensordot(z, basis, 1) - kmat)
             prod = g_inv @ basis
             grad = cost / mu - np.trace(prod, axis1=1, axis2=2)
-            flat = prod.reshape(len(prod), -1)
-            hess = flat @ prod.transpose(0, 2, 1).reshape(len(prod), -1).T  # tr(prod_a prod_b), one product
+            hess = np.einsum("aij,bji->ab", prod, prod)
             dz = -np.linalg.lstsq(hess, grad, rcond=None)[0]
             dec2 = max(float(-grad @ dz), 0.0)
             if dec2 < (1e-12 if final else 1e-2):
