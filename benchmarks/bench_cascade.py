@@ -61,15 +61,15 @@ def run(quick: bool, repeat: int) -> str:
                     break
             low_s = time.perf_counter() - t0
         scan_rows.append(
-            (name, scan.m_certified, limit, scan.frozen_limit, scan.stated_m, scan.corrected_m, len(scan.rows),
-             f"{scan_s:.2f}", "met" if scan_s < 5.0 else "not met", f"{low_s:.2f}")
+            (name, scan.m_certified, scan.obstruction_limit, limit, scan.frozen_limit, scan.stated_m,
+             scan.corrected_m, len(scan.rows), f"{scan_s:.2f}", "met" if scan_s < 5.0 else "not met", f"{low_s:.2f}")
         )  # fmt: skip
     certs = markdown_table(
         ["design", "m", "verdict", "rate nu", "log10 C", "seconds", "blocks [s]", "< 1 s"], cert_rows
     )
     scans = markdown_table(
-        ["design", "certified m", "lower limit", "frozen limit", "stated m", "corrected m", "m tried",
-         "scan [s]", "< 5 s", "lower-limit search [s]"],
+        ["design", "certified m", "no LMI certificate (small gain)", "lower limit", "frozen limit", "stated m",
+         "corrected m", "m tried", "scan [s]", "< 5 s", "lower-limit search [s]"],
         scan_rows,
     )  # fmt: skip
     return (

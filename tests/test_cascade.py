@@ -238,6 +238,10 @@ def test_scan_finds_the_smallest_certified_m_and_a_lower_limit():
     check = scan.to_check(design.m)
     assert check.id == "m.certified" and check.evidence["m"] == scan.m_certified
     assert check.evidence["lower_limit"] == 3
+    # no LMI certificate at m = 3 either: the small-gain witness against G = 0.98 / (a b) written by hand (delta = 1)
+    s, h = 1j * scan.obstruction.omega, 2.0 / 3
+    by_hand = abs(0.98 / ((s + 1.3 * np.exp(-s * h)) * (s + 0.05 * np.exp(-s) + 1.3 * np.exp(-s * h))))
+    assert scan.obstruction_limit == 3 and scan.obstruction.peak == pytest.approx(by_hand, rel=1e-12) and by_hand > 1.8
 
 
 def _resonant_block(rho: float, zeta: float):
@@ -262,6 +266,8 @@ def test_sector_gain_against_the_resonance_peak_and_the_kyp_lemma(peak, holds):
     cert = krasovskii_certificate(dde)
     assert cert.rates.ceiling > 0
     assert (cert.verdict == "holds") is holds
+    with pytest.raises(InputError, match="dde"):
+        sector_gain(dde.A)
 
 
 def test_s2_at_m7_no_lmi_certificate_exists_and_no_switching_signal_grows():

@@ -743,8 +743,9 @@ class ScanRow:
     """One ``m`` of :func:`scan_m`: the frozen ceiling, and the stage certificate where it was tried.
 
     ``gain_peak`` is the largest spectral radius of the stage block's ``G(i omega)`` found
-    (:func:`~seqpred_verify.certificates.sector_gain`; nan where a vertex is unstable): ``>= 1`` proves that no
-    certificate of the LMI class exists at this ``m``."""
+    (:func:`~seqpred_verify.certificates.sector_gain`; inf where the centre of the slope box is not exponentially
+    stable): ``>= 1`` proves that no certificate of the LMI class exists at this ``m`` (it is ``>= 1`` wherever a
+    frozen vertex is unstable and the centre stable: a root crosses the imaginary axis on the way)."""
 
     m: int
     ceiling: float
@@ -924,7 +925,7 @@ def scan_m(
         message = (
             f"the cascade certifies m = {found} (the smallest from 1; design m = {design.m}, stated bound m >= "
             f"{stated_m}, corrected m >= {corrected_m}); {_below(limit, counterexample)}"
-            f"{_obstructed(obstruction_limit, obstruction)}."
+            f"{_obstructed(obstruction_limit, obstruction, limit)}."
         )
     return MScan(
         found, limit, counterexample, obstruction_limit, obstruction, frozen_limit, stated_m, corrected_m,
@@ -944,12 +945,13 @@ def _scan_stage(
         tick = time.perf_counter()
         block = stage_block(design.system, design.gain, spacing / m)
         rates = linearisation_rates(block)
+        gain = sector_gain(block)
+        peak = gain.peak if gain.centre_rate > 0 else math.inf
         if rates.converged and rates.ceiling <= 0:
             frozen_limit = m
             seconds = time.perf_counter() - tick
-            rows.append(ScanRow(m, rates.ceiling, rates.linearised, "violated", 0.0, math.inf, math.nan, seconds))
+            rows.append(ScanRow(m, rates.ceiling, rates.linearised, "violated", 0.0, math.inf, peak, seconds))
             continue
-        peak = sector_gain(block).peak
         cert = krasovskii_certificate(block, rates=rates, **opts)
         rows.append(
             ScanRow(
@@ -983,9 +985,10 @@ def _below(limit: int | None, counterexample: SwitchingResult | None) -> str:
     )
 
 
-def _obstructed(limit: int | None, witness: SectorGain | None) -> str:
-    """The small-gain obstruction below the certified ``m``, in words (empty when there is none)."""
-    if limit is None or witness is None:
+def _obstructed(limit: int | None, witness: SectorGain | None, lower: int | None) -> str:
+    """The small-gain obstruction below the certified ``m``, in words (empty when there is none or it is not above
+    the lower limit ``lower``, which says more)."""
+    if limit is None or witness is None or (lower is not None and limit <= lower):
         return ""
     return f"; at m = {limit} {witness.message}"
 

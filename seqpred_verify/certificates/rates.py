@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
+from ..errors import InputError
 from .lure import LureDDE
 from .spectral import spectral_abscissa
 
@@ -157,16 +158,24 @@ def sector_gain(dde: LureDDE) -> SectorGain:
     Returns
     -------
     SectorGain
+
+    Raises
+    ------
+    InputError
+        When ``dde`` is not a :class:`~.lure.LureDDE`.
     """
+    if not isinstance(dde, LureDDE):
+        raise InputError("dde", dde, "must be a LureDDE", "build it with stage_block(...) or closed_loop_dde(...)")
     mid, rad = (dde.sector_min + dde.sector_max) / 2, (dde.sector_max - dde.sector_min) / 2
     centre = spectral_abscissa(*dde.frozen(mid))
+    if not dde.r or not np.any(rad > 0):
+        unstable = bool(centre.converged and centre.decay_rate <= 0)
+        return SectorGain(float(centre.decay_rate), 0.0, 0.0, 0.0, unstable, "no slope interval to bound")
     M = dde.A + np.einsum("ni,i,jim->jnm", dde.E, mid, dde.C)
     bound = float(
         sum(np.linalg.norm(m, 2) for m in M)
         + np.linalg.norm(dde.E * rad, 2) * sum(np.linalg.norm(c, 2) if c.size else 0.0 for c in dde.C)
     )
-    if not dde.r or not np.any(rad > 0):
-        return SectorGain(centre.decay_rate, 0.0, 0.0, bound, centre.decay_rate <= 0, "no slope interval to bound")
     grid = np.linspace(0.0, bound, _GAIN_POINTS)
     radii = _radius(dde, grid)
     best = int(np.argmax(radii))
