@@ -58,7 +58,8 @@ the first stage with a declared Lipschitz constant, and an ``inconclusive`` whol
 needs a certificate.
 
 :func:`scan_m` finds the smallest ``m`` the cascade certifies, with a robust lower limit below it from
-:mod:`.switching`.
+:mod:`.switching` and the largest ``m`` below it at which no certificate of the LMI class can exist (the small-gain
+witness of :func:`~seqpred_verify.certificates.sector_gain`).
 """
 
 from __future__ import annotations
@@ -866,7 +867,10 @@ def scan_m(
     certificate is tried, and the first ``m`` that holds ends the scan (the whole loop is then certified by
     :func:`cascade_certificate`). Below it, ``m = m_certified - 1, ...`` are searched for a destabilising
     switching signal (:func:`~seqpred_verify.certificates.switching_counterexample`) down to the largest ``m``
-    with an unstable frozen vertex; the first found is the lower limit.
+    with an unstable frozen vertex; the first found is the lower limit. Every row also gets the small-gain witness
+    search of :func:`~seqpred_verify.certificates.sector_gain`: the largest ``m`` below the certified one with a
+    witness is ``obstruction_limit`` (no functional of :mod:`.lmi` certifies it), and a certified row with a
+    witness is reported as a contradiction (then no ``m`` is certified).
 
     Parameters
     ----------
