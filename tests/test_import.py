@@ -1,12 +1,16 @@
-"""``import seqpred_verify`` stays light: numba, matplotlib, scipy.stats and cvxpy load only where they are used.
+"""``import seqpred_verify`` stays light: scipy, the solvers, numba and matplotlib load only where they are used.
 
-Checked by ``sys.modules`` in a fresh interpreter (not by time). The cvxpy assertion holds once the
-certificates modules import cvxpy lazily (the certificates change); numba loads with the first compiled
-simulation, matplotlib with the first figure.
+Checked by ``sys.modules`` in a fresh interpreter (not by time; the import times are in the commit messages). The
+packages' public names are lazy (PEP 562, :mod:`seqpred_verify._lazy`): the tests below hold every name of each
+lazy package's ``__all__`` against the real imports of its ``TYPE_CHECKING`` block (what mypy and the documentation
+see), read from the source with :mod:`ast`.
 """
 
 from __future__ import annotations
 
+import ast
+import importlib
+import importlib.util
 import os
 import subprocess
 import sys
@@ -25,9 +29,78 @@ def _loaded_after(code: str, modules: tuple[str, ...]) -> list[str]:
     return out.stdout.split()
 
 
-@pytest.mark.parametrize("module", ["numba", "llvmlite", "matplotlib", "scipy.stats", "cvxpy"])
-def test_import_does_not_load_heavy_modules(module):
-    assert _loaded_after("import seqpred_verify", (module,)) == []
+HEAVY = (
+    "numba",
+    "llvmlite",
+    "matplotlib",
+    "scipy",
+    "scipy.optimize",
+    "scipy.linalg",
+    "scipy.stats",
+    "cvxpy",
+    "clarabel",
+)
+LAZY_PACKAGES = ("seqpred_verify", "seqpred_verify.certificates", "seqpred_verify.report", "seqpred_verify.analysis")
+
+
+def test_import_does_not_load_heavy_modules():
+    assert _loaded_after("import seqpred_verify", HEAVY) == []
+
+
+def test_cli_help_does_not_load_scipy_or_solvers():
+    code = "import seqpred_verify.cli.main"
+    assert _loaded_after(code, HEAVY) == []
+
+
+def test_star_import_resolves_every_name_without_importing_cvxpy():
+    code = (
+        "import seqpred_verify\n"
+        "from seqpred_verify import *\n"
+        "missing = [n for n in seqpred_verify.__all__ if n not in globals()]\n"
+        "assert not missing, missing"
+    )
+    assert _loaded_after(code, ("cvxpy", "matplotlib", "numba")) == []
+
+
+def _type_checking_imports(package: str) -> dict[str, str]:
+    """``name -> absolute module`` of the ``from .x import name`` statements under ``if TYPE_CHECKING:``."""
+    module = importlib.import_module(package)
+    tree = ast.parse(Path(module.__file__).read_text(encoding="utf-8"))
+    found = {}
+    for node in tree.body:
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            for stmt in node.body:
+                assert isinstance(stmt, ast.ImportFrom) and stmt.level == 1, ast.dump(stmt)
+                source = importlib.util.resolve_name("." + (stmt.module or ""), package)
+                found.update((alias.name, source) for alias in stmt.names)
+    return found
+
+
+@pytest.mark.parametrize("package", LAZY_PACKAGES)
+def test_lazy_names_are_the_submodules_objects(package):
+    module = importlib.import_module(package)
+    real = _type_checking_imports(package)
+    assert len(real) >= 10
+    assert set(module.__all__) - {"__version__"} == set(real)
+    for name, source in real.items():
+        assert getattr(module, name) is getattr(importlib.import_module(source), name), name
+    assert set(module.__all__) <= set(dir(module))
+
+
+def test_submodules_are_attributes_and_unknown_names_raise():
+    code = (
+        "import seqpred_verify as sv\n"
+        "assert sv.certificates.__name__ == 'seqpred_verify.certificates'\n"
+        "assert 'control' in dir(sv) and 'simulate' in dir(sv)\n"
+        "try:\n"
+        "    sv.no_such_name\n"
+        "except AttributeError as exc:\n"
+        "    assert 'no_such_name' in str(exc)\n"
+        "else:\n"
+        "    raise AssertionError('no AttributeError')\n"
+        "from seqpred_verify.certificates import lipschitz_sdp"
+    )
+    assert _loaded_after(code, ("matplotlib", "numba")) == []
 
 
 def test_numpy_simulation_does_not_load_numba():

@@ -7,47 +7,99 @@ one after the other (:mod:`.sdp`); the stage-error DDEs of a design (:mod:`.stag
 certificate and the certified minimal m (:mod:`.cascade`), and destabilising switching slope signals
 (:mod:`.switching`). The names below are the public interface: import them from here."""
 
-from .cascade import (
-    BlockBound,
-    CascadeCertificate,
-    MScan,
-    ScanRow,
-    cascade_certificate,
-    cascade_checks,
-    growth_bound,
-    scan_m,
-)
-from .halanay import HalanayCertificate, halanay_certificate, halanay_rate, halanay_residual
-from .lipschitz import (
-    VARIANTS,
-    LipschitzBound,
-    lipschitz_bounds,
-    lipschitz_exact_linear,
-    lipschitz_exact_structured,
-    lipschitz_lower,
-    lipschitz_sdp,
-    structured_map,
-)
-from .lmi import Functional, LmiSolution
-from .lure import KNOWN_SECTORS, LureDDE, closed_loop_dde, linear_dde, observer_error_dde
-from .lyapunov import (
-    DEFAULT_ORDER,
-    MARGIN_ORDER,
-    DelayMargin,
-    IssCertificate,
-    SearchRecord,
-    StabilityCertificate,
-    certified_delay_margin,
-    halanay_lmi_certificate,
-    iss_certificate,
-    krasovskii_certificate,
-    overshoot,
-    stability_certificate,
-)
-from .rates import LinearisationRates, linearisation_rates
-from .spectral import SpectralResult, scalar_roots_lambertw, spectral_abscissa
-from .stage_dde import StageDynamics, open_loop_dde, stage_block, stage_dynamics
-from .switching import SwitchingResult, SwitchingSignal, monodromy, simulate_switched, switching_counterexample
+from typing import TYPE_CHECKING
+
+from .._lazy import attach
+
+if TYPE_CHECKING:  # the real imports, for mypy and the documentation; at run time they load on first use
+    from .cascade import (
+        BlockBound,
+        CascadeCertificate,
+        MScan,
+        ScanRow,
+        cascade_certificate,
+        cascade_checks,
+        growth_bound,
+        scan_m,
+    )
+    from .halanay import HalanayCertificate, halanay_certificate, halanay_rate, halanay_residual
+    from .lipschitz import (
+        VARIANTS,
+        LipschitzBound,
+        lipschitz_bounds,
+        lipschitz_exact_linear,
+        lipschitz_exact_structured,
+        lipschitz_lower,
+        lipschitz_sdp,
+        structured_map,
+    )
+    from .lmi import Functional, LmiSolution
+    from .lure import KNOWN_SECTORS, LureDDE, closed_loop_dde, linear_dde, observer_error_dde
+    from .lyapunov import (
+        DEFAULT_ORDER,
+        MARGIN_ORDER,
+        DelayMargin,
+        IssCertificate,
+        SearchRecord,
+        StabilityCertificate,
+        certified_delay_margin,
+        halanay_lmi_certificate,
+        iss_certificate,
+        krasovskii_certificate,
+        overshoot,
+        stability_certificate,
+    )
+    from .rates import LinearisationRates, linearisation_rates
+    from .spectral import SpectralResult, scalar_roots_lambertw, spectral_abscissa
+    from .stage_dde import StageDynamics, open_loop_dde, stage_block, stage_dynamics
+    from .switching import SwitchingResult, SwitchingSignal, monodromy, simulate_switched, switching_counterexample
+
+_MODULES = {
+    ".cascade": (
+        "BlockBound",
+        "CascadeCertificate",
+        "MScan",
+        "ScanRow",
+        "cascade_certificate",
+        "cascade_checks",
+        "growth_bound",
+        "scan_m",
+    ),
+    ".halanay": ("HalanayCertificate", "halanay_certificate", "halanay_rate", "halanay_residual"),
+    ".lipschitz": (
+        "VARIANTS",
+        "LipschitzBound",
+        "lipschitz_bounds",
+        "lipschitz_exact_linear",
+        "lipschitz_exact_structured",
+        "lipschitz_lower",
+        "lipschitz_sdp",
+        "structured_map",
+    ),
+    ".lmi": ("Functional", "LmiSolution"),
+    ".lure": ("KNOWN_SECTORS", "LureDDE", "closed_loop_dde", "linear_dde", "observer_error_dde"),
+    ".lyapunov": (
+        "DEFAULT_ORDER",
+        "MARGIN_ORDER",
+        "DelayMargin",
+        "IssCertificate",
+        "SearchRecord",
+        "StabilityCertificate",
+        "certified_delay_margin",
+        "halanay_lmi_certificate",
+        "iss_certificate",
+        "krasovskii_certificate",
+        "overshoot",
+        "stability_certificate",
+    ),
+    ".rates": ("LinearisationRates", "linearisation_rates"),
+    ".spectral": ("SpectralResult", "scalar_roots_lambertw", "spectral_abscissa"),
+    ".stage_dde": ("StageDynamics", "open_loop_dde", "stage_block", "stage_dynamics"),
+    ".switching": ("SwitchingResult", "SwitchingSignal", "monodromy", "simulate_switched", "switching_counterexample"),
+}
+"""Each public name's module: :func:`seqpred_verify._lazy.attach` imports it on first access."""
+
+__getattr__, __dir__ = attach(__name__, {name: mod for mod, names in _MODULES.items() for name in names})
 
 __all__ = [
     "HalanayCertificate",

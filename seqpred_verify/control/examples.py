@@ -42,7 +42,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from .._validate import positive, positive_int
 from ..errors import InputError
@@ -123,6 +122,8 @@ def strict_feedback_chain(
     LQR), for the Luenberger observer with error matrix ``A - L C``. Whether they satisfy Assumptions
     1 and 2 with the nonlinearity is for :mod:`seqpred_verify.verify.checks` to decide.
     """
+    import scipy.linalg  # here: the CLI and `import seqpred_verify` do not pay for it (issue #15 item 4)
+
     n = positive_int("n", n)
     A = np.eye(n, k=1)
     B = np.zeros((n, 1))

@@ -7,26 +7,64 @@ folder holds ``data.json`` (schema ``schema.json``, versioned by ``schema_versio
 the plot functions of :mod:`.figures`), ``report.md`` and a self-contained ``report.html``.
 """
 
-from .build import (
-    PAPER_CASES,
-    SCHEMA_VERSION,
-    Progress,
-    Report,
-    ReportFigure,
-    build_report,
-    canonical_json,
-    check_record,
-    collect,
-    design_checks,
-    exit_code,
-    load_schema,
-    report_steps,
-    reproduce,
-    validate,
-    write_report,
-)
-from .figures import Plot, plot_prediction, plot_property_runs, plot_stage_envelopes, plot_sweep, plot_transient
-from .render import render_html, render_markdown
+from typing import TYPE_CHECKING
+
+from .._lazy import attach
+
+if TYPE_CHECKING:  # the real imports, for mypy and the documentation; at run time they load on first use
+    from .build import (
+        PAPER_CASES,
+        SCHEMA_VERSION,
+        Progress,
+        Report,
+        ReportFigure,
+        build_report,
+        canonical_json,
+        check_record,
+        collect,
+        design_checks,
+        exit_code,
+        load_schema,
+        report_steps,
+        reproduce,
+        validate,
+        write_report,
+    )
+    from .figures import Plot, plot_prediction, plot_property_runs, plot_stage_envelopes, plot_sweep, plot_transient
+    from .render import render_html, render_markdown
+
+_MODULES = {
+    ".build": (
+        "PAPER_CASES",
+        "SCHEMA_VERSION",
+        "Progress",
+        "Report",
+        "ReportFigure",
+        "build_report",
+        "canonical_json",
+        "check_record",
+        "collect",
+        "design_checks",
+        "exit_code",
+        "load_schema",
+        "report_steps",
+        "reproduce",
+        "validate",
+        "write_report",
+    ),
+    ".figures": (
+        "Plot",
+        "plot_prediction",
+        "plot_property_runs",
+        "plot_stage_envelopes",
+        "plot_sweep",
+        "plot_transient",
+    ),
+    ".render": ("render_html", "render_markdown"),
+}
+"""Each public name's module: :func:`seqpred_verify._lazy.attach` imports it on first access."""
+
+__getattr__, __dir__ = attach(__name__, {name: mod for mod, names in _MODULES.items() for name in names})
 
 __all__ = [
     "PAPER_CASES",
