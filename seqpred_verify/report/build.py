@@ -32,10 +32,11 @@ import os
 import re
 import subprocess
 import sys
-from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import Any, TextIO, cast
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .._atomic import replace_folder
 from .._progress import Progress
@@ -735,6 +736,7 @@ def collect(
     m_search_random: int = 3,
     h_max: float = 0.01,
     progress: Progress | None = None,
+    ready: Callable[[], object] | None = None,
 ) -> Report:
     """Collect a report for a case (module docstring for the contents).
 
@@ -758,6 +760,9 @@ def collect(
         Largest integration step.
     progress : Progress, optional
         Progress display with :func:`report_steps` steps (default: silent).
+    ready : callable, optional
+        Called after the checks, before the first simulation: :func:`reproduce` waits there for the closed-loop
+        kernel a background process compiles meanwhile. The report does not depend on it.
 
     Returns
     -------
@@ -771,6 +776,8 @@ def collect(
     progress.step("checks")
     checks = design_checks(design, seed=seed)
     exponential = all(c.verdict == "holds" for c in checks if c.id.startswith("linearisation."))
+    if ready is not None:
+        ready()
 
     progress.step("simulate the case's data and the property runs")
     xs, zs = _case_and_random_histories(example, n_random, seed)
@@ -852,8 +859,15 @@ def build_report(
     **options: Any,
 ) -> tuple[Report, dict[str, str]]:
     """:func:`collect` then :func:`write_report`: a report of ``example`` (an Example, a spec or a design) in
-    ``out_dir``; ``options`` go to :func:`collect`."""
-    report = collect(example, **options)
+    ``out_dir``; ``options`` go to :func:`collect`.
+
+    BLAS runs on one thread meanwhile: a report's linear algebra is on matrices of a few dozen entries, where
+    OpenBLAS's threads cost more than they give (L-BFGS-B's BLAS calls in the sampled Lipschitz bounds:
+    ``lipschitz_lower`` of the pendulum 0.17 s on one thread, 0.78 s on two, at load 3 on 2 cores; the same
+    bytes either way).
+    """
+    with threadpool_limits(limits=1, user_api="blas"):
+        report = collect(example, **options)
     return report, write_report(report, out_dir)
 
 
@@ -863,31 +877,177 @@ def reproduce(
     *,
     show_progress: bool | None = None,
     compile_ahead: bool = True,
+    jobs: int | None = None,
     **options: Any,
 ) -> dict[str, Report]:
     """Build the paper's reports into ``out_root/<name>/`` (default: :data:`PAPER_CASES`).
 
-    With ``compile_ahead``, the traced kernels that later cases run on (:func:`report_engine`) and that numba's
-    on-disk cache lacks are compiled in a background process while the first cases are built (a cold compile
-    takes one core for tens of seconds; the machine has two), and a case waits for its kernel before it starts.
-    The reports do not depend on it: the same kernel is compiled either way.
+    Parameters
+    ----------
+    out_root : path
+        Each case's report goes to ``out_root/<name>/`` (written atomically, :func:`write_report`).
+    names : sequence of str
+        The cases, as :func:`~seqpred_verify.control.examples.load_example` specs.
+    show_progress : bool, optional
+        As ``Progress(enabled=...)``; with several workers each prints log lines (two bars would overwrite each
+        other on one terminal).
+    compile_ahead : bool
+        Compile the closed-loop kernels the cases run on (:func:`report_engine`) and that numba's on-disk cache
+        lacks in background processes: the Lur'e kernel while the cases' checks run (each case waits for it
+        before its first simulation), the traced kernels while the first cases are built (a case on one waits
+        for it before it starts). A cold compile takes one core for tens of seconds.
+    jobs : int, optional
+        Worker processes building cases side by side, in the order of ``names`` (default: the CPUs this process
+        may use, at most one per case); ``1`` builds them one after another in this process. Workers start from
+        a fresh interpreter (a fork server or spawned), so each imports the package once (about 2 s).
+    **options
+        For :func:`collect`.
+
+    Returns
+    -------
+    dict of str to Report
+        By name, in the order of ``names``. The reports do not depend on ``jobs`` or ``compile_ahead``: a case
+        depends only on its own inputs and seeds, and the same kernel is compiled either way.
     """
     examples = [load_example(name) for name in names]
     cases = list(zip(names, examples, strict=True))
-    ahead = _compile_ahead(cases[1:], options.get("T"), options.get("h_max", 0.01)) if compile_ahead else {}
-    reports = {}
+    jobs = positive_int("jobs", len(os.sched_getaffinity(0)) if jobs is None else jobs)
+    jobs = min(jobs, len(cases)) or 1
+    T, h_max = options.get("T"), options.get("h_max", 0.01)
+    lure = _lure_ahead(cases, T, h_max) if compile_ahead else None
+    ahead = _compile_ahead(cases[1:], T, h_max) if compile_ahead else {}
     try:
-        for name, example in cases:
-            if name in ahead:
-                ahead.pop(name).wait()  # whatever it exits with: the case compiles the kernel itself if it failed
-            bar = Progress(report_steps(example, options.get("m_search", True)), name, enabled=show_progress)
-            reports[name], _ = build_report(example, os.path.join(out_root, name), progress=bar, **options)
-            bar.close()
+        if jobs == 1:
+            return {name: _build_case(name, out_root, show_progress, lure.wait if lure else None, options)
+                    for name, _ in _after(cases, ahead)}  # fmt: skip
+        return _in_workers(cases, out_root, show_progress, jobs, lure, ahead, options)
     finally:
-        for proc in ahead.values():
+        for proc in [*ahead.values(), *([lure] if lure else [])]:
             proc.kill()
             proc.wait()
-    return reports
+
+
+def _after(
+    cases: Sequence[tuple[str, Example]], ahead: Mapping[str, subprocess.Popen[bytes]]
+) -> Iterator[tuple[str, Example]]:
+    """The cases in order, each once the background compile of its traced kernel (if any) exited (whatever it
+    exits with: the case compiles the kernel itself if it failed)."""
+    for name, example in cases:
+        if name in ahead:
+            ahead[name].wait()
+        yield name, example
+
+
+def _build_case(
+    name: str,
+    out_root: str | os.PathLike[str],
+    show_progress: bool | None,
+    ready: Callable[[], object] | None,
+    options: Mapping[str, Any],
+) -> Report:
+    """One case of :func:`reproduce`: its report collected and written to ``out_root/name``."""
+    example = load_example(name)
+    stream = None if _WORKER_READY is None else cast(TextIO, _LineStream(sys.stderr))
+    bar = Progress(report_steps(example, options.get("m_search", True)), name, stream=stream, enabled=show_progress)
+    report, _ = build_report(example, os.path.join(out_root, name), progress=bar, ready=ready, **options)
+    bar.close()
+    return report
+
+
+class _LineStream:
+    """A worker's stderr that is not a terminal: two workers' progress as log lines, not two bars on one line."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> int:
+        return self.stream.write(text)
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+    def isatty(self) -> bool:
+        return False
+
+
+_WORKER_READY: Any = None
+"""In a worker process of :func:`reproduce`: the event set once the Lur'e kernel is in numba's cache."""
+
+
+def _worker_init(ready: Any) -> None:
+    global _WORKER_READY
+    _WORKER_READY = ready
+
+
+def _in_workers(
+    cases: Sequence[tuple[str, Example]],
+    out_root: str | os.PathLike[str],
+    show_progress: bool | None,
+    jobs: int,
+    lure: subprocess.Popen[bytes] | None,
+    ahead: Mapping[str, subprocess.Popen[bytes]],
+    options: Mapping[str, Any],
+) -> dict[str, Report]:
+    """:func:`reproduce` with ``jobs`` worker processes, started by a fork server where the platform has one, else
+    spawned: never forked from this process, whose solver and BLAS threads a forked child would inherit as locks
+    held by no thread (a forked worker hung for good after a report built in this process)."""
+    import concurrent.futures
+    import multiprocessing
+    import threading
+
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    ready = ctx.Event()
+    show = Progress(1, "", enabled=show_progress).enabled  # resolved here: a worker does not inherit log_lines()
+
+    def set_when_compiled() -> None:
+        if lure is not None:
+            lure.wait()
+        ready.set()
+
+    pool = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init, initargs=(ready,))
+    futures: dict[str, concurrent.futures.Future[Report]] = {}
+    try:
+        for name, _ in _after(cases, ahead):
+            futures[name] = pool.submit(_build_case, name, out_root, show, _wait_ready, options)
+            if len(futures) == 1:
+                threading.Thread(target=set_when_compiled, daemon=True).start()
+        return {name: future.result() for name, future in futures.items()}
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _wait_ready() -> None:
+    _WORKER_READY.wait()
+
+
+def _background(code: str) -> subprocess.Popen[bytes]:
+    """``python -c code`` with this checkout of the package importable, silent (a compile takes one core)."""
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])]))
+    return subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _lure_ahead(cases: Sequence[tuple[str, Example]], T: float | None, h_max: float) -> subprocess.Popen[bytes] | None:
+    """A background process compiling the one-lane Lur'e kernel (:func:`_compile_lure_kernel`, on the first case that
+    runs on it) when some case runs on it and numba's on-disk cache lacks it, else None."""
+    from ..integrate import _lanes
+
+    lure = [name for name, ex in cases if report_engine(ex.design, ex.report_T if T is None else T, h_max) == "lure"]
+    kern = _lanes.kernel(1)
+    if not lure or kern.signatures or _lanes.cache_state(kern)[0]:
+        return None
+    return _background(f"from seqpred_verify.report import build; build._compile_lure_kernel({lure[0]!r})")
+
+
+def _compile_lure_kernel(name: str) -> None:
+    """Compile the one-lane Lur'e kernel into numba's cache: a short simulation of one trajectory of case ``name``
+    (the kernel is the same for every Lur'e design; the reports' batches of 13 run on it)."""
+    from ..control.simulate import simulate
+
+    ex = load_example(name)
+    x0 = ConstantHistory(ex.x_history(np.zeros(1))[:1, 0])
+    simulate(ex.design, x0, ex.z_history, T=min(ex.T, 2 * ex.design.window), engine="lure")
 
 
 def _compile_ahead(
@@ -905,10 +1065,5 @@ def _compile_ahead(
     ]
     if not todo:
         return {}
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])]))
-    code = f"from seqpred_verify.control.simulate import warmup; warmup({todo!r})"
-    proc = subprocess.Popen(  # one process for all: a compile takes one core
-        [sys.executable, "-c", code], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
+    proc = _background(f"from seqpred_verify.control.simulate import warmup; warmup({todo!r})")  # one for all
     return dict.fromkeys(todo, proc)
