@@ -302,6 +302,7 @@ def _bad_inputs(tmp: pathlib.Path) -> list[tuple[str, list[str], str]]:
         ("report --out a file", ["report", "linear-scalar", "--out", str(tmp / "afile")], "is a file, not a folder"),
         ("report --out under a file", ["report", "linear-scalar", "--out", str(tmp / "afile" / "sub")], "is a file"),
         ("reproduce --out a file", ["reproduce", "--out", str(tmp / "afile")], "is a file, not a folder"),
+        ("reproduce --jobs 0", ["reproduce", "--jobs", "0"], "'0' is not an integer >= 1"),
         ("sweep --figure f.xyz", ["sweep", "linear-scalar", "--m", "1", "--figure", str(tmp / "f.xyz")], ".xyz"),
         (
             "sweep --out in a missing folder",

@@ -1,4 +1,4 @@
-"""``reproduce`` in worker processes: the same bytes as one case after another, and the kernel hook of ``collect``.
+"""``reproduce`` in worker processes: the same bytes as one case after another, and ``collect`` on given checks.
 
 The reference is :func:`~seqpred_verify.report.build.reproduce` with ``jobs=1`` (every case in this process, one
 after another, as before the workers): with two workers every file of every report must be byte-identical.
@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from seqpred_verify.control.examples import get_example
 from seqpred_verify.errors import InputError
-from seqpred_verify.report import collect, reproduce
-from seqpred_verify.report.build import Progress
+from seqpred_verify.report import canonical_json, collect, design_checks, reproduce
 
 OPTIONS = {"T": 4.0, "n_random": 1, "m_search": False}
 SECOND = """import dataclasses
@@ -52,9 +52,12 @@ def test_jobs_must_be_a_positive_integer(tmp_path: Path) -> None:
     assert not (tmp_path / "linear-scalar").exists()
 
 
-def test_ready_is_called_once_after_the_checks_before_the_first_simulation() -> None:
-    progress = Progress(5, "linear-scalar", enabled=False)
-    seen: list[int] = []
-    report = collect("linear-scalar", progress=progress, ready=lambda: seen.append(progress.count), **OPTIONS)
-    assert seen == [1]  # step 1 is "checks", step 2 "simulate the case's data and the property runs"
-    assert progress.count == 5 and report.data["checks"]
+def test_collect_on_checks_computed_elsewhere_is_the_same_report() -> None:
+    """reproduce computes a case's checks in one task and the rest of its report in another: the result must be the
+    report collect builds in one go (the reference), byte for byte."""
+    whole = collect("linear-scalar", **OPTIONS)
+    checks = design_checks(get_example("linear-scalar").design, seed=0)
+    assert len(checks) >= 10 and {c.verdict for c in checks} <= {"holds", "violated", "inconclusive"}
+    split = collect("linear-scalar", checks=checks, **OPTIONS)
+    assert canonical_json(split.data) == canonical_json(whole.data)
+    assert [f.png for f in split.figures] == [f.png for f in whole.figures]

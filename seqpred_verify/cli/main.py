@@ -353,7 +353,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     _writable_dir("--out", args.out)
     names = args.only or list(PAPER_CASES)
-    reports = reproduce(args.out, names, **_report_options(args))
+    reports = reproduce(args.out, names, jobs=args.jobs, **_report_options(args))
     paths = {
         name: {"html": os.path.join(args.out, name, "report.html"), "data": os.path.join(args.out, name, "data.json")}
         for name in names
@@ -528,6 +528,13 @@ def _add_reproduce(sub: Any) -> None:
     )
     r.add_argument("--out", default="reports", help="root folder of the reports")
     r.add_argument("--only", nargs="+", choices=sorted(EXAMPLES), metavar="NAME", help="only these examples")
+    r.add_argument(
+        "--jobs",
+        type=_COUNT,
+        default=None,
+        help="worker processes building cases side by side (default: the CPUs this process may use; 1: one after "
+        "another in this process; the reports are the same bytes either way)",
+    )
     _report_arguments(r)
 
 

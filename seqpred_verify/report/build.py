@@ -90,6 +90,8 @@ each m tried by the scan). ``schema.json`` accepts 1.0.0 and 1.1.0 documents, wh
 PAPER_CASES = ("pendulum-s1", "pendulum-s2", "pendulum-o1", "scalar-cubic")
 """The paper's cases, in the order :func:`reproduce` builds them (the pendulum of Section VI first)."""
 SIGNIFICANT = 12
+DEFAULT_SEED = 0
+"""The seed of :func:`collect` (random histories, sampled Lipschitz bounds) unless one is given."""
 VOLATILE_KEYS = frozenset({"seconds"})
 """Evidence keys holding wall-clock times, left out of ``data.json`` (it must be byte-identical across runs)."""
 FIGURE_KEYS = (
@@ -731,12 +733,12 @@ def collect(
     *,
     T: float | None = None,
     n_random: int = 12,
-    seed: int = 0,
+    seed: int = DEFAULT_SEED,
     m_search: bool = True,
     m_search_random: int = 3,
     h_max: float = 0.01,
     progress: Progress | None = None,
-    ready: Callable[[], object] | None = None,
+    checks: Sequence[Check] | None = None,
 ) -> Report:
     """Collect a report for a case (module docstring for the contents).
 
@@ -760,9 +762,9 @@ def collect(
         Largest integration step.
     progress : Progress, optional
         Progress display with :func:`report_steps` steps (default: silent).
-    ready : callable, optional
-        Called after the checks, before the first simulation: :func:`reproduce` waits there for the closed-loop
-        kernel a background process compiles meanwhile. The report does not depend on it.
+    checks : sequence of Check, optional
+        The design's checks when they were computed already (:func:`design_checks` of the case's design with
+        ``seed``; :func:`reproduce` computes them in another worker process); default: computed here.
 
     Returns
     -------
@@ -774,10 +776,8 @@ def collect(
     progress = progress or Progress(report_steps(example, m_search), example.name, enabled=False)
 
     progress.step("checks")
-    checks = design_checks(design, seed=seed)
+    checks = design_checks(design, seed=seed) if checks is None else tuple(checks)
     exponential = all(c.verdict == "holds" for c in checks if c.id.startswith("linearisation."))
-    if ready is not None:
-        ready()
 
     progress.step("simulate the case's data and the property runs")
     xs, zs = _case_and_random_histories(example, n_random, seed)
@@ -893,13 +893,14 @@ def reproduce(
         other on one terminal).
     compile_ahead : bool
         Compile the closed-loop kernels the cases run on (:func:`report_engine`) and that numba's on-disk cache
-        lacks in background processes: the Lur'e kernel while the cases' checks run (each case waits for it
-        before its first simulation), the traced kernels while the first cases are built (a case on one waits
-        for it before it starts). A cold compile takes one core for tens of seconds.
+        lacks in background processes: the Lur'e kernel while the cases' checks run (the rest of every case waits
+        for it), the traced kernels while the first cases are built (the rest of a case on one waits for it). A
+        cold compile takes one core for tens of seconds.
     jobs : int, optional
-        Worker processes building cases side by side, in the order of ``names`` (default: the CPUs this process
-        may use, at most one per case); ``1`` builds them one after another in this process. Workers start from
-        a fresh interpreter (a fork server or spawned), so each imports the package once (about 2 s).
+        Worker processes building cases side by side (default: the CPUs this process may use, at most one per
+        case); ``1`` builds them one after another in this process. Each case is two tasks: its checks
+        (:func:`design_checks`), all cases' first, then the rest of its report on those checks, in the order of
+        ``names``. Workers are spawned (a fresh interpreter each), so each imports the package once (about 2 s).
     **options
         For :func:`collect`.
 
@@ -918,7 +919,11 @@ def reproduce(
     ahead = _compile_ahead(cases[1:], T, h_max) if compile_ahead else {}
     try:
         if jobs == 1:
-            return {name: _build_case(name, out_root, show_progress, lure.wait if lure else None, options)
+            seed = options.get("seed", DEFAULT_SEED)
+            checks = {name: _case_checks(name, seed, show_progress) for name in names}  # while the kernel compiles
+            if lure is not None:
+                lure.wait()
+            return {name: _build_case(name, out_root, show_progress, checks[name], options)
                     for name, _ in _after(cases, ahead)}  # fmt: skip
         return _in_workers(cases, out_root, show_progress, jobs, lure, ahead, options)
     finally:
@@ -938,20 +943,39 @@ def _after(
         yield name, example
 
 
+def _case_checks(name: str, seed: int, show_progress: bool | None) -> tuple[Check, ...]:
+    """The first half of a case of :func:`reproduce`: :func:`design_checks` (BLAS on one thread, as in
+    :func:`build_report`)."""
+    bar = Progress(1, f"{name} checks", stream=_worker_stream(), enabled=show_progress)
+    with threadpool_limits(limits=1, user_api="blas"):
+        checks = design_checks(load_example(name).design, seed=seed)
+    bar.step("done")
+    bar.close()
+    return checks
+
+
 def _build_case(
     name: str,
     out_root: str | os.PathLike[str],
     show_progress: bool | None,
-    ready: Callable[[], object] | None,
+    checks: Sequence[Check],
     options: Mapping[str, Any],
 ) -> Report:
-    """One case of :func:`reproduce`: its report collected and written to ``out_root/name``."""
+    """The second half of a case of :func:`reproduce`, once its kernel is compiled: its report collected on its
+    ``checks`` and written to ``out_root/name``."""
+    if _WORKER_READY is not None:
+        _WORKER_READY.wait()
     example = load_example(name)
-    stream = None if _WORKER_READY is None else cast(TextIO, _LineStream(sys.stderr))
-    bar = Progress(report_steps(example, options.get("m_search", True)), name, stream=stream, enabled=show_progress)
-    report, _ = build_report(example, os.path.join(out_root, name), progress=bar, ready=ready, **options)
+    steps = report_steps(example, options.get("m_search", True))
+    bar = Progress(steps, name, stream=_worker_stream(), enabled=show_progress)
+    report, _ = build_report(example, os.path.join(out_root, name), progress=bar, checks=checks, **options)
     bar.close()
     return report
+
+
+def _worker_stream() -> TextIO | None:
+    """The progress stream of a worker process (a stderr that is not a terminal), or None (the default, stderr)."""
+    return None if _WORKER_READY is None else cast(TextIO, _LineStream(sys.stderr))
 
 
 class _LineStream:
@@ -988,15 +1012,15 @@ def _in_workers(
     ahead: Mapping[str, subprocess.Popen[bytes]],
     options: Mapping[str, Any],
 ) -> dict[str, Report]:
-    """:func:`reproduce` with ``jobs`` worker processes, started by a fork server where the platform has one, else
-    spawned: never forked from this process, whose solver and BLAS threads a forked child would inherit as locks
-    held by no thread (a forked worker hung for good after a report built in this process)."""
+    """:func:`reproduce` with ``jobs`` spawned worker processes: not forked from this process, whose solver and BLAS
+    threads a forked child would inherit as locks held by no thread (a forked worker hung for good after a report
+    built in this process), and not from a fork server, so that they are this process's children (their CPU time
+    counts in its ``RUSAGE_CHILDREN``, as ``benchmarks/bench_reproduce.py`` measures it)."""
     import concurrent.futures
     import multiprocessing
     import threading
 
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    ctx = multiprocessing.get_context("spawn")
     ready = ctx.Event()
     show = Progress(1, "", enabled=show_progress).enabled  # resolved here: a worker does not inherit log_lines()
 
@@ -1006,19 +1030,16 @@ def _in_workers(
         ready.set()
 
     pool = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init, initargs=(ready,))
+    seed = options.get("seed", DEFAULT_SEED)
     futures: dict[str, concurrent.futures.Future[Report]] = {}
-    try:
+    try:  # every case's checks first: they overlap a cold compile, which the second halves wait for
+        checks = {name: pool.submit(_case_checks, name, seed, show) for name, _ in cases}
+        threading.Thread(target=set_when_compiled, daemon=True).start()
         for name, _ in _after(cases, ahead):
-            futures[name] = pool.submit(_build_case, name, out_root, show, _wait_ready, options)
-            if len(futures) == 1:
-                threading.Thread(target=set_when_compiled, daemon=True).start()
+            futures[name] = pool.submit(_build_case, name, out_root, show, checks[name].result(), options)
         return {name: future.result() for name, future in futures.items()}
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _wait_ready() -> None:
-    _WORKER_READY.wait()
 
 
 def _background(code: str) -> subprocess.Popen[bytes]:
