@@ -15,7 +15,7 @@ PACKAGE = ROOT / "seqpred_verify"
 #: The pipeline, bottom to top. A module may import its own layer and the layers listed before it.
 LAYERS = ("foundation", "model", "integrate", "control", "certificates", "analysis", "verify", "report", "cli")
 #: Top-level modules: the foundation every layer may use.
-FOUNDATION = {"errors", "verdict", "_validate", "_progress", "_version", "_dataset", "_atomic"}
+FOUNDATION = {"errors", "verdict", "_validate", "_progress", "_version", "_dataset", "_atomic", "_lazy"}
 
 
 def _layer(module: str) -> str:
