@@ -225,7 +225,10 @@ def _bounds_section(data: dict[str, Any]) -> list[Block]:
     cert = next((c for c in data["checks"] if c["id"] == "m.certified"), None)
     if cert is not None:
         ev, m = cert["evidence"], data["example"]["parameters"]["m"]
-        condition = f"the cascade certifies it (robust lower limit m = {_num(ev.get('lower_limit'))})"
+        condition = (
+            f"the cascade certifies it (robust lower limit m = {_num(ev.get('lower_limit'))}, a growing switching "
+            f"signal; no certificate of the LMI class at m = {_num(ev.get('obstruction_limit'))}, a small-gain witness)"
+        )
         met = _num(m >= ev["m"]) if ev.get("m") is not None else "n/a"
         rows.append(("certified", "whole-loop cascade certificate", condition, "", _num(ev.get("m")), met))
         out.append(Paragraph(f"Certified minimal m: {cert['message']}"))
