@@ -56,8 +56,12 @@ def test_compiled_engine_matches_numpy_on_benchmark_systems(make):
     ready = fast.traced_kernel_cached(design)
     ref = simulate(design, x0, 0.1, T=10.0, engine="numpy")
     auto = simulate(design, x0, 0.1, T=10.0)  # "auto" runs a traced kernel only once it is compiled
+    # another process (a test worker, seqpred-verify warmup) may put the kernel into numba's cache meanwhile
+    ready_after = fast.traced_kernel_cached(design)
     got = simulate(design, x0, 0.1, T=10.0, engine="compiled")
-    assert (ref.engine, auto.engine, got.engine) == ("numpy", "compiled" if ready else "numpy", "compiled")
+    assert (ref.engine, got.engine) == ("numpy", "compiled")
+    if ready or not ready_after:  # else it became ready in between, and either engine is right
+        assert auto.engine == ("compiled" if ready else "numpy")
     assert fast.supports(design) == ("compiled", "") and fast.traced_kernel_cached(design)
     assert simulate(design, x0, 0.1, T=10.0).engine == "compiled"  # now it is ready
     np.testing.assert_array_equal(ref.t, got.t)
@@ -221,3 +225,27 @@ def test_warmup_command_compiles_the_examples_kernels(capsys):
     assert capsys.readouterr().out.split()[:2] == [spec, "compiled"]
     design = cubic_chain()
     assert fast.traced_kernel_cached(design) and simulate(design, [0.5, 0.0, 0.0], T=1.0).engine == "compiled"
+
+
+def test_traced_integer_powers_are_products_within_a_few_ulp_of_numpy():
+    """A constant integer exponent becomes an integer power in the traced source (numba multiplies it out, no libm
+    ``pow`` call); compiled, it agrees with numpy's ``x ** e`` to 1e-15 relative (a few ulp) on seeded inputs of both
+    signs, and a non-integer exponent stays a float power."""
+    import numba
+
+    from seqpred_verify.integrate.trace import trace
+
+    traced = trace(lambda x: np.stack([x[:, 0] ** 3.0, x[:, 0] ** 5, x[:, 0] ** 2.5], axis=-1), "_p", [(1,)], 3)
+    assert "** 3)" in traced.source and "** 5)" in traced.source and "** 2.5)" in traced.source
+    space: dict[str, object] = {"np": np}
+    exec(traced.source, space)
+    run = numba.njit(space["_p"])
+    x = np.random.default_rng(7).uniform(-4.0, 4.0, 200)
+    x[:100] = np.abs(x[:100])  # 2.5 only on positive inputs (negative ones give NaN in both)
+    out = np.empty(3)
+    for v in x:
+        run(np.array([v]), out)
+        ref = np.array([v**3.0, v**5.0, v**2.5 if v >= 0 else np.nan])
+        assert np.allclose(out[:2], ref[:2], rtol=1e-15, atol=0.0)
+        if v >= 0:
+            assert out[2] == ref[2]

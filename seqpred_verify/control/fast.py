@@ -11,7 +11,7 @@ takes one of two right-hand sides:
 
 * ``engine="compiled"``: the user's own ``f``, ``alpha`` (and ``h``, ``F``), traced into scalar code
   (:mod:`seqpred_verify.integrate.trace`) and compiled into the kernel; the batch runs one trajectory
-  after another on one thread (threads cost a third more compile time: benchmarks/RESULTS.md).
+  at a time on each of numba's threads.
 * ``engine="lure"``, its specialisation for a :func:`~seqpred_verify.model.system.lure_system` plant
   with sin/tanh/sat channels, a linear controller and a Luenberger observer: the matrices are kernel
   arguments, so one compilation per width serves every Lur'e system, and batches of 16 or more run 16
@@ -275,7 +275,9 @@ def _lure_model(design: StateFeedbackDesign | OutputFeedbackDesign) -> LureModel
         Hm, Lg = np.zeros((0, n)), np.zeros((n, 0))
     f64 = functools.partial(np.array, dtype=float, order="C")  # a writable copy: one compiled signature
     phic = np.array([COMPILED_PHI[p.name][0] for p in s.phi], dtype=np.int64)
-    return LureModel(f64(s.A), f64(s.B), f64(s.E), f64(s.C), phic, f64(design.controller.K), f64(Hm), f64(Lg))
+    A, C = np.asarray(s.A, dtype=float), np.asarray(s.C, dtype=float)
+    A2, C2 = A.reshape(-1, A.shape[-1]), C.reshape(-1, C.shape[-1])  # rows j n + i, j r + ri: see LureModel
+    return LureModel(f64(A2), f64(s.B), f64(s.E), f64(C2), phic, f64(design.controller.K), f64(Hm), f64(Lg))
 
 
 def traced_kernel_cached(design: StateFeedbackDesign | OutputFeedbackDesign) -> bool:

@@ -189,26 +189,28 @@ def _rhs_lure(
     observer block ``zhat_0`` ((sqo')), the last term only for the coupled blocks ``b >= c0``. Every
     sum is formed in the order of the numpy path (``LureStructure.f``) so that both agree to rounding;
     terms with a zero coefficient are skipped (they add exactly nothing to finite values; the
-    pendulum's matrices are two-thirds zeros).
+    pendulum's matrices are two-thirds zeros). The matrices are indexed in place (rows of the stacked
+    ``A`` and ``C``, :class:`~.kernel_args.LureModel`): a row taken as an array view in the stage loop
+    cost a reference count update per view and made the kernel 4.6x slower (S1, one lane).
     """
     A, Bm, E, C, phic, Kc, Hm, Lg = model
-    Kin, n = kp.Kin, kp.n
     u, v, innov = scratch
-    nb, k = Kin.shape[0], A.shape[0] - 1
+    Kin, n = kp.Kin, kp.n
+    nb, k, r = Kin.shape[0], A.shape[0] // n - 1, E.shape[1]
     zs = (nb - 1) * n  # the input schedule reads the last block (z_m, resp. zhat_m)
     for b in range(nb):
         base = b * n
-        if Kin[b] == 0:
-            _lure_input(u, Kc, st, 1, zs)
-        elif pos[b] >= 0:
-            _lure_input(u, Kc, ring, pos[b], zs)
-        else:
-            for c in range(Kc.shape[0]):
+        for c in range(Kc.shape[0]):
+            if Kin[b] == 0:
+                _store(u, 0, c, _lure_row(_zero(), Kc, c, st, 1, zs))
+            elif pos[b] >= 0:
+                _store(u, 0, c, _lure_row(_zero(), Kc, c, ring, pos[b], zs))
+            else:
                 _store(u, 0, c, _zero())
-        for ri in range(E.shape[1]):
-            acc = _lure_row(_zero(), C[0, ri], st, 1, base)
+        for ri in range(r):
+            acc = _lure_row(_zero(), C, ri, st, 1, base)
             for j in range(k):
-                acc = _lure_row(acc, C[j + 1, ri], ring, pos[nb + j], base)
+                acc = _lure_row(acc, C, (j + 1) * r + ri, ring, pos[nb + j], base)
             _store(v, 0, ri, _phi(phic[ri], acc))
         if b == kp.obs_blk:
             for qq in range(Hm.shape[0]):
@@ -218,41 +220,26 @@ def _rhs_lure(
                         acc = _axpy(acc, Hm[qq, i], ring, pos[nb + k + 1], i)
                         acc2 = _axpy(acc2, -Hm[qq, i], st, 1, base + i)  # -(H X_b), summed exactly as H X_b
                 _store(innov, 0, qq, _add(acc, acc2))
-        for i in range(n):
-            _store(st, slot, base + i, _lure_derivative(i, b, st, ring, pos, kp, model, scratch))
+        for i in range(n):  # A_0 x + B u + sum_j A_j x_j + E phi [+ L innov] [- coupling]
+            acc = _add(_lure_row(_zero(), A, i, st, 1, base), _lure_row(_zero(), Bm, i, u, 0, 0))
+            for j in range(k):
+                acc = _add(acc, _lure_row(_zero(), A, (j + 1) * n + i, ring, pos[nb + j], base))
+            if r:
+                acc = _add(acc, _lure_row(_zero(), E, i, v, 0, 0))
+            if b == kp.obs_blk:
+                acc = _add(acc, _lure_row(_zero(), Lg, i, innov, 0, 0))
+            if b >= kp.c0:
+                acc = _coupling(acc, kp.gain, _load(ring, pos[nb + k], base + i), _load(st, 1, base - n + i))
+            _store(st, slot, base + i, acc)
 
 
-def _lure_input(u: np.ndarray, Kc: np.ndarray, arr: np.ndarray, slot: int, zs: int) -> None:
-    """``u = K z`` lane-wise with ``z = arr[slot, zs:zs + n]`` (the last block, now or at a delayed read)."""
-    for c in range(Kc.shape[0]):
-        _store(u, 0, c, _lure_row(_zero(), Kc[c], arr, slot, zs))
-
-
-def _lure_row(acc: tuple[float, ...], row: np.ndarray, arr: np.ndarray, slot: int, base: int) -> tuple[float, ...]:
-    """``acc + row . arr[slot, base:base + len(row)]`` lane-wise, skipping zero coefficients, in the numpy order."""
-    for i in range(row.shape[0]):
-        if row[i] != 0.0:
-            acc = _axpy(acc, row[i], arr, slot, base + i)
-    return acc
-
-
-def _lure_derivative(
-    i: int, b: int, st: np.ndarray, ring: np.ndarray, pos: np.ndarray, kp: KernelPlan, model: LureModel, scratch: Any
+def _lure_row(
+    acc: tuple[float, ...], M: np.ndarray, row: int, arr: np.ndarray, slot: int, base: int
 ) -> tuple[float, ...]:
-    """Component ``i`` of block ``b``'s slope: ``A_0 x + B u + sum_j A_j x_j + E phi [+ L innov] [- coupling]``."""
-    A, Bm, E, C, phic, Kc, Hm, Lg = model
-    u, v, innov = scratch
-    n, nb, k = kp.n, kp.Kin.shape[0], A.shape[0] - 1
-    base = b * n
-    acc = _add(_lure_row(_zero(), A[0, i], st, 1, base), _lure_row(_zero(), Bm[i], u, 0, 0))
-    for j in range(k):
-        acc = _add(acc, _lure_row(_zero(), A[j + 1, i], ring, pos[nb + j], base))
-    if E.shape[1]:
-        acc = _add(acc, _lure_row(_zero(), E[i], v, 0, 0))
-    if b == kp.obs_blk:
-        acc = _add(acc, _lure_row(_zero(), Lg[i], innov, 0, 0))
-    if b >= kp.c0:
-        acc = _coupling(acc, kp.gain, _load(ring, pos[nb + k], base + i), _load(st, 1, base - n + i))
+    """``acc + M[row] . arr[slot, base:base + M.shape[1]]`` lane-wise, skipping zero coefficients, numpy's order."""
+    for c in range(M.shape[1]):
+        if M[row, c] != 0.0:
+            acc = _axpy(acc, M[row, c], arr, slot, base + c)
     return acc
 
 
@@ -276,6 +263,7 @@ def _chunk(
     col: np.ndarray,
     kp: KernelPlan,
     model: Any,
+    work: Any,
 ) -> None:
     """RK4 over ``kp.nsteps`` steps for trajectories ``first .. first + LANES - 1`` (those below ``B``).
 
@@ -285,16 +273,17 @@ def _chunk(
     ``varying[b, :, -1 - col[c]]``. The right-hand side is ``_rhs`` (the model's: :func:`_rhs_lure` or
     the generated one of a user's functions). ``dy_out`` (empty when not asked for) gets the stage-1
     slopes at the saved steps. A lane that blows up gets NaN from its first save after the blow-up, and
-    is zeroed and carried on, ignored.
+    is zeroed and carried on, ignored. ``work`` holds the chunk's arrays (:func:`_work`).
+
+    Compiled without numba's reference counting (``_nrt=False``): every array variable that the stepper's
+    inlined parts bind costs an atomic reference count update at each stage otherwise, which made the
+    one-lane S1 loop 1.5x slower than the same loop without them (17.6 against 11.5 ms, interleaved runs).
+    So nothing in here allocates: the arrays come from :func:`_integrate`.
     """
-    B, N = y_out.shape[0], kp.Kin.shape[0] * kp.n
+    ring, st, pos, live, scratch = work
+    B = y_out.shape[0]
     nsteps, save_every = kp.nsteps, kp.save_every
     save_dy = dy_out.shape[0] > 0
-    ring = np.empty((kp.L, N, LANES))
-    st = np.empty((6, N, LANES))  # y, the stage value, k1, k2, k3, k4
-    scratch = _scratch(kp, model)  # type: ignore[name-defined]  # noqa: F821 (the model's, set by _build)
-    pos = np.empty(kp.Kin.shape[0] + kp.Kd.shape[0] + 2, dtype=np.int64)
-    live = np.zeros(LANES, dtype=np.bool_)
     for w in range(LANES):
         live[w] = first + w < B
     _fill_ring(ring, st, first, B, shared, varying, col)
@@ -318,6 +307,16 @@ def _chunk(
             break
 
 
+def _work(kp: KernelPlan, model: Any) -> Any:
+    """A chunk's arrays: the ring (L, N, LANES), the stage arrays (6, N, LANES: y, the stage value, k1 .. k4),
+    the read slots, the live lanes and the right-hand side's scratch (``_scratch``, the model's)."""
+    N = kp.Kin.shape[0] * kp.n
+    ring, st = np.empty((kp.L, N, LANES)), np.empty((6, N, LANES))
+    pos = np.empty(kp.Kin.shape[0] + kp.Kd.shape[0] + 2, dtype=np.int64)
+    scratch = _scratch(kp, model)  # type: ignore[name-defined]  # noqa: F821 (the model's, set by _build)
+    return ring, st, pos, np.zeros(LANES, dtype=np.bool_), scratch
+
+
 def _fill_ring(
     ring: np.ndarray, st: np.ndarray, first: int, B: int, shared: np.ndarray, varying: np.ndarray, col: np.ndarray
 ) -> None:
@@ -329,8 +328,9 @@ def _fill_ring(
         for s in range(back2 + 1):
             for c in range(N):
                 ring[(s - back2) % L, c, w] = shared[0, s, col[c]] if col[c] >= 0 else varying[hb, s, -1 - col[c]]
-    st[0] = ring[0]
-    st[1] = ring[0]
+    for c in range(N):
+        for w in range(LANES):
+            st[0, c, w] = st[1, c, w] = ring[0, c, w]
 
 
 def _save(out: np.ndarray, row: int, st: np.ndarray, slot: int, first: int, live: np.ndarray) -> None:
@@ -405,9 +405,10 @@ def _integrate(
     """RK4 over ``kp.nsteps`` steps for ``B`` trajectories, ``LANES`` at a time (:func:`_chunk`).
 
     The chunks are shared out over numba's threads (``numba.prange``; ``NUMBA_NUM_THREADS``, by
-    default one per core). Lanes and chunks do not interact, so the results do not depend on the
-    number of threads. Returns the saved states (B, S, N) (NaN from the first save after a blow-up),
-    the saved slopes (B, S, N) when ``save_dy`` (else an empty array), the blow-up flags and times.
+    default one per core; the one-lane Lur'e kernel runs them in order). Lanes and chunks do not
+    interact, so the results do not depend on the number of threads. Returns the saved states
+    (B, S, N) (NaN from the first save after a blow-up), the saved slopes (B, S, N) when ``save_dy``
+    (else an empty array), the blow-up flags and times.
     """
     S, N = kp.nsteps // kp.save_every + 1, kp.Kin.shape[0] * kp.n
     y_out = np.empty((B, S, N))
@@ -416,7 +417,8 @@ def _integrate(
     t_blow = np.full(B, np.nan)
     for chunk in numba.prange((B + LANES - 1) // LANES):
         first = np.int64(chunk) * LANES
-        _chunk(first, y_out, dy_out, blown, t_blow, shared, varying, col, kp, model)  # type: ignore[arg-type]
+        work = _work(kp, model)
+        _chunk(first, y_out, dy_out, blown, t_blow, shared, varying, col, kp, model, work)  # type: ignore[arg-type]
     return y_out, dy_out, blown, t_blow
 
 
@@ -450,7 +452,8 @@ def _rhs_user(
                     z[i] = st[1, zs + i, w] if Kin[b] == 0 else ring[pu, zs + i, w]
                 _user_alpha(z, u)  # type: ignore[name-defined]  # noqa: F821 (traced, set by _build)
             else:
-                u[:] = 0.0
+                for c in range(u.shape[0]):
+                    u[c] = 0.0
             for i in range(n):
                 x[i] = st[1, base + i, w]
             for j in range(k):
@@ -481,9 +484,10 @@ def _build(lanes: int, user: str, key: str) -> Any:
     ``_rhs`` are those of the width and model, under its own name (``_rhs_lure_16``, ``_chunk_1_<key>``,
     ...). The generated helpers are not cached themselves: they are compiled into their callers, which are.
     The stepper's parts that run at every stage (``_stages``, ``_rhs``, the Lur'e rows, the ring arithmetic)
-    are inlined into ``_chunk`` in numba's IR (``inline="always"``): as separate functions they made the
-    pendulum O1 loop 8x slower than the stepper written as one function (1.17 s against 0.14 s for 4800
-    steps), inlined 3.3x (0.35 s), at no more compile time (benchmarks/RESULTS.md, "The main job").
+    are inlined into ``_chunk`` in numba's IR (``inline="always"``), which is compiled without reference
+    counting (:func:`_chunk`). Batches run their chunks on numba's threads (``prange``), the Lur'e kernel's
+    16-lane width and every traced kernel; the one-lane Lur'e kernel (batches under 16) on one thread, which
+    keeps the compile that ``seqpred-verify reproduce`` waits for smaller.
     """
     space = dict(globals(), LANES=lanes)
     suffix = f"{lanes}_{key}" if user else f"{lanes}"
@@ -504,7 +508,7 @@ def _build(lanes: int, user: str, key: str) -> Any:
         exec(compile(user, f"<seqpred_verify traced model {key}>", "exec"), space, made)
         for name, func in made.items():
             space[name] = numba.njit(**options)(func)
-    names = ("_phi", "_back", "_ahead", "_positions", "_advance", "_lure_row", "_lure_input", "_lure_derivative")
+    names = ("_phi", "_back", "_ahead", "_positions", "_advance", "_lure_row")
     for name in names:
         jit(name, inline="always")
     jit("_fill_ring")
@@ -514,8 +518,9 @@ def _build(lanes: int, user: str, key: str) -> Any:
     jit(f"_rhs{model}", "_rhs", inline="always")
     jit("_stages", inline="always")
     jit("_blowups")
-    jit("_chunk", cache=True)
-    return jit("_integrate", cache=True, parallel=lanes > 1)  # a user kernel: one thread (compiles in a third less)
+    jit("_work")
+    jit("_chunk", cache=True, _nrt=False)
+    return jit("_integrate", cache=True, parallel=lanes > 1 or bool(user))
 
 
 def cache_state(kernel: Any) -> tuple[bool, str]:

@@ -67,7 +67,12 @@ class KernelPlan(NamedTuple):
 
 
 class LureModel(NamedTuple):
-    """The matrices of a Lur'e plant, linear controller and Luenberger observer (``fast.supports`` says when)."""
+    """The matrices of a Lur'e plant, linear controller and Luenberger observer (``fast.supports`` says when).
+
+    ``A`` and ``C`` are the structure's ``A`` ((k + 1, n, n)) and ``C`` ((k + 1, r, n)) stacked by rows:
+    ``A[j * n + i] = A_j[i]``, ``C[j * r + ri] = C_j[ri]``, so that the kernel reads every coefficient of
+    a 2-D array in place.
+    """
 
     A: np.ndarray
     Bm: np.ndarray

@@ -273,11 +273,23 @@ def _literal(v: Any) -> str:
     return repr(x) if np.isfinite(x) else ("np.inf" if x > 0 else "(-np.inf)")
 
 
+#: Constant exponents ``2 <= e <= _POW_MAX`` are written as integer powers: numba multiplies them out (``x ** 5``
+#: costs three multiplications, within a few ulp of numpy's ``pow``), where a float exponent calls libm's ``pow``
+#: (27 ns each against under 1 ns here, measured; scalar-cubic's ``f`` has three per call).
+_POW_MAX = 8
+
+
+def _small_int(v: Any) -> bool:
+    return not isinstance(v, Sym | bool | np.bool_) and float(v).is_integer() and 2 <= float(v) <= _POW_MAX
+
+
 def _expr(node: Sym, names: dict[int, str]) -> str:
     if node.op == "in":
         arg, idx = node.args
         return f"a{arg}[{', '.join(map(str, idx))}]" if idx else f"a{arg}[0]"
     a = [names[id(x)] if isinstance(x, Sym) else _literal(x) for x in node.args]
+    if node.op == "power" and _small_int(node.args[1]):
+        return f"({a[0]} ** {int(node.args[1])})"
     if node.op in _BINARY_OPS:
         return f"({a[0]} {_BINARY_OPS[node.op]} {a[1]})"
     if node.op == "negative":
