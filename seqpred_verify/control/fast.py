@@ -11,7 +11,8 @@ takes one of two right-hand sides:
 
 * ``engine="compiled"``: the user's own ``f``, ``alpha`` (and ``h``, ``F``), traced into scalar code
   (:mod:`seqpred_verify.integrate.trace`) and compiled into the kernel; the batch runs one trajectory
-  at a time on each of numba's threads.
+  after another on one thread (threads cost a third more compile time and gained nothing measurable on
+  the shared 2-core machine: :func:`seqpred_verify.integrate._lanes._build`).
 * ``engine="lure"``, its specialisation for a :func:`~seqpred_verify.model.system.lure_system` plant
   with sin/tanh/sat channels, a linear controller and a Luenberger observer: the matrices are kernel
   arguments, so one compilation per width serves every Lur'e system, and batches of 16 or more run 16

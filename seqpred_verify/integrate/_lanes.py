@@ -405,7 +405,7 @@ def _integrate(
     """RK4 over ``kp.nsteps`` steps for ``B`` trajectories, ``LANES`` at a time (:func:`_chunk`).
 
     The chunks are shared out over numba's threads (``numba.prange``; ``NUMBA_NUM_THREADS``, by
-    default one per core; the one-lane Lur'e kernel runs them in order). Lanes and chunks do not
+    default one per core; the one-lane kernels run them in order). Lanes and chunks do not
     interact, so the results do not depend on the number of threads. Returns the saved states
     (B, S, N) (NaN from the first save after a blow-up), the saved slopes (B, S, N) when ``save_dy``
     (else an empty array), the blow-up flags and times.
@@ -485,9 +485,10 @@ def _build(lanes: int, user: str, key: str) -> Any:
     ...). The generated helpers are not cached themselves: they are compiled into their callers, which are.
     The stepper's parts that run at every stage (``_stages``, ``_rhs``, the Lur'e rows, the ring arithmetic)
     are inlined into ``_chunk`` in numba's IR (``inline="always"``), which is compiled without reference
-    counting (:func:`_chunk`). Batches run their chunks on numba's threads (``prange``), the Lur'e kernel's
-    16-lane width and every traced kernel; the one-lane Lur'e kernel (batches under 16) on one thread, which
-    keeps the compile that ``seqpred-verify reproduce`` waits for smaller.
+    counting (:func:`_chunk`). The 16-lane Lur'e kernel runs its chunks on numba's threads (``prange``); the
+    one-lane kernels (the Lur'e one for batches under 16, every traced one) run one trajectory after another,
+    which keeps their compiles smaller (threads cost a third more). A traced kernel with threads measured no
+    gain on the shared 2-core machine (S1-plain, B = 1000: 3.81 s against 3.84 s) and 0.4 ms more at B = 1.
     """
     space = dict(globals(), LANES=lanes)
     suffix = f"{lanes}_{key}" if user else f"{lanes}"
@@ -520,7 +521,7 @@ def _build(lanes: int, user: str, key: str) -> Any:
     jit("_blowups")
     jit("_work")
     jit("_chunk", cache=True, _nrt=False)
-    return jit("_integrate", cache=True, parallel=lanes > 1 or bool(user))
+    return jit("_integrate", cache=True, parallel=lanes > 1)
 
 
 def cache_state(kernel: Any) -> tuple[bool, str]:
