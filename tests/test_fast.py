@@ -281,20 +281,26 @@ def test_lane_sin_split_and_accuracy():
     assert max(ulps) <= 2.0 and np.mean(ulps) <= 0.4, (max(ulps), np.mean(ulps))
 
 
-def test_batches_agree_with_single_runs_and_any_thread_count():
-    """8-lane chunks (B >= 4, a padded last chunk) against one-lane runs, and 1 thread against the default."""
+@pytest.mark.parametrize("engine", ["lure", "compiled"])
+def test_batches_agree_with_single_runs_and_any_thread_count(engine: str) -> None:
+    """16-lane chunks (B = 17: a full chunk and a padded one) against one-lane runs, and 1 thread against the
+    default, on the Lur'e kernel and on the traced kernel of the same loop written in plain numpy."""
     numba = pytest.importorskip("numba")
+    from seqpred_verify.control.plain import pendulum_plain
+
     rng = np.random.default_rng(5)
-    ex = get_example("pendulum-s1")
-    x0 = rng.normal(scale=0.5, size=(9, 2))
-    batch = simulate_fast(ex.design, x0, 0.0, T=10.0)
-    for b in (0, 4, 8):
-        alone = simulate_fast(ex.design, x0[b : b + 1], 0.0, T=10.0)
+    design = get_example("pendulum-s1").design if engine == "lure" else pendulum_plain("s1")
+    x0 = rng.normal(scale=0.5, size=(17, 2))
+    assert fast.lanes_for(len(x0)) == 16 and fast.lanes_for(1) == 1
+    batch = simulate(design, x0, 0.0, T=10.0, engine=engine)
+    assert batch.engine == engine
+    for b in (0, 8, 15, 16):
+        alone = simulate(design, x0[b : b + 1], 0.0, T=10.0, engine=engine)
         assert np.abs(batch.x[b] - alone.x[0]).max() <= 1e-12  # sin differs by <= 1 ulp between the two kernels
     saved = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
-        serial = simulate_fast(ex.design, x0, 0.0, T=10.0)
+        serial = simulate(design, x0, 0.0, T=10.0, engine=engine)
     finally:
         numba.set_num_threads(saved)
     np.testing.assert_array_equal(serial.x, batch.x)

@@ -50,9 +50,11 @@ from .result import ClosedLoopResult, finish
 __all__ = [
     "COMPILED_PHI",
     "supports",
+    "classify",
     "lure_reason",
     "traced_model",
     "traced_kernel_cached",
+    "lanes_for",
     "simulate_compiled",
     "TracedModel",
 ]
@@ -221,15 +223,21 @@ def supports(design: object) -> tuple[str, str]:
         Empty when an engine applies; otherwise the construct that blocked the trace, e.g.
         ``"f: a Python dict lookup or set keyed by a state value at mymod.py:12"``.
     """
+    found, why, _ = classify(design)
+    return found, why
+
+
+def classify(design: object) -> tuple[str, str, TracedModel | None]:
+    """:func:`supports` and, for ``"compiled"``, the traced model it made (so that one call traces once)."""
     if not isinstance(design, StateFeedbackDesign | OutputFeedbackDesign):
-        return "", f"{type(design).__name__} is not a StateFeedbackDesign or OutputFeedbackDesign"
+        return "", f"{type(design).__name__} is not a StateFeedbackDesign or OutputFeedbackDesign", None
     if not lure_reason(design):
-        return "lure", ""
+        return "lure", "", None
     try:
-        traced_model(design)
+        traced = traced_model(design)
     except TraceBlocked as exc:
-        return "", str(exc)
-    return "compiled", ""
+        return "", str(exc), None
+    return "compiled", "", traced
 
 
 def numba_available() -> bool:
@@ -281,16 +289,32 @@ def _lure_model(design: StateFeedbackDesign | OutputFeedbackDesign) -> LureModel
     return LureModel(f64(A2), f64(s.B), f64(s.E), f64(C2), phic, f64(design.controller.K), f64(Hm), f64(Lg))
 
 
-def traced_kernel_cached(design: StateFeedbackDesign | OutputFeedbackDesign) -> bool:
-    """Whether the traced kernel of ``design`` is ready without compiling: compiled in this process or held by
-    numba's on-disk cache (False when the design does not trace)."""
+def lanes_for(batch: int) -> int:
+    """The kernel width that runs ``batch`` trajectories: ``LANES`` from ``LANES`` trajectories on, else 1.
+
+    A smaller batch would gain under 2x from the lanes and pay their kernel's own cold compile (the reports'
+    batches of 13 run on the one-lane kernel, compiled once for all of them: benchmarks/RESULTS.md, "The main
+    job"). The Lur'e and the traced kernels both follow it.
+    """
+    from ..integrate._lanes import LANES
+
+    return LANES if batch >= LANES else 1
+
+
+def traced_kernel_cached(
+    design: StateFeedbackDesign | OutputFeedbackDesign, traced: TracedModel | None = None, batch: int = 1
+) -> bool:
+    """Whether the traced kernel of ``design`` for ``batch`` trajectories (:func:`lanes_for`) is ready without
+    compiling: compiled in this process or held by numba's on-disk cache (False when the design does not trace).
+    ``traced``: its traced model, if made already."""
     from ..integrate import _lanes
 
-    try:
-        traced = traced_model(design)
-    except TraceBlocked:
-        return False
-    kern = _lanes.kernel(1, traced.source, traced.key)
+    if traced is None:
+        try:
+            traced = traced_model(design)
+        except TraceBlocked:
+            return False
+    kern = _lanes.kernel(lanes_for(batch), traced.source, traced.key)
     return bool(kern.signatures) or _lanes.cache_state(kern)[0]
 
 
@@ -311,28 +335,28 @@ def simulate_compiled(
     engine: str,
     save_derivative: bool,
     blowup_threshold: float,
+    traced: TracedModel | None = None,
 ) -> ClosedLoopResult:
-    """Integrate the closed loop laid out by ``plan`` with the compiled kernel (``engine`` "lure" or "compiled")."""
+    """Integrate the closed loop laid out by ``plan`` with the compiled kernel (``engine`` "lure" or "compiled");
+    ``traced``: the design's traced model for "compiled", if :func:`classify` made it already."""
     from ..integrate import _lanes
 
     system = design.system
     kp = kernel_plan(plan, system.p, system.q, blowup_threshold)
     model: LureModel | UserModel
+    lanes = lanes_for(hist.batch)
     if engine == "lure":
-        # a batch fills at least one chunk of lanes, else it runs one trajectory at a time: a smaller batch would
-        # gain under 2x from the lanes and pay their kernel's own cold compile (the reports' batches of 13 run on
-        # the one-lane kernel, compiled once for all of them: benchmarks/RESULTS.md, "The main job")
-        lanes = _lanes.LANES if hist.batch >= _lanes.LANES else 1
         kern, model, label = _lanes.kernel(lanes), _lure_model(design), f"Lur'e systems ({lanes} lanes)"
     else:
-        traced = traced_model(design)
-        kern, model, label = _lanes.kernel(1, traced.source, traced.key), UserModel(0), repr(system.name)
+        traced = traced or traced_model(design)
+        kern, model = _lanes.kernel(lanes, traced.source, traced.key), UserModel(0)
+        label = f"{system.name!r} ({lanes} lanes)"
     if not kern.signatures:
         _announce(kern, label)
     back2 = kp.L - 3
     shared, varying, col = _history_values(hist, np.arange(-back2, 1) * (plan.h / 2))
     args = (shared, varying, col, hist.batch, save_derivative, kp, model)
-    y, dy, blown, t_blow = _lanes.run(kern, *args, lanes=engine == "lure")
+    y, dy, blown, t_blow = _lanes.run(kern, *args, lanes=lanes > 1)
     status = Status.BLOWUP if blown.any() else Status.SUCCESS
     message = f"{status.message} Step h = {plan.h:.6g}; every delay is a multiple of h ({engine} engine)."
     if blown.any():

@@ -70,7 +70,7 @@ def simulate(
         design, T=T, h=h, h_max=h_max, save_dt=save_dt, batch=hist.batch, save_derivative=save_derivative,
         plant_d=plant_d, plant_tau=plant_tau,
     )  # fmt: skip
-    kind = "numpy" if engine == "numpy" else _compiled_engine(design, plan, engine)
+    kind, traced = ("numpy", None) if engine == "numpy" else _compiled_engine(design, plan, engine, hist.batch)
     if kind == "numpy":
         return simulate_numpy(
             design, plan, hist, x_history, save_derivative=save_derivative, blowup_threshold=blowup_threshold
@@ -78,7 +78,7 @@ def simulate(
     try:
         return fast.simulate_compiled(
             design, plan, hist, x_history, engine=kind, save_derivative=save_derivative,
-            blowup_threshold=blowup_threshold,
+            blowup_threshold=blowup_threshold, traced=traced,
         )  # fmt: skip
     except Exception as exc:
         if engine != "auto" or not type(exc).__module__.startswith("numba"):
@@ -99,8 +99,11 @@ def _check_design(design: object) -> None:
         )
 
 
-def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: LoopPlan, engine: str) -> str:
-    """The compiled engine that runs ``design`` ("lure" or "compiled"), "numpy" for "auto" when none applies.
+def _compiled_engine(
+    design: StateFeedbackDesign | OutputFeedbackDesign, plan: LoopPlan, engine: str, batch: int
+) -> tuple[str, fast.TracedModel | None]:
+    """The compiled engine that runs ``design`` ("lure" or "compiled"), "numpy" for "auto" when none applies, and
+    the traced model when one was made (the design's functions are traced once per call).
 
     A Lur'e design runs on the Lur'e kernel unless ``engine="compiled"``: its two widths are compiled once for
     every Lur'e system (the matrices are arguments). A traced kernel is compiled per system (about a minute
@@ -108,15 +111,15 @@ def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: L
     ``"auto"`` runs it only once it is ready (compiled in this process, or in numba's on-disk cache from an
     earlier ``engine="compiled"`` run or ``seqpred-verify warmup DESIGN``); otherwise the numpy engine runs.
     """
-    found, why = _applicable(design, plan, engine)
+    found, why, traced = _applicable(design, plan, engine)
     if found and not fast.numba_available():
         found, why = "", "numba cannot be imported"
-    if found == "compiled" and engine == "auto" and not fast.traced_kernel_cached(design):
-        return "numpy"  # a traced kernel costs a compile of its own (about a minute cold): only on request
+    if found == "compiled" and engine == "auto" and not fast.traced_kernel_cached(design, traced, batch):
+        return "numpy", None  # a traced kernel costs a compile of its own (about a minute cold): only on request
     if found:
-        return found
+        return found, traced
     if engine == "auto":
-        return "numpy"
+        return "numpy", None
     raise InputError(
         "engine",
         engine,
@@ -125,17 +128,19 @@ def _compiled_engine(design: StateFeedbackDesign | OutputFeedbackDesign, plan: L
     )
 
 
-def _applicable(design: StateFeedbackDesign | OutputFeedbackDesign, plan: LoopPlan, engine: str) -> tuple[str, str]:
+def _applicable(
+    design: StateFeedbackDesign | OutputFeedbackDesign, plan: LoopPlan, engine: str
+) -> tuple[str, str, fast.TracedModel | None]:
     """The compiled engine ``engine`` asks for that integrates ``design`` on ``plan`` ("lure", "compiled"), or ``""``
-    and why none does; whether numba imports is not asked."""
-    found, why = fast.supports(design)
+    and why none does, with the traced model :func:`.fast.classify` made; whether numba imports is not asked."""
+    found, why, traced = fast.classify(design)
     if found == "lure" and engine == "compiled":
         found = "compiled"
     if engine == "lure" and found == "compiled":
         found, why = "", f"the Lur'e kernel does not apply: {fast.lure_reason(design)}"
     if found and not fast.aligned(plan):
         found, why = "", "the delays are not all multiples of one step (the compiled kernels read a half-step grid)"
-    return found, why
+    return found, why, traced
 
 
 def engine_for(
@@ -183,9 +188,9 @@ def warmup(names: list[str] | None = None) -> list[tuple[str, str, float]]:
     """Compile (or load from the on-disk cache) the kernels of the built-in examples or of users' designs.
 
     ``names``: built-in example names or ``module:factory`` / ``path.py:factory`` specs (:func:`load_example`),
-    default every built-in example. For a Lur'e design the Lur'e kernel in both widths (one trajectory, and 16
-    lanes for batches of 16 or more), for any other the traced kernel of its functions (which
-    ``engine="auto"`` then runs). Returns ``(name, engine, seconds)`` per kernel.
+    default every built-in example. For a Lur'e design the Lur'e kernel, for any other the traced kernel of its
+    functions (which ``engine="auto"`` then runs), each in both widths (one trajectory, and 16 lanes for batches
+    of 16 or more: :func:`.fast.lanes_for`). Returns ``(name, engine, seconds)`` per kernel.
     """
     import time
 
@@ -196,9 +201,8 @@ def warmup(names: list[str] | None = None) -> list[tuple[str, str, float]]:
     for name in names or list(EXAMPLES):
         ex = load_example(name)
         x0 = ex.x_history
-        lure = fast.supports(ex.design)[0] == "lure"
-        batches = [(1, "lure"), (LANES, "lure")] if lure else [(1, "compiled")]
-        for batch, engine in batches:
+        engine = "lure" if fast.supports(ex.design)[0] == "lure" else "compiled"
+        for batch in (1, LANES):
             xs = ConstantHistory(np.broadcast_to(x0(np.zeros(1))[:1, 0], (batch, ex.design.system.n)).copy())
             start = time.perf_counter()
             simulate(ex.design, xs, ex.z_history, T=min(ex.T, 2 * ex.design.window), engine=engine)

@@ -485,10 +485,12 @@ def _build(lanes: int, user: str, key: str) -> Any:
     ...). The generated helpers are not cached themselves: they are compiled into their callers, which are.
     The stepper's parts that run at every stage (``_stages``, ``_rhs``, the Lur'e rows, the ring arithmetic)
     are inlined into ``_chunk`` in numba's IR (``inline="always"``), which is compiled without reference
-    counting (:func:`_chunk`). The 16-lane Lur'e kernel runs its chunks on numba's threads (``prange``); the
-    one-lane kernels (the Lur'e one for batches under 16, every traced one) run one trajectory after another,
-    which keeps their compiles smaller (threads cost a third more). A traced kernel with threads measured no
-    gain on the shared 2-core machine (S1-plain, B = 1000: 3.81 s against 3.84 s) and 0.4 ms more at B = 1.
+    counting (:func:`_chunk`). The 16-lane kernels (Lur'e or traced, for batches of 16 or more) run their chunks on
+    numba's threads (``prange``); the one-lane kernels run one trajectory after another, which keeps their
+    compiles smaller (threads cost a third more). A one-lane traced kernel with threads measured no gain on the
+    shared 2-core machine (S1-plain, B = 1000: 3.81 s against 3.84 s) and 0.4 ms more at B = 1; the 16-lane
+    traced kernel runs S1-plain's B = 1000 in 2.36 ms per trajectory against the one-lane kernel's 5.09 ms, with
+    the same bits (load 1; its cold compile 34 s).
     """
     space = dict(globals(), LANES=lanes)
     suffix = f"{lanes}_{key}" if user else f"{lanes}"
