@@ -225,10 +225,15 @@ def _bounds_section(data: dict[str, Any]) -> list[Block]:
     cert = next((c for c in data["checks"] if c["id"] == "m.certified"), None)
     if cert is not None:
         ev, m = cert["evidence"], data["example"]["parameters"]["m"]
-        condition = (
-            f"the cascade certifies it (robust lower limit m = {_num(ev.get('lower_limit'))}, a growing switching "
-            f"signal; no certificate of the LMI class at m = {_num(ev.get('obstruction_limit'))}, a small-gain witness)"
-        )
+        brackets = [
+            f"{what} at m = {ev[key]}"
+            for key, what in (
+                ("lower_limit", "robust lower limit (a slope signal makes a stage block grow)"),
+                ("obstruction_limit", "no certificate of the LMI class (a small-gain witness)"),
+            )
+            if ev.get(key) is not None
+        ]
+        condition = "the cascade certifies it" + (f" ({'; '.join(brackets)})" if brackets else "")
         met = _num(m >= ev["m"]) if ev.get("m") is not None else "n/a"
         rows.append(("certified", "whole-loop cascade certificate", condition, "", _num(ev.get("m")), met))
         out.append(Paragraph(f"Certified minimal m: {cert['message']}"))
