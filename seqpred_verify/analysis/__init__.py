@@ -20,32 +20,4 @@ if TYPE_CHECKING:  # the real imports, for mypy and the documentation; at run ti
         stage_errors,
     )
 
-_MODULES = {
-    ".envelope": ("EnvelopeFit", "fit_envelope"),
-    ".stages": (
-        "ExactRates",
-        "InequalityCheck",
-        "StageErrors",
-        "Violations",
-        "check_stage_inequalities",
-        "check_stage_inequality",
-        "exact_stage_rates",
-        "stage_errors",
-    ),
-}
-"""Each public name's module: :func:`seqpred_verify._lazy.attach` imports it on first access."""
-
-__getattr__, __dir__ = attach(__name__, {name: mod for mod, names in _MODULES.items() for name in names})
-
-__all__ = [
-    "EnvelopeFit",
-    "ExactRates",
-    "InequalityCheck",
-    "StageErrors",
-    "Violations",
-    "check_stage_inequalities",
-    "check_stage_inequality",
-    "exact_stage_rates",
-    "fit_envelope",
-    "stage_errors",
-]
+__getattr__, __dir__, __all__ = attach(__name__, __file__)
