@@ -13,7 +13,7 @@ found on a ladder: our step h = 0.1/j, JiTCDDE's rtol = 1e-4 .. 1e-12 (atol = rt
 
 * ours, single trajectory: the whole ``simulate`` call (history, kernel, packaging), best of 5;
 * ours, B = 1000: one ``simulate`` call on 1000 random constant histories, divided by 1000 (one
-  run: it lasts seconds);
+  run: it lasts seconds; after a call on 16 trajectories, so that the 16-lane kernel's compile is not in it);
 * JiTCDDE: the integration only (module loaded, past set, discontinuities, steps), best of 3. It
   integrates one trajectory per call, so its time per trajectory is the same for B = 1 and B = 1000.
 
@@ -128,6 +128,8 @@ def time_ours(case: str, h: float, B: int, repeat: int) -> float:
     design, x0, _, _ = loop(case)
     base = x0(np.zeros(1))[0, 0]
     xh = None if B == 1 else ConstantHistory(base + 0.2 * np.random.default_rng(1).standard_normal((B, base.size)))
+    if B >= 16:  # compile (or load) the 16-lane kernel outside the timing: its first call would include it
+        ours(case, h, ConstantHistory(np.tile(base, (16, 1))))
     return best_time(lambda: ours(case, h, xh), repeat, min_total=0.2) / B
 
 
