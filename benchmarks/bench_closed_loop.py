@@ -260,7 +260,7 @@ def scaling(quick: bool) -> str:
         Bb = 32
         xb = batch_histories(Bb)
         fb = best_time(lambda d=design, x=xb: simulate_fast(d, x, [0.2, 0.1], T=T, h=0.01), 1) / Bb
-        npy = best_time(lambda d=design, x=xh: simulate(d, x, [0.2, 0.1], T=10.0, h=0.01), 1) * 3
+        npy = best_time(lambda d=design, x=xh: simulate(d, x, [0.2, 0.1], T=10.0, h=0.01, engine="numpy"), 1) * 3
         stages = 4 * 3000 * (m + 1)
         rows.append(
             (

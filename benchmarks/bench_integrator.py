@@ -12,6 +12,7 @@ Run:  OPENBLAS_NUM_THREADS=1 PYTHONPATH=. python benchmarks/bench_integrator.py 
 from __future__ import annotations
 
 import argparse
+import functools
 import time
 from collections.abc import Callable, Sequence
 
@@ -54,7 +55,7 @@ def design_for(m: int):
 
 def throughput(path: str, m: int, B: int, seconds: float, repeat: int) -> tuple[float, int]:
     """State-steps per second of ``path`` ("numpy" or "fast") and the number of steps timed."""
-    sim = simulate if path == "numpy" else simulate_fast
+    sim = functools.partial(simulate, engine="numpy") if path == "numpy" else simulate_fast  # "auto" would compile
     design, xh = design_for(m), batch_histories(B)
     N = 2 * (m + 1)
     pilot = 20
