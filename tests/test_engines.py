@@ -242,10 +242,51 @@ def test_traced_integer_powers_are_products_within_a_few_ulp_of_numpy():
     run = numba.njit(space["_p"])
     x = np.random.default_rng(7).uniform(-4.0, 4.0, 200)
     x[:100] = np.abs(x[:100])  # 2.5 only on positive inputs (negative ones give NaN in both)
-    out = np.empty(3)
-    for v in x:
-        run(np.array([v]), out)
-        ref = np.array([v**3.0, v**5.0, v**2.5 if v >= 0 else np.nan])
-        assert np.allclose(out[:2], ref[:2], rtol=1e-15, atol=0.0)
-        if v >= 0:
-            assert out[2] == ref[2]
+    S = np.empty((4, 200))  # the argument in row 0, the results in rows 1-3, the points on the last axis
+    S[0] = x
+    assert run(S, 0, 200) == 0  # no sine, so nothing to re-run
+    out = S[1:]
+    assert np.allclose(out[0], x**3.0, rtol=1e-15, atol=0.0) and np.allclose(out[1], x**5.0, rtol=1e-15, atol=0.0)
+    assert np.allclose(out[2, :100], x[:100] ** 2.5, rtol=1e-15, atol=0.0) and np.isnan(out[2, 100:][x[100:] < 0]).all()
+
+
+def test_traced_sine_falls_back_to_libm_beyond_the_polynomial_range():
+    """The traced kernels' sine is a polynomial with an exact argument reduction up to 2^20 pi / 2 (about 1.6e6);
+    a call that meets a larger argument runs again with libm's. With ``sin(x + 1e9)`` (reduction error of the
+    polynomial about 1e-7 there) the compiled and numpy engines agree to 1e-11 in one lane and in 16 lanes, and
+    ``sin(x + 0.5)`` (the polynomial's range) agrees to 1e-12."""
+    for offset, tol in ((1e9, 1e-11), (0.5, 1e-12)):
+        system = RetardedSystem(f=lambda x, xd, u, c=offset: -x + 0.3 * np.sin(x + c) + u, n=1, p=1, name=f"s{offset}")
+        design = state_feedback(system, Controller(lambda x: -x, name="-x"), d=0.2, L_f=1.3, m=2)
+        x0 = ConstantHistory(np.linspace(-1.0, 1.0, 17)[:, None])
+        for hist in (ConstantHistory([0.7]), x0):
+            a, b = (simulate(design, hist, T=3.0, h=0.01, engine=e) for e in ("compiled", "numpy"))
+            assert a.engine == "compiled" and np.abs(a.raw.y - b.raw.y).max() <= tol
+
+
+_LIMIT = 10.0
+
+
+def _clipped(x: np.ndarray, xd: np.ndarray, u: np.ndarray) -> np.ndarray:
+    return np.clip(-x + u, -_LIMIT, _LIMIT)
+
+
+def test_traced_model_is_cached_by_what_the_functions_read():
+    """``traced_model`` traces a design's plain functions once: a second call returns the same model, and a
+    change of a module constant the function reads (a clip level that the random probes never reach) gives a
+    new trace, so the compiled run keeps matching the numpy engine (1e-12) before and after the change."""
+    global _LIMIT
+    design = state_feedback(
+        RetardedSystem(f=_clipped, n=1, p=1, name="clipped"), Controller(lambda x: -x, name="-x"), d=0.2, L_f=1.0, m=2
+    )
+    first = fast.traced_model(design)
+    assert fast.traced_model(design) is first and "10.0" in first.source
+    try:
+        for limit in (10.0, 0.5):
+            _LIMIT = limit
+            a, b = (simulate(design, [3.0], T=2.0, h=0.01, save_dt=0.01, engine=e) for e in ("compiled", "numpy"))
+            assert np.abs(a.raw.y - b.raw.y).max() <= 1e-12
+            assert (np.abs(np.diff(a.raw.y[0, :, 0])) <= limit * 0.01 * 1.0001).all()  # the clip binds at 0.5
+        assert fast.traced_model(design) is not first and "0.5" in fast.traced_model(design).source
+    finally:
+        _LIMIT = 10.0

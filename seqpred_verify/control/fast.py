@@ -9,10 +9,10 @@ inside the step (Section II), blow-up detection per trajectory at the end of eve
 request, the stage-1 slopes (``save_derivative``). One stepper (:func:`seqpred_verify.integrate._lanes._chunk`)
 takes one of two right-hand sides:
 
-* ``engine="compiled"``: the user's own ``f``, ``alpha`` (and ``h``, ``F``), traced into scalar code
-  (:mod:`seqpred_verify.integrate.trace`) and compiled into the kernel; the batch runs one trajectory
-  after another on one thread (threads cost a third more compile time and gained nothing measurable on
-  the shared 2-core machine: :func:`seqpred_verify.integrate._lanes._build`).
+* ``engine="compiled"``: the user's own ``f``, ``alpha`` (and ``h``, ``F``), traced into a loop over
+  columns (:mod:`seqpred_verify.integrate.trace`) and compiled into the kernel, where each function runs
+  once per stage for every predictor block (and, in batches of 16 or more, 16 trajectories at a time on
+  numba's threads: :func:`lanes_for`) in vector instructions.
 * ``engine="lure"``, its specialisation for a :func:`~seqpred_verify.model.system.lure_system` plant
   with sin/tanh/sat channels, a linear controller and a Luenberger observer: the matrices are kernel
   arguments, so one compilation per width serves every Lur'e system, and batches of 16 or more run 16
@@ -30,13 +30,14 @@ import functools
 import hashlib
 import inspect
 import sys
+import types
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..integrate.kernel_args import KernelPlan, LureModel, UserModel
+from ..integrate.kernel_args import KernelPlan, LureModel, UserModel, work_rows
 from ..integrate.result import DDEResult, Status
 from ..integrate.ring import ReadPlan
 from ..integrate.tableau import RK4
@@ -147,21 +148,71 @@ class TracedModel:
     key: str
 
 
-def _probe_check(name: str, func: Callable[..., Any], traced: TracedFunction) -> None:
-    """Raise :class:`TraceBlocked` unless the traced code reproduces ``func`` on seeded random inputs."""
+def _probes(traced: TracedFunction) -> tuple[np.ndarray, ...]:
+    """Seeded random arguments of ``traced`` (five points, the batch axis first)."""
     rng = np.random.default_rng(2024)
-    args = [rng.standard_normal((5, *s)) for s in traced.inputs]
-    ref = np.asarray(func(*args), dtype=float)
-    run = traced.python()
-    got = np.empty((5, traced.n_out))
-    for i in range(5):
-        run(*(a[i] for a in args), got[i])
-    diff = np.abs(got - ref)
-    if not np.all(diff <= PROBE_RTOL * np.maximum(1.0, np.abs(ref))):
+    return tuple(rng.standard_normal((5, *s)) for s in traced.inputs)
+
+
+def _agrees(func: Callable[..., Any], args: tuple[np.ndarray, ...], expected: np.ndarray) -> float:
+    """0 when ``func(*args)`` equals ``expected`` to :data:`PROBE_RTOL`, else the largest difference (NaN counts)."""
+    try:
+        diff = np.abs(np.asarray(func(*args), dtype=float).reshape(expected.shape) - expected)
+    except Exception:  # noqa: BLE001 (whatever it raises, it no longer computes what was traced)
+        return float("inf")
+    return 0.0 if np.all(diff <= PROBE_RTOL * np.maximum(1.0, np.abs(expected))) else float(np.nanmax(diff))
+
+
+def _probe_check(name: str, func: Callable[..., Any], traced: TracedFunction) -> np.ndarray:
+    """The traced code's values at :func:`_probes`; raise :class:`TraceBlocked` unless ``func`` gives the same."""
+    args = _probes(traced)
+    got = traced.evaluate(*args)
+    worst = _agrees(func, args, got)
+    if worst:
         raise TraceBlocked(
-            f"a result that the trace does not reproduce on random inputs (max difference {np.nanmax(diff):.3g}): "
+            f"a result that the trace does not reproduce on random inputs (max difference {worst:.3g}): "
             f"{name} depends on something besides its arguments (random numbers, global state, a branch)"
         )
+    return got
+
+
+#: Traced models by the fingerprints of the functions and the shapes they were traced at (the last 64): each
+#: entry holds the model and per function the probe arguments with the traced code's values there.
+_Probe = tuple[tuple[np.ndarray, ...], np.ndarray]
+_TRACED: dict[tuple[Any, ...], tuple[TracedModel, list[_Probe]]] = {}
+_TRACED_MAX = 64
+
+
+class _Unknown(Exception):
+    """A value whose state :func:`_fingerprint` cannot capture."""
+
+
+def _freeze(value: Any, depth: int) -> Any:
+    """A hashable copy of what a traced function can read from ``value`` (numbers, strings, arrays, tuples and
+    lists of them, plain functions by :func:`_fingerprint`, modules and builtins by identity)."""
+    if value is None or isinstance(value, bool | int | float | complex | str | bytes | np.number | np.bool_):
+        return (type(value), repr(value))  # repr: -0.0 and 0.0 differ
+    if isinstance(value, np.ndarray):
+        return (value.dtype.str, value.shape, value.tobytes())
+    if isinstance(value, tuple | list):
+        return (type(value), tuple(_freeze(v, depth) for v in value))
+    if isinstance(value, types.ModuleType | types.BuiltinFunctionType | np.ufunc | type):
+        return (type(value), id(value))
+    if isinstance(value, types.FunctionType) and depth < 4:
+        return _fingerprint(value, depth + 1)
+    raise _Unknown
+
+
+def _fingerprint(func: Any, depth: int = 0) -> tuple[Any, ...]:
+    """What a plain function computes with besides its arguments: its code, defaults, closure cells and the
+    globals its code names (recursively for the functions among them); :class:`_Unknown` for anything else."""
+    if not isinstance(func, types.FunctionType):
+        raise _Unknown
+    code, names = func.__code__, func.__code__.co_names
+    cells = tuple(_freeze(c.cell_contents, depth) for c in func.__closure__ or ())
+    defaults = _freeze(func.__defaults__, depth), _freeze(sorted((func.__kwdefaults__ or {}).items()), depth)
+    glob = tuple((name, _freeze(func.__globals__[name], depth)) for name in names if name in func.__globals__)
+    return (code.co_code, code.co_consts, names, defaults, cells, glob)
 
 
 def _kernel_source() -> str:
@@ -180,33 +231,55 @@ def _kernel_digest() -> str:
 def traced_model(design: StateFeedbackDesign | OutputFeedbackDesign) -> TracedModel:
     """Trace the design's ``f``, ``alpha`` (and ``h``, ``F``) into the kernel's ``_user_*`` functions.
 
+    Plain functions are traced once per process (the last 64 sets): a later call with the same fingerprint (the
+    code, defaults, closure cells and the globals the code names, recursively through the functions among them:
+    a changed gain in a closure or a module constant is a new fingerprint) also re-checks each function against
+    the traced code's values on the seeded probes; other callables (bound methods, callable objects, closures
+    over objects) are traced on every call.
+
     Raises :class:`TraceBlocked` with ``"<function>: <construct> at <file>:<line>"`` when one cannot be traced.
     """
     system = design.system
     n, k, p, q = system.n, system.k, system.p, system.q
-    parts: list[tuple[str, str, Callable[..., Any], list[tuple[int, ...]], int]] = [
-        ("f", "_user_f", system.f, [(n,), (k, n), (p,)], n),
-        ("alpha", "_user_alpha", design.controller.alpha, [(n,)], p),
+    rx, rxd, ru, ry, rz, ro, _ = work_rows(n, k, p, q)
+    parts: list[tuple[str, str, Callable[..., Any], list[tuple[int, ...]], int, tuple[int, ...], int]] = [
+        ("f", "_user_f", system.f, [(n,), (k, n), (p,)], n, (rx, rxd, ru), ro),
+        ("alpha", "_user_alpha", design.controller.alpha, [(n,)], p, (rz,), ru),
     ]
     if isinstance(design, OutputFeedbackDesign):
         assert system.h is not None
         parts += [
-            ("h", "_user_h", system.h, [(n,)], q),
-            ("F", "_user_F", design.observer.F, [(n,), (k, n), (p,), (q,)], n),
+            ("h", "_user_h", system.h, [(n,)], q, (rz,), ry),
+            ("F", "_user_F", design.observer.F, [(n,), (k, n), (p,), (q,)], n, (rx, rxd, ru, ry), ro),
         ]
-    sources = []
-    for label, name, func, shapes, n_out in parts:
+    funcs = tuple(part[2] for part in parts)
+    try:
+        cache_key: tuple[Any, ...] | None = (*map(_fingerprint, funcs), n, k, p, q)
+    except _Unknown:  # a bound method, a callable object, a closure over an object: traced on every call
+        cache_key = None
+    hit = _TRACED.get(cache_key) if cache_key is not None else None
+    if hit is not None:
+        if not any(_agrees(func, args, values) for func, (args, values) in zip(funcs, hit[1], strict=True)):
+            return hit[0]
+    sources: list[str] = []
+    checks: list[_Probe] = []
+    for label, name, func, shapes, n_out, rows, out_row in parts:
         try:
-            traced = trace(func, name, shapes, n_out)
-            _probe_check(label, func, traced)
+            traced = trace(func, name, shapes, n_out, rows, out_row)
+            checks.append((_probes(traced), _probe_check(label, func, traced)))
         except TraceBlocked as exc:
             raise TraceBlocked(f"{label}: {exc.construct}", exc.where) from None
         sources.append(traced.source)
     if not isinstance(design, OutputFeedbackDesign):
-        sources += ["def _user_h(a0, out):\n    pass\n", "def _user_F(a0, a1, a2, a3, out):\n    pass\n"]
+        sources += [f"def {name}(S, w0, w1):\n    return 0\n" for name in ("_user_h", "_user_F")]
     source = "\n".join(sources)
     key = hashlib.sha256((source + _kernel_digest()).encode()).hexdigest()[:16]
-    return TracedModel(source, key)
+    model = TracedModel(source, key)
+    if cache_key is not None:
+        if len(_TRACED) >= _TRACED_MAX:
+            del _TRACED[next(iter(_TRACED))]
+        _TRACED[cache_key] = (model, checks)
+    return model
 
 
 def supports(design: object) -> tuple[str, str]:
@@ -249,6 +322,7 @@ def numba_available() -> bool:
     return True
 
 
+@functools.lru_cache(maxsize=64)
 def _read_plans(plan: LoopPlan) -> tuple[ReadPlan, ...]:
     return tuple(ReadPlan.build(g, plan.h, plan.N) for g in _lags(plan))
 
@@ -315,7 +389,7 @@ def traced_kernel_cached(
         except TraceBlocked:
             return False
     kern = _lanes.kernel(lanes_for(batch), traced.source, traced.key)
-    return bool(kern.signatures) or _lanes.cache_state(kern)[0]
+    return bool(kern.overloads) or _lanes.cache_state(kern)[0]
 
 
 def _announce(kern: Any, label: str) -> None:
@@ -351,7 +425,7 @@ def simulate_compiled(
         traced = traced or traced_model(design)
         kern, model = _lanes.kernel(lanes, traced.source, traced.key), UserModel(0)
         label = f"{system.name!r} ({lanes} lanes)"
-    if not kern.signatures:
+    if not kern.overloads:
         _announce(kern, label)
     back2 = kp.L - 3
     shared, varying, col = _history_values(hist, np.arange(-back2, 1) * (plan.h / 2))

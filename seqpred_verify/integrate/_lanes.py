@@ -12,9 +12,12 @@ structure the kernel covers, in both widths.
 
 One source, two widths: :func:`_build` compiles this module's functions over lane-wise helpers
 generated for ``LANES`` lanes (batches of ``LANES`` trajectories or more; the last chunk is
-padded) or for one lane (smaller batches, one trajectory at a time). The widths differ in one
-place: sin is a vectorisable polynomial (:func:`_sin1`) in lanes, libm's in one lane, so a
-trajectory run alone and in a batch agree to a few ulp of sin, not bit for bit (tested: 1e-12).
+padded) or for one lane (smaller batches, one trajectory at a time). In the Lur'e kernel the widths
+differ in one place: sin is a vectorisable polynomial (:func:`_sin1`) in lanes, libm's in one lane,
+so a trajectory run alone and in a batch agree to a few ulp of sin, not bit for bit (tested: 1e-12).
+The traced kernels (:func:`_rhs_user`) evaluate a user's functions once per stage for every block and
+lane together, in one loop over columns that LLVM's loop vectoriser compiles to vector instructions,
+with the polynomial sine in both widths (libm's where an argument lies outside its range).
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import llvmlite.binding as llvm  # numba's own dependency
 import numba
 import numpy as np
 
-from .kernel_args import KernelPlan, LureModel
+from .kernel_args import KernelPlan, LureModel, work_rows
 
 __all__ = ["LANES", "kernel", "run", "cache_state"]
 
@@ -130,6 +133,16 @@ def _lanewise(lanes: int, space: dict[str, Any]) -> tuple[Callable[..., Any], ..
 (_zero, _load, _axpy, _add, _coupling, _combine, _sin_poly, _sin_libm, _tanh, _sat, _store, _within) = _lanewise(
     LANES, globals()
 )
+
+
+def _sin_libm1(x: float) -> float:
+    """libm's sine (the traced functions' ``_sin`` when :func:`_far` counted an argument outside :func:`_sin1`'s)."""
+    return math.sin(x)
+
+
+def _no_far(x: float) -> int:
+    """0: libm's sine covers every argument."""
+    return 0
 
 
 def _phi(code: int, x: tuple[float, ...]) -> tuple[float, ...]:
@@ -423,53 +436,84 @@ def _integrate(
 
 
 def _scratch_user(kp: KernelPlan, model: Any) -> Any:
-    """Work arrays of :func:`_rhs_user`: one block's state, delayed states, input, output, slope, and a spare."""
-    n, k, q = kp.n, kp.Kd.shape[0], max(kp.q, 1)
-    return (np.empty(n), np.empty((k, n)), np.empty(kp.p), np.empty(q), np.empty(n), np.empty(n))
+    """The work matrix of :func:`_rhs_user`: the rows of :func:`~.kernel_args.work_rows`, one column per block and
+    lane (``b * LANES + w``)."""
+    return np.empty((work_rows(kp.n, kp.Kd.shape[0], kp.p, kp.q)[-1], kp.Kin.shape[0] * LANES))
+
+
+def _far(x: float) -> int:
+    """1 when :func:`_sin1` does not cover ``x`` (``|x| > 1e5`` or not finite), else 0."""
+    return 0 if abs(x) <= _SIN_REDUCED else 1
 
 
 def _rhs_user(
-    st: np.ndarray, slot: int, ring: np.ndarray, pos: np.ndarray, kp: KernelPlan, model: Any, scratch: Any
+    st: np.ndarray, slot: int, ring: np.ndarray, pos: np.ndarray, kp: KernelPlan, model: Any, S: np.ndarray
 ) -> None:
-    """The closed loop of a user's compiled ``f``, ``alpha`` (and ``h``, ``F``) at one stage, lane by lane.
+    """The closed loop of a user's compiled ``f``, ``alpha`` (and ``h``, ``F``) at one stage: one call of each
+    function for every block and lane together.
 
     As in :mod:`seqpred_verify.control.closedloop`: block ``b`` gets ``u = alpha(z(t - D_b))`` of the
     last block (0 for a read before t = 0), ``f`` for the plant and every state-feedback predictor, ``F``
     with ``y = h(x(t - tau))`` for the observer and ``y = h(X_b)`` for the output-feedback predictors,
-    then the coupling ``- gain (X_b(t - spacing) - X_{b-1}(t))`` from block ``c0`` on. ``_user_f``,
-    ``_user_alpha``, ``_user_h`` and ``_user_F`` are the traced functions (:mod:`.trace`).
+    then the coupling ``- gain (X_b(t - spacing) - X_{b-1}(t))`` from block ``c0`` on. The blocks' values
+    are gathered into the work matrix ``S`` (:func:`_scratch_user`), so that each traced function
+    (:mod:`.trace`: ``_user_f``, ``_user_alpha``, ``_user_h``, ``_user_F``, set by :func:`_build`) runs
+    one vectorised loop over all of them. Their sine is :func:`_sin1`; a call that meets an argument
+    outside its range (its return value) is run again with libm's (``_user_f_libm``, ...). The column
+    bounds are unsigned: numba then indexes without a wraparound test, and LLVM's loads stay contiguous.
     """
-    x, xd, u, y, out, z = scratch
     Kin, n = kp.Kin, kp.n
     nb, k = Kin.shape[0], kp.Kd.shape[0]
-    zs = (nb - 1) * n
+    rx, rxd, ru, _, rz, ro, _ = work_rows(n, k, kp.p, kp.q)
+    zs, W = (nb - 1) * n, nb * LANES
     ps, pt = pos[nb + k], pos[nb + k + 1]
-    for w in range(LANES):
-        for b in range(nb):
-            base, pu = b * n, pos[b]
-            if Kin[b] == 0 or pu >= 0:
-                for i in range(n):
-                    z[i] = st[1, zs + i, w] if Kin[b] == 0 else ring[pu, zs + i, w]
-                _user_alpha(z, u)  # type: ignore[name-defined]  # noqa: F821 (traced, set by _build)
+    zero, Wu = np.uint64(0), np.uint64(W)
+    for b in range(nb):
+        base, c, pu = b * n, b * LANES, pos[b]
+        for i in range(n):
+            for w in range(LANES):
+                S[rx + i, c + w] = st[1, base + i, w]
+            if Kin[b] == 0:
+                for w in range(LANES):
+                    S[rz + i, c + w] = st[1, zs + i, w]
+            elif pu >= 0:
+                for w in range(LANES):
+                    S[rz + i, c + w] = ring[pu, zs + i, w]
             else:
-                for c in range(u.shape[0]):
-                    u[c] = 0.0
-            for i in range(n):
-                x[i] = st[1, base + i, w]
+                for w in range(LANES):
+                    S[rz + i, c + w] = 0.0
             for j in range(k):
-                for i in range(n):
-                    xd[j, i] = ring[pos[nb + j], base + i, w]
-            if b == 0 or kp.obs_blk < 0:
-                _user_f(x, xd, u, out)  # type: ignore[name-defined]  # noqa: F821 (traced, set by _build)
-            else:
-                if b == kp.obs_blk:
-                    for i in range(n):
-                        z[i] = ring[pt, i, w]
-                _user_h(z if b == kp.obs_blk else x, y)  # type: ignore[name-defined]  # noqa: F821 (traced, set by _build)
-                _user_F(x, xd, u, y, out)  # type: ignore[name-defined]  # noqa: F821 (traced, set by _build)
+                for w in range(LANES):
+                    S[rxd + j * n + i, c + w] = ring[pos[nb + j], base + i, w]
+    if _user_alpha(S, zero, Wu):  # type: ignore[name-defined]  # noqa: F821 (traced, set by _build)
+        _user_alpha_libm(S, zero, Wu)  # type: ignore[name-defined]  # noqa: F821
+    for b in range(nb):
+        if Kin[b] != 0 and pos[b] < 0:  # u = 0 before t = 0
+            for ci in range(kp.p):
+                for w in range(LANES):
+                    S[ru + ci, b * LANES + w] = 0.0
+    plant = Wu if kp.obs_blk < 0 else np.uint64(LANES)  # the columns of f: every block, or the plant's
+    if _user_f(S, zero, plant):  # type: ignore[name-defined]  # noqa: F821
+        _user_f_libm(S, zero, plant)  # type: ignore[name-defined]  # noqa: F821
+    if plant < Wu:  # output feedback: h of x(t - tau) for the observer, of X_b for the predictors, then F
+        for b in range(1, nb):
             for i in range(n):
-                coupling = kp.gain * (ring[ps, base + i, w] - st[1, base - n + i, w]) if b >= kp.c0 else 0.0
-                st[slot, base + i, w] = out[i] - coupling if b >= kp.c0 else out[i]
+                for w in range(LANES):
+                    S[rz + i, b * LANES + w] = ring[pt, i, w] if b == kp.obs_blk else S[rx + i, b * LANES + w]
+        if _user_h(S, plant, Wu):  # type: ignore[name-defined]  # noqa: F821
+            _user_h_libm(S, plant, Wu)  # type: ignore[name-defined]  # noqa: F821
+        if _user_F(S, plant, Wu):  # type: ignore[name-defined]  # noqa: F821
+            _user_F_libm(S, plant, Wu)  # type: ignore[name-defined]  # noqa: F821
+    for b in range(nb):
+        base, c = b * n, b * LANES
+        for i in range(n):
+            if b >= kp.c0:
+                for w in range(LANES):
+                    coupling = kp.gain * (ring[ps, base + i, w] - st[1, base - n + i, w])
+                    st[slot, base + i, w] = S[ro + i, c + w] - coupling
+            else:
+                for w in range(LANES):
+                    st[slot, base + i, w] = S[ro + i, c + w]
 
 
 def _build(lanes: int, user: str, key: str) -> Any:
@@ -487,10 +531,9 @@ def _build(lanes: int, user: str, key: str) -> Any:
     are inlined into ``_chunk`` in numba's IR (``inline="always"``), which is compiled without reference
     counting (:func:`_chunk`). The 16-lane kernels (Lur'e or traced, for batches of 16 or more) run their chunks on
     numba's threads (``prange``); the one-lane kernels run one trajectory after another, which keeps their
-    compiles smaller (threads cost a third more). A one-lane traced kernel with threads measured no gain on the
-    shared 2-core machine (S1-plain, B = 1000: 3.81 s against 3.84 s) and 0.4 ms more at B = 1; the 16-lane
-    traced kernel runs S1-plain's B = 1000 in 2.36 ms per trajectory against the one-lane kernel's 5.09 ms, with
-    the same bits (load 1; its cold compile 34 s).
+    compiles smaller (threads cost a third more). The traced functions are compiled twice, over the polynomial
+    sine and over libm's (:func:`_rhs_user`), and called, not inlined: inlined into the stage loop they measured
+    no faster at B = 1 and 9% slower at B = 64 (S1-plain, interleaved runs). Times: benchmarks/RESULTS.md.
     """
     space = dict(globals(), LANES=lanes)
     suffix = f"{lanes}_{key}" if user else f"{lanes}"
@@ -503,14 +546,19 @@ def _build(lanes: int, user: str, key: str) -> Any:
         space[alias or name] = numba.njit(**options, **extra)(clone)
         return space[alias or name]
 
-    jit("_sin1")
+    jit("_sin1", inline="always" if user else "never")
     for name, func in zip((*_LANEWISE, "_store", "_within"), _lanewise(lanes, space), strict=True):
         space[name] = numba.njit(func)
-    if user:
-        made: dict[str, Any] = {}
-        exec(compile(user, f"<seqpred_verify traced model {key}>", "exec"), space, made)
-        for name, func in made.items():
-            space[name] = numba.njit(**options)(func)
+    if user:  # the traced functions over the polynomial sine, and again over libm's (see _rhs_user)
+        poly = dict(space, _sin=space["_sin1"], _far=numba.njit(inline="always")(_far))
+        libm = dict(space, _sin=numba.njit(inline="always")(_sin_libm1), _far=numba.njit(inline="always")(_no_far))
+        for variant, suffix_ in ((poly, ""), (libm, "_libm")):
+            made: dict[str, Any] = {}
+            exec(compile(user, f"<seqpred_verify traced model {key}{suffix_}>", "exec"), variant, made)
+            for name, func in made.items():
+                clone = types.FunctionType(func.__code__, variant, f"{name}{suffix_}_{suffix}")
+                space[f"{name}{suffix_}"] = numba.njit(**options)(clone)
+    space["work_rows"] = numba.njit(inline="always")(work_rows)
     names = ("_phi", "_back", "_ahead", "_positions", "_advance", "_lure_row")
     for name in names:
         jit(name, inline="always")
@@ -565,7 +613,7 @@ def kernel(lanes: int, user: str = "", key: str = "") -> Any:
 def run(kern: Any, *args: Any, lanes: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Call a kernel on :func:`_integrate`'s arguments; a first call compiles it (or loads it from numba's
     cache), for a lane kernel (``lanes``) with the SLP vectoriser on."""
-    if kern.signatures or not lanes:
+    if kern.overloads or not lanes:
         return kern(*args)  # type: ignore[no-any-return]
     with _slp():
         return kern(*args)  # type: ignore[no-any-return]

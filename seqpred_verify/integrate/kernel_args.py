@@ -9,7 +9,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["KernelPlan", "LureModel", "UserModel"]
+__all__ = ["KernelPlan", "LureModel", "UserModel", "work_rows"]
 
 
 class KernelPlan(NamedTuple):
@@ -88,3 +88,17 @@ class UserModel(NamedTuple):
     """A user's functions carry no arrays: they are compiled into the kernel (:mod:`.trace`); this names them."""
 
     key: int
+
+
+def work_rows(n: int, k: int, p: int, q: int) -> tuple[int, int, int, int, int, int, int]:
+    """The rows of the traced kernels' work matrix (one column per block and lane): the first row of the state
+    ``x`` (``n`` rows), of the delayed states ``xd`` (``k n``, row ``j n + i`` for ``xd[j, i]``), the input ``u``
+    (``p``), the output ``y`` (``q``), the controller's (then the output map's) argument ``z`` (``n``) and the
+    result ``out`` (``n``), and the number of rows. The traced functions read and write these rows
+    (:mod:`.trace`); the kernel fills and reads them (:func:`._lanes._rhs_user`)."""
+    xd = n
+    u = xd + k * n
+    y = u + p
+    z = y + q
+    out = z + n
+    return 0, xd, u, y, z, out, out + n

@@ -4,8 +4,11 @@ The function is called once on *tracer arrays*: numpy object arrays (:class:`Tra
 symbolic scalars (:class:`Sym`). Indexing, reshaping, stacking and broadcasting are numpy's own; every
 ufunc (``+``, ``*``, ``**``, ``@``, ``np.sin``, ``np.clip``, ``np.maximum``, comparisons, ...) and
 ``np.where`` records one scalar operation per entry (:meth:`Traced.__array_ufunc__`), with constants
-folded. The recorded graph becomes a Python function of scalars (:func:`trace`), which runs as plain
-Python for a check against the function itself and compiles with ``numba.njit`` into the kernel.
+folded. The recorded graph becomes a Python function over columns (:func:`trace`): arrays whose last
+axis holds the points at which to evaluate (trajectories and predictor blocks side by side), one loop over
+that axis around straight-line scalar code, which runs as plain Python for a check against the function
+itself and compiles with ``numba.njit`` into the kernel, where LLVM's loop vectoriser turns the loop into
+vector instructions (sine included: see :class:`TracedFunction`).
 
 What cannot be traced stops the trace with :class:`TraceBlocked`, naming the construct and the user's
 source line: a branch on a state value (``if``, ``and``/``or``, ``bool()``), a conversion to a Python
@@ -182,41 +185,81 @@ def _where(exc: BaseException) -> str:
 
 @dataclass(frozen=True)
 class TracedFunction:
-    """A traced function as Python source of scalars: ``name(in_0, ..., out)`` reads arrays, writes ``out``.
+    """A traced function as Python source: ``name(S, w0, w1)`` evaluates columns ``w0 .. w1 - 1`` of the work
+    matrix ``S``.
+
+    Argument ``a`` of the function is read from rows ``rows[a] + r`` of ``S`` (``r`` the entry's flat index in
+    its shape), column ``w`` holding one evaluation point; entry ``i`` of the result goes to row ``out_row +
+    i``. One array for every argument keeps the kernel's loops light (few array descriptors live at once) and
+    lets LLVM vectorise the loop over the columns. Sines are written ``_sin(x)``, each preceded by ``far +=
+    _far(x)``, and the function returns ``far``: the kernel binds ``_sin`` to a polynomial sine that
+    vectorises and ``_far`` to a count of arguments outside its range (``|x| > 1e5`` or not finite), and
+    re-runs the call with libm's sine when the count is not zero; :meth:`python` binds numpy's sine and a
+    zero count.
 
     Attributes
     ----------
     name : str
     source : str
-        The function's text (plain Python over ``np`` and scalars; numba compiles it unchanged).
+        The function's text (plain Python over ``np``, ``_sin``, ``_far`` and scalars; numba compiles it
+        unchanged).
     inputs : tuple of tuple of int
         The shapes of its array arguments (without the batch axis).
     n_out : int
-        Entries written to ``out``.
+        Entries written to the result rows.
+    rows : tuple of int
+        The first row of each argument in ``S``.
+    out_row : int
+        The first row of the result.
     """
 
     name: str
     source: str
     inputs: tuple[tuple[int, ...], ...]
     n_out: int
+    rows: tuple[int, ...]
+    out_row: int
 
-    def python(self) -> Callable[..., None]:
-        """The function as plain Python (for the probe check)."""
-        space: dict[str, Any] = {"np": np, "math": math}
+    def python(self) -> Callable[..., int]:
+        """The function as plain Python with numpy's sine."""
+        space: dict[str, Any] = {"np": np, "math": math, "_sin": np.sin, "_far": lambda x: 0}
         exec(compile(self.source, f"<traced {self.name}>", "exec"), space)
         return space[self.name]  # type: ignore[no-any-return]
 
+    def evaluate(self, *args: np.ndarray) -> np.ndarray:
+        """The traced code (:meth:`python`) at the points of ``args`` (the batch axis first): (points, n_out)."""
+        points = args[0].shape[0]
+        sizes = [math.prod(s) for s in self.inputs]
+        ends = [r + z for r, z in zip(self.rows, sizes, strict=True)] + [self.out_row + self.n_out]
+        S = np.zeros((max(ends), points))
+        for row, size, arg in zip(self.rows, sizes, args, strict=True):
+            S[row : row + size] = arg.reshape(points, size).T
+        self.python()(S, 0, points)
+        return S[self.out_row : self.out_row + self.n_out].T.copy()
 
-def trace(func: Callable[..., Any], name: str, shapes: Sequence[tuple[int, ...]], n_out: int) -> TracedFunction:
+
+def trace(
+    func: Callable[..., Any],
+    name: str,
+    shapes: Sequence[tuple[int, ...]],
+    n_out: int,
+    rows: Sequence[int] | None = None,
+    out_row: int | None = None,
+) -> TracedFunction:
     """Trace ``func`` called on one batch member (a leading batch axis of 1) with arguments of ``shapes``.
 
-    Raises :class:`TraceBlocked` naming what stopped the trace and where.
+    ``rows``, ``out_row``: where its arguments and its result lie in the work matrix (:class:`TracedFunction`),
+    by default one after another and the result after them. Raises :class:`TraceBlocked` naming what stopped
+    the trace and where.
     """
+    sizes = [math.prod(s) for s in shapes]
+    first = tuple(rows) if rows is not None else tuple(int(r) for r in np.cumsum([0, *sizes])[:-1])
+    out_first = sum(sizes) if out_row is None else out_row
     args = []
     for a, shape in enumerate(shapes):
         arr = np.empty((1, *shape), dtype=object)
-        for idx in np.ndindex(*shape):
-            arr[(0, *idx)] = Sym("in", (a, idx))
+        for flat_index, idx in enumerate(np.ndindex(*shape)):
+            arr[(0, *idx)] = Sym("in", (first[a] + flat_index,))
         args.append(arr.view(Traced))
     try:
         out = func(*args)
@@ -227,11 +270,12 @@ def trace(func: Callable[..., Any], name: str, shapes: Sequence[tuple[int, ...]]
         raise TraceBlocked(f"a call that raised {type(exc).__name__}: {exc}", _where(exc)) from None
     if flat.shape != (1, n_out):
         raise TraceBlocked(f"an output of shape {flat.shape} for one batch member (expected (1, {n_out}))")
-    return TracedFunction(name, _codegen(name, len(shapes), flat[0]), tuple(tuple(s) for s in shapes), n_out)
+    return TracedFunction(name, _codegen(name, flat[0], out_first), tuple(map(tuple, shapes)), n_out, first, out_first)
 
 
-def _codegen(name: str, n_in: int, outputs: np.ndarray) -> str:
-    """Straight-line source: one assignment per operation, in dependency order, shared subexpressions once."""
+def _codegen(name: str, outputs: np.ndarray, out_row: int) -> str:
+    """One loop over the columns around straight-line code: an assignment per operation, in dependency order,
+    shared subexpressions once."""
     lines: list[str] = []
     names: dict[int, str] = {}
 
@@ -255,12 +299,18 @@ def _codegen(name: str, n_in: int, outputs: np.ndarray) -> str:
                 continue
             var = f"v{len(names)}"
             names[id(node)] = var
-            lines.append(f"    {var} = {_expr(node, names)}")
+            if node.op == "sin":
+                lines.append(f"        far += _far({_operand(node.args[0], names)})")
+            lines.append(f"        {var} = {_expr(node, names)}")
         return names[key]
 
-    body = [f"    out[{i}] = {emit(v)}" for i, v in enumerate(outputs)]
-    params = ", ".join([f"a{i}" for i in range(n_in)] + ["out"])
-    return "\n".join([f"def {name}({params}):", *lines, *body, ""])
+    body = [f"        S[{out_row + i}, w] = {emit(v)}" for i, v in enumerate(outputs)]
+    return "\n".join([f"def {name}(S, w0, w1):", "    far = 0", "    for w in range(w0, w1):", *lines, *body,
+                      "    return far", ""])  # fmt: skip
+
+
+def _operand(x: Any, names: dict[int, str]) -> str:
+    return names[id(x)] if isinstance(x, Sym) else _literal(x)
 
 
 def _literal(v: Any) -> str:
@@ -285,9 +335,8 @@ def _small_int(v: Any) -> bool:
 
 def _expr(node: Sym, names: dict[int, str]) -> str:
     if node.op == "in":
-        arg, idx = node.args
-        return f"a{arg}[{', '.join(map(str, idx))}]" if idx else f"a{arg}[0]"
-    a = [names[id(x)] if isinstance(x, Sym) else _literal(x) for x in node.args]
+        return f"S[{node.args[0]}, w]"
+    a = [_operand(x, names) for x in node.args]
     if node.op == "power" and _small_int(node.args[1]):
         return f"({a[0]} ** {int(node.args[1])})"
     if node.op in _BINARY_OPS:
@@ -298,4 +347,6 @@ def _expr(node: Sym, names: dict[int, str]) -> str:
         return f"({a[1]} if {a[0]} else {a[2]})"
     if node.op == "absolute":
         return f"abs({a[0]})"
+    if node.op == "sin":
+        return f"_sin({a[0]})"
     return f"np.{node.op}({', '.join(a)})"
