@@ -4,11 +4,11 @@ The function is called once on *tracer arrays*: numpy object arrays (:class:`Tra
 symbolic scalars (:class:`Sym`). Indexing, reshaping, stacking and broadcasting are numpy's own; every
 ufunc (``+``, ``*``, ``**``, ``@``, ``np.sin``, ``np.clip``, ``np.maximum``, comparisons, ...) and
 ``np.where`` records one scalar operation per entry (:meth:`Traced.__array_ufunc__`), with constants
-folded. The recorded graph becomes a Python function over columns (:func:`trace`): arrays whose last
-axis holds the points at which to evaluate (trajectories and predictor blocks side by side), one loop over
-that axis around straight-line scalar code, which runs as plain Python for a check against the function
-itself and compiles with ``numba.njit`` into the kernel, where LLVM's loop vectoriser turns the loop into
-vector instructions (sine included: see :class:`TracedFunction`).
+folded. The recorded graph becomes a Python function over the columns of one work matrix (:func:`trace`):
+a row per scalar argument, a column per point at which to evaluate (predictor blocks and trajectories side
+by side), one loop over the columns around straight-line scalar code. It runs as plain Python for a check
+against the function itself and compiles with ``numba.njit`` into the kernel, where LLVM's loop vectoriser
+turns the loop into vector instructions (sine included: see :class:`TracedFunction`).
 
 What cannot be traced stops the trace with :class:`TraceBlocked`, naming the construct and the user's
 source line: a branch on a state value (``if``, ``and``/``or``, ``bool()``), a conversion to a Python
