@@ -17,7 +17,8 @@ differ in one place: sin is a vectorisable polynomial (:func:`_sin1`) in lanes, 
 so a trajectory run alone and in a batch agree to a few ulp of sin, not bit for bit (tested: 1e-12).
 The traced kernels (:func:`_rhs_user`) evaluate a user's functions once per stage for every block and
 lane together, in one loop over columns that LLVM's loop vectoriser compiles to vector instructions,
-with the polynomial sine in both widths (libm's where an argument lies outside its range).
+with the polynomial sine in lanes (libm's where an argument lies outside its range) and libm's in one
+lane (faster there: scalar-cubic, one trajectory, 9.8 against 12.8 ms CPU; interleaved runs).
 """
 
 from __future__ import annotations
@@ -458,8 +459,9 @@ def _rhs_user(
     then the coupling ``- gain (X_b(t - spacing) - X_{b-1}(t))`` from block ``c0`` on. The blocks' values
     are gathered into the work matrix ``S`` (:func:`_scratch_user`), so that each traced function
     (:mod:`.trace`: ``_user_f``, ``_user_alpha``, ``_user_h``, ``_user_F``, set by :func:`_build`) runs
-    one vectorised loop over all of them. Their sine is :func:`_sin1`; a call that meets an argument
-    outside its range (its return value) is run again with libm's (``_user_f_libm``, ...). The column
+    one vectorised loop over all of them. Their sine is :func:`_sin1` in lanes, where a call that meets an
+    argument outside its range (its return value) is run again with libm's (``_user_f_libm``, ...), and
+    libm's in one lane. The column
     bounds are unsigned: numba then indexes without a wraparound test, and LLVM's loads stay contiguous.
     """
     Kin, n = kp.Kin, kp.n
@@ -549,9 +551,9 @@ def _build(lanes: int, user: str, key: str) -> Any:
     jit("_sin1", inline="always" if user else "never")
     for name, func in zip((*_LANEWISE, "_store", "_within"), _lanewise(lanes, space), strict=True):
         space[name] = numba.njit(func)
-    if user:  # the traced functions over the polynomial sine, and again over libm's (see _rhs_user)
-        poly = dict(space, _sin=space["_sin1"], _far=numba.njit(inline="always")(_far))
+    if user:  # the traced functions over the polynomial sine (lanes) or libm's (one lane), and over libm's
         libm = dict(space, _sin=numba.njit(inline="always")(_sin_libm1), _far=numba.njit(inline="always")(_no_far))
+        poly = dict(space, _sin=space["_sin1"], _far=numba.njit(inline="always")(_far)) if lanes > 1 else libm
         for variant, suffix_ in ((poly, ""), (libm, "_libm")):
             made: dict[str, Any] = {}
             exec(compile(user, f"<seqpred_verify traced model {key}{suffix_}>", "exec"), variant, made)

@@ -194,8 +194,8 @@ class TracedFunction:
     lets LLVM vectorise the loop over the columns. Sines are written ``_sin(x)``, each preceded by ``far +=
     _far(x)``, and the function returns ``far``: the kernel binds ``_sin`` to a polynomial sine that
     vectorises and ``_far`` to a count of arguments outside its range (``|x| > 1e5`` or not finite), and
-    re-runs the call with libm's sine when the count is not zero; :meth:`python` binds numpy's sine and a
-    zero count.
+    re-runs the call with libm's sine when the count is not zero (its one-lane width binds libm's sine and a
+    zero count); :meth:`python` binds numpy's sine and a zero count.
 
     Attributes
     ----------
