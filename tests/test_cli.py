@@ -283,10 +283,11 @@ def computing(monkeypatch):
 
     import seqpred_verify.control.simulate as simulate_module
     import seqpred_verify.report.build as build
+    import seqpred_verify.report.lanes as lanes
     import seqpred_verify.verify.sweep as sweep
 
     monkeypatch.setattr(build, "build_report", marker("build_report"))
-    monkeypatch.setattr(build, "reproduce", marker("reproduce"))
+    monkeypatch.setattr(lanes, "reproduce", marker("reproduce"))
     monkeypatch.setattr(build, "design_checks", marker("design_checks"))
     monkeypatch.setattr(sweep, "run_sweep", marker("run_sweep"))
     monkeypatch.setattr(simulate_module, "simulate", marker("simulate"))

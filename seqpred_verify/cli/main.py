@@ -349,7 +349,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from ..report.build import PAPER_CASES, reproduce
+    from ..control.examples import PAPER_CASES
+    from ..report.lanes import reproduce
 
     _writable_dir("--out", args.out)
     names = args.only or list(PAPER_CASES)

@@ -61,6 +61,7 @@ from .design import (
 __all__ = [
     "Example",
     "EXAMPLES",
+    "PAPER_CASES",
     "get_example",
     "load_example",
     "as_example",
@@ -534,6 +535,10 @@ EXAMPLES: dict[str, Callable[[], Example]] = {
     "linear-scalar": _linear_scalar,
     "chain-3": _chain3,
 }
+
+
+PAPER_CASES = ("pendulum-s1", "pendulum-s2", "pendulum-o1", "scalar-cubic")
+"""The paper's cases (``seqpred-verify reproduce``), in the order it builds them (the pendulum of Section VI first)."""
 
 
 def get_example(name: str) -> Example:

@@ -26,11 +26,11 @@ if TYPE_CHECKING:  # the real imports, for mypy and the documentation; at run ti
         exit_code,
         load_schema,
         report_steps,
-        reproduce,
         validate,
         write_report,
     )
     from .figures import Plot, plot_prediction, plot_property_runs, plot_stage_envelopes, plot_sweep, plot_transient
+    from .lanes import reproduce
     from .render import render_html, render_markdown
 
 __getattr__, __dir__, __all__ = attach(__name__, __file__)

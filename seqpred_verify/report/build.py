@@ -30,10 +30,9 @@ import json
 import math
 import os
 import re
-import subprocess
-import sys
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from typing import Any, TextIO, cast
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -46,8 +45,7 @@ from ..analysis import fit_envelope
 from ..analysis.stages import exact_plant_rate, exact_stage_rates
 from ..analysis.table import StageTable, stage_table
 from ..control.design import OutputFeedbackDesign, StateFeedbackDesign, output_feedback, state_feedback
-from ..control.examples import Example, as_example, load_example
-from ..control.simulate import engine_for
+from ..control.examples import PAPER_CASES, Example, as_example, load_example
 from ..errors import InputError
 from ..model.history import ConstantHistory, History, concat_histories, random_histories, stack_histories
 from ..model.system import RetardedSystem
@@ -56,6 +54,7 @@ from ..verify.checks import check_assumptions
 from ..verify.gas import GasEvidence, describe_member, gas_evidence
 from . import figures as fg
 from .document import Report, ReportFigure
+from .engines import REPORT_TRACED, report_engine
 from .render import render_html, render_markdown
 
 __all__ = [
@@ -67,8 +66,12 @@ __all__ = [
     "collect",
     "write_report",
     "build_report",
-    "reproduce",
     "design_checks",
+    "linearisation_checks",
+    "exponential",
+    "CaseRuns",
+    "case_runs",
+    "finish",
     "check_record",
     "exit_code",
     "canonical_json",
@@ -87,8 +90,6 @@ SCHEMA_VERSION = "1.2.0"
 """1.1.0 added ``example.description``, ``source``, ``from_paper`` and ``signals`` (names and units); 1.2.0 the engine
 of the simulations (``simulation.engine``: the case's run, the property runs and the stage table; ``engine`` of
 each m tried by the scan). ``schema.json`` accepts 1.0.0 and 1.1.0 documents, which lack them."""
-PAPER_CASES = ("pendulum-s1", "pendulum-s2", "pendulum-o1", "scalar-cubic")
-"""The paper's cases, in the order :func:`reproduce` builds them (the pendulum of Section VI first)."""
 SIGNIFICANT = 12
 DEFAULT_SEED = 0
 """The seed of :func:`collect` (random histories, sampled Lipschitz bounds) unless one is given."""
@@ -107,12 +108,6 @@ FIGURE_KEYS = (
     "log10_C",
 )
 """Evidence entries copied to the top level of a check record (:func:`check_record`)."""
-REPORT_TRACED = True
-"""Whether a report of a design that is not Lur'e but traces runs on the traced kernel (:func:`report_engine`).
-
-On: scalar-cubic's report took 92 s cold on the traced kernel (82 s of it compiling, which :func:`reproduce` does
-in the background while the pendulum cases are built), 11 s warm, and 106 s on the numpy engine (shared
-2-core machine, load about 4)."""
 _CRITICAL = 1e-8  # |rate| below this is 0 to the accuracy of the central-difference Jacobian (step 1e-6)
 _FINAL_RATIO = {True: 1e-2, False: 1.0}  # GAS evidence: final/peak, exponential (True) or not (decay fit only)
 
@@ -261,7 +256,7 @@ def exit_code(checks: Sequence[Check]) -> int:
     return 1 if "violated" in verdicts else (3 if "inconclusive" in verdicts else 0)
 
 
-def _linearisation_checks(design: StateFeedbackDesign | OutputFeedbackDesign) -> tuple[Check, ...]:
+def linearisation_checks(design: StateFeedbackDesign | OutputFeedbackDesign) -> tuple[Check, ...]:
     """Exact decay of the linearised dynamics: the delay-free loop, the observer error and the predictor stages
     (:func:`~seqpred_verify.analysis.stages.exact_stage_rates`)."""
     rates = exact_stage_rates(design)
@@ -317,7 +312,7 @@ def design_checks(design: StateFeedbackDesign | OutputFeedbackDesign, *, seed: i
             "must be a StateFeedbackDesign or OutputFeedbackDesign",
             "build it with state_feedback(...) or output_feedback(...)",
         )
-    return tuple(check_assumptions(design, seed=seed)) + _linearisation_checks(design)
+    return tuple(check_assumptions(design, seed=seed)) + linearisation_checks(design)
 
 
 # ------------------------------------------------------------------------------------------------ histories
@@ -471,17 +466,6 @@ def _inequalities(table: StageTable) -> list[dict[str, Any]]:
     return inequalities
 
 
-def report_engine(design: StateFeedbackDesign | OutputFeedbackDesign, T: float, h_max: float) -> str:
-    """The engine of a report's simulations of ``design``: decided by the design alone (never by the machine),
-    so that a report's bytes are the same wherever it is built (``simulation.engine`` in ``data.json``).
-
-    :func:`~seqpred_verify.control.simulate.engine_for`: the Lur'e kernel for a Lur'e design (compiled once
-    for all of them), else the traced kernel when the design's functions trace and :data:`REPORT_TRACED`,
-    else the numpy engine.
-    """
-    return engine_for(design, T=T, h_max=h_max, traced=REPORT_TRACED)
-
-
 def _gas(
     design: StateFeedbackDesign | OutputFeedbackDesign,
     x_history: History,
@@ -573,60 +557,58 @@ def _certified_rates(checks: Sequence[Check], table: StageTable) -> list[float |
     return out
 
 
-def _figures(
-    example: Example,
-    ev: GasEvidence,
-    table: StageTable,
-    *,
-    T: float,
-    seed: int,
-    certified: Sequence[float | None] | None = None,
-) -> tuple[ReportFigure, ...]:
-    """The report's figures (member 0 of ``ev.result`` is the case's data, members 1.. the property runs)."""
+def _figure(fid: str, title: str, caption: str, number: int | None, plot: fg.Plot) -> ReportFigure:
+    return ReportFigure(fid, f"fig_{fid}.png", title, caption, number, fg.png_bytes(plot.figure))
+
+
+def _prefix(number: int | None) -> str:
+    return f"Fig. {number} (paper): " if number else ""
+
+
+def _case_figures(example: Example, ev: GasEvidence, *, T: float, seed: int) -> tuple[ReportFigure, ...]:
+    """The transient, prediction and property figures (member 0 of ``ev.result`` is the case's data, members 1..
+    the property runs): the report's figures that do not need its checks."""
     result = ev.result
     fig_a, fig_b = example.paper_figures or (None, None)
     caption = _caption(example, T, result.raw.h)
     count = result.x.shape[0] - 1
-    prop_caption = f"{count} random histories (seed {seed}), T = {T:g} s; {example.reference}."
-
-    def prefix(number: int | None) -> str:
-        return f"Fig. {number} (paper): " if number else ""
-
-    drawn = [
-        (
+    d = example.design.d
+    return (
+        _figure(
             "transient",
             "Transient response x(t), u(t)",
             caption,
             fig_a,
-            fg.plot_transient(result, title=f"{prefix(fig_a)}transient response, {example.name}"),
+            fg.plot_transient(result, title=f"{_prefix(fig_a)}transient response, {example.name}"),
         ),
-        (
+        _figure(
             "prediction",
-            f"Prediction z_m(t) beside x(t + {example.design.d:g})",
+            f"Prediction z_m(t) beside x(t + {d:g})",
             caption,
             fig_b,
-            fg.plot_prediction(
-                result, title=f"{prefix(fig_b)}prediction z_m(t) and x(t + {example.design.d:g}), {example.name}"
-            ),
+            fg.plot_prediction(result, title=f"{_prefix(fig_b)}prediction z_m(t) and x(t + {d:g}), {example.name}"),
         ),
-        (
-            "stages",
-            "Stage errors (log scale) and decay rates",
-            caption,
-            None,
-            fg.plot_stage_envelopes(table, title=f"Stage errors and rates, {example.name}", certified=certified),
-        ),
-        (
+        _figure(
             "property",
             "Random initial histories",
-            prop_caption,
+            f"{count} random histories (seed {seed}), T = {T:g} s; {example.reference}.",
             None,
             fg.plot_property_runs(ev, members=range(1, count + 1), title=f"Property runs, {example.name}"),
         ),
-    ]
-    return tuple(
-        ReportFigure(fid, f"fig_{fid}.png", title, cap, number, fg.png_bytes(plot.figure))
-        for fid, title, cap, number, plot in drawn
+    )
+
+
+def _stage_figure(runs: CaseRuns, checks: Sequence[Check]) -> ReportFigure:
+    """The stage figure: the stage errors with the rates the checks' cascade certificate certifies."""
+    ex, table = runs.example, runs.table
+    return _figure(
+        "stages",
+        "Stage errors (log scale) and decay rates",
+        _caption(ex, runs.T, runs.evidence.result.raw.h),
+        None,
+        fg.plot_stage_envelopes(
+            table, title=f"Stage errors and rates, {ex.name}", certified=_certified_rates(checks, table)
+        ),
     )
 
 
@@ -764,54 +746,127 @@ def collect(
         Progress display with :func:`report_steps` steps (default: silent).
     checks : sequence of Check, optional
         The design's checks when they were computed already (:func:`design_checks` of the case's design with
-        ``seed``; :func:`reproduce` computes them in another worker process); default: computed here.
+        ``seed``; :func:`~seqpred_verify.report.lanes.reproduce` computes them in another process); default: computed
+        here.
 
     Returns
     -------
     Report
     """
     example = load_example(example) if isinstance(example, str) else as_example(example)
-    design = example.design
-    T, n_random = (example.report_T if T is None else positive("T", T)), positive_int("n_random", n_random)
+    T, n_random = _sizes(example, T, n_random)  # bad input fails before the checks are computed
     progress = progress or Progress(report_steps(example, m_search), example.name, enabled=False)
-
     progress.step("checks")
-    checks = design_checks(design, seed=seed) if checks is None else tuple(checks)
-    exponential = all(c.verdict == "holds" for c in checks if c.id.startswith("linearisation."))
+    checks = design_checks(example.design, seed=seed) if checks is None else tuple(checks)
+    runs = case_runs(
+        example, exponential=exponential(checks), progress=progress, T=T, n_random=n_random, seed=seed,
+        m_search=m_search, m_search_random=m_search_random, h_max=h_max,
+    )  # fmt: skip
+    return finish(runs, checks, progress)
 
+
+def _sizes(example: Example, T: float | None, n_random: int) -> tuple[float, int]:
+    """The horizon (default the case's ``report_T``) and the number of random histories of a report, checked."""
+    return (example.report_T if T is None else positive("T", T)), positive_int("n_random", n_random)
+
+
+def exponential(checks: Sequence[Check]) -> bool:
+    """Whether the linearisation checks (:func:`linearisation_checks`) among ``checks`` all hold: the reports' GAS
+    evidence then asks for an exponential decay, else a power law is allowed."""
+    return all(c.verdict == "holds" for c in checks if c.id.startswith("linearisation."))
+
+
+@dataclass(frozen=True, eq=False)
+class CaseRuns:
+    """The first half of a report (:func:`case_runs`): what it computes before its checks are needed.
+
+    Attributes
+    ----------
+    example : Example
+    T : float
+        The horizon of the runs.
+    seed : int
+    evidence : GasEvidence
+        The case's data (member 0) and the property runs.
+    table : StageTable
+    records : dict
+        ``data.json``'s ``simulation``, ``stages``, ``inequalities``, ``property_runs`` and ``empirical`` entries.
+    figures : tuple of ReportFigure
+        The transient, prediction and property figures.
+    """
+
+    example: Example
+    T: float
+    seed: int
+    evidence: GasEvidence
+    table: StageTable
+    records: dict[str, Any]
+    figures: tuple[ReportFigure, ...]
+
+
+def case_runs(
+    example: Example,
+    *,
+    exponential: bool,
+    progress: Progress,
+    T: float | None = None,
+    n_random: int = 12,
+    seed: int = DEFAULT_SEED,
+    m_search: bool = True,
+    m_search_random: int = 3,
+    h_max: float = 0.01,
+) -> CaseRuns:
+    """The first half of :func:`collect` (the arguments as there): the simulations of the case's data and of the
+    property runs, the stage table, the m-scan and the figures that do not need the checks.
+
+    ``exponential`` is :func:`exponential` of the case's checks; its linearisation checks decide it
+    (:func:`linearisation_checks`), so that :func:`~seqpred_verify.report.lanes.reproduce` runs this half while
+    another process computes the rest of the checks.
+    """
+    T, n_random = _sizes(example, T, n_random)
+    design = example.design
     progress.step("simulate the case's data and the property runs")
     xs, zs = _case_and_random_histories(example, n_random, seed)
     ev = _gas(design, xs, zs, T, exponential, h_max)
 
     progress.step("stage errors and rates")
     table = stage_table(example, T=T, h_max=h_max, engine=report_engine(design, T, h_max))
-    stages, inequalities = stage_records(table), _inequalities(table)
-    simulation = _simulation_record(ev, exponential, design.d + design.tau)
-    properties, _ = _property_runs(ev, xs, zs, seed=seed, T=T)
-
-    scan = (example, T, exponential, h_max, seed, m_search_random, 2 * design.m, progress)
-    empirical = _empirical_m(*scan) if m_search else None
+    records: dict[str, Any] = {
+        "simulation": _simulation_record(ev, exponential, design.d + design.tau),
+        "stages": stage_records(table),
+        "inequalities": _inequalities(table),
+        "property_runs": _property_runs(ev, xs, zs, seed=seed, T=T)[0],
+    }
+    arguments = (example, T, exponential, h_max, seed, m_search_random, 2 * design.m, progress)
+    records["empirical"] = _empirical_m(*arguments) if m_search else None
 
     progress.step("figures")
-    figs = _figures(example, ev, table, T=T, seed=seed, certified=_certified_rates(checks, table))
+    return CaseRuns(example, T, seed, ev, table, records, _case_figures(example, ev, T=T, seed=seed))
 
+
+def finish(runs: CaseRuns, checks: Sequence[Check], progress: Progress) -> Report:
+    """The second half of :func:`collect`: the stage figure (it draws the certified rates) and ``data.json``'s
+    document from the case's ``runs`` and its ``checks`` (:func:`design_checks`)."""
+    example, design, records = runs.example, runs.example.design, runs.records
+    transient, prediction, prop = runs.figures
+    figs = (transient, prediction, _stage_figure(runs, checks), prop)
     progress.step("data")
     data = {
         "schema_version": SCHEMA_VERSION,
         "package_version": __version__,
         "example": _example_record(example),
-        "simulation": simulation,
-        "stages": stages,
-        "inequalities": inequalities,
+        "simulation": records["simulation"],
+        "stages": records["stages"],
+        "inequalities": records["inequalities"],
         "checks": [c.to_json() for c in checks],
         "lipschitz": [check_record(c) for c in checks if c.id.startswith("lipschitz.")],
         "certificates": [check_record(c) for c in checks if _is_certificate(c.id)],
         "verdicts": {v: sum(c.verdict == v for c in checks) for v in ("holds", "violated", "inconclusive")},
-        "bounds": {"design": [b.to_json() for b in design.bounds], "empirical": empirical},
-        "property_runs": properties,
+        "bounds": {"design": [b.to_json() for b in design.bounds], "empirical": records["empirical"]},
+        "property_runs": records["property_runs"],
         "figures": [{k: getattr(f, k) for k in ("id", "file", "title", "caption", "paper_figure")} for f in figs],
     }
-    return Report(example.name, _validated(data), tuple(figs))
+    return Report(example.name, _validated(data), figs)
 
 
 def _validated(data: dict[str, Any]) -> dict[str, Any]:
@@ -869,222 +924,3 @@ def build_report(
     with threadpool_limits(limits=1, user_api="blas"):
         report = collect(example, **options)
     return report, write_report(report, out_dir)
-
-
-def reproduce(
-    out_root: str | os.PathLike[str] = "reports",
-    names: Sequence[str] = PAPER_CASES,
-    *,
-    show_progress: bool | None = None,
-    compile_ahead: bool = True,
-    jobs: int | None = None,
-    **options: Any,
-) -> dict[str, Report]:
-    """Build the paper's reports into ``out_root/<name>/`` (default: :data:`PAPER_CASES`).
-
-    Parameters
-    ----------
-    out_root : path
-        Each case's report goes to ``out_root/<name>/`` (written atomically, :func:`write_report`).
-    names : sequence of str
-        The cases, as :func:`~seqpred_verify.control.examples.load_example` specs.
-    show_progress : bool, optional
-        As ``Progress(enabled=...)``; with several workers each prints log lines (two bars would overwrite each
-        other on one terminal).
-    compile_ahead : bool
-        Compile the closed-loop kernels the cases run on (:func:`report_engine`) and that numba's on-disk cache
-        lacks in background processes: the Lur'e kernel while the cases' checks run (the rest of every case waits
-        for it), the traced kernels while the first cases are built (the rest of a case on one waits for it). A
-        cold compile takes one core for tens of seconds.
-    jobs : int, optional
-        Worker processes building cases side by side (default: the CPUs this process may use, at most one per
-        case); ``1`` builds them one after another in this process. Each case is two tasks: its checks
-        (:func:`design_checks`), all cases' first, then the rest of its report on those checks, in the order of
-        ``names``. Workers are spawned (a fresh interpreter each), so each imports the package once (about 2 s).
-    **options
-        For :func:`collect`.
-
-    Returns
-    -------
-    dict of str to Report
-        By name, in the order of ``names``. The reports do not depend on ``jobs`` or ``compile_ahead``: a case
-        depends only on its own inputs and seeds, and the same kernel is compiled either way.
-    """
-    examples = [load_example(name) for name in names]
-    cases = list(zip(names, examples, strict=True))
-    jobs = positive_int("jobs", len(os.sched_getaffinity(0)) if jobs is None else jobs)
-    jobs = min(jobs, len(cases)) or 1
-    T, h_max = options.get("T"), options.get("h_max", 0.01)
-    lure = _lure_ahead(cases, T, h_max) if compile_ahead else None
-    ahead = _compile_ahead(cases[1:], T, h_max) if compile_ahead else {}
-    try:
-        if jobs == 1:
-            seed = options.get("seed", DEFAULT_SEED)
-            checks = {name: _case_checks(name, seed, show_progress) for name in names}  # while the kernel compiles
-            if lure is not None:
-                lure.wait()
-            return {name: _build_case(name, out_root, show_progress, checks[name], options)
-                    for name, _ in _after(cases, ahead)}  # fmt: skip
-        return _in_workers(cases, out_root, show_progress, jobs, lure, ahead, options)
-    finally:
-        for proc in [*ahead.values(), *([lure] if lure else [])]:
-            proc.kill()
-            proc.wait()
-
-
-def _after(
-    cases: Sequence[tuple[str, Example]], ahead: Mapping[str, subprocess.Popen[bytes]]
-) -> Iterator[tuple[str, Example]]:
-    """The cases in order, each once the background compile of its traced kernel (if any) exited (whatever it
-    exits with: the case compiles the kernel itself if it failed)."""
-    for name, example in cases:
-        if name in ahead:
-            ahead[name].wait()
-        yield name, example
-
-
-def _case_checks(name: str, seed: int, show_progress: bool | None) -> tuple[Check, ...]:
-    """The first half of a case of :func:`reproduce`: :func:`design_checks` (BLAS on one thread, as in
-    :func:`build_report`)."""
-    bar = Progress(1, f"{name} checks", stream=_worker_stream(), enabled=show_progress)
-    with threadpool_limits(limits=1, user_api="blas"):
-        checks = design_checks(load_example(name).design, seed=seed)
-    bar.step("done")
-    bar.close()
-    return checks
-
-
-def _build_case(
-    name: str,
-    out_root: str | os.PathLike[str],
-    show_progress: bool | None,
-    checks: Sequence[Check],
-    options: Mapping[str, Any],
-) -> Report:
-    """The second half of a case of :func:`reproduce`, once its kernel is compiled: its report collected on its
-    ``checks`` and written to ``out_root/name``."""
-    if _WORKER_READY is not None:
-        _WORKER_READY.wait()
-    example = load_example(name)
-    steps = report_steps(example, options.get("m_search", True))
-    bar = Progress(steps, name, stream=_worker_stream(), enabled=show_progress)
-    report, _ = build_report(example, os.path.join(out_root, name), progress=bar, checks=checks, **options)
-    bar.close()
-    return report
-
-
-def _worker_stream() -> TextIO | None:
-    """The progress stream of a worker process (a stderr that is not a terminal), or None (the default, stderr)."""
-    return None if _WORKER_READY is None else cast(TextIO, _LineStream(sys.stderr))
-
-
-class _LineStream:
-    """A worker's stderr that is not a terminal: two workers' progress as log lines, not two bars on one line."""
-
-    def __init__(self, stream: TextIO) -> None:
-        self.stream = stream
-
-    def write(self, text: str) -> int:
-        return self.stream.write(text)
-
-    def flush(self) -> None:
-        self.stream.flush()
-
-    def isatty(self) -> bool:
-        return False
-
-
-_WORKER_READY: Any = None
-"""In a worker process of :func:`reproduce`: the event set once the Lur'e kernel is in numba's cache."""
-
-
-def _worker_init(ready: Any) -> None:
-    global _WORKER_READY
-    _WORKER_READY = ready
-
-
-def _in_workers(
-    cases: Sequence[tuple[str, Example]],
-    out_root: str | os.PathLike[str],
-    show_progress: bool | None,
-    jobs: int,
-    lure: subprocess.Popen[bytes] | None,
-    ahead: Mapping[str, subprocess.Popen[bytes]],
-    options: Mapping[str, Any],
-) -> dict[str, Report]:
-    """:func:`reproduce` with ``jobs`` spawned worker processes: not forked from this process, whose solver and BLAS
-    threads a forked child would inherit as locks held by no thread (a forked worker hung for good after a report
-    built in this process), and not from a fork server, so that they are this process's children (their CPU time
-    counts in its ``RUSAGE_CHILDREN``, as ``benchmarks/bench_reproduce.py`` measures it)."""
-    import concurrent.futures
-    import multiprocessing
-    import threading
-
-    ctx = multiprocessing.get_context("spawn")
-    ready = ctx.Event()
-    show = Progress(1, "", enabled=show_progress).enabled  # resolved here: a worker does not inherit log_lines()
-
-    def set_when_compiled() -> None:
-        if lure is not None:
-            lure.wait()
-        ready.set()
-
-    pool = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init, initargs=(ready,))
-    seed = options.get("seed", DEFAULT_SEED)
-    futures: dict[str, concurrent.futures.Future[Report]] = {}
-    try:  # every case's checks first: they overlap a cold compile, which the second halves wait for
-        checks = {name: pool.submit(_case_checks, name, seed, show) for name, _ in cases}
-        threading.Thread(target=set_when_compiled, daemon=True).start()
-        for name, _ in _after(cases, ahead):
-            futures[name] = pool.submit(_build_case, name, out_root, show, checks[name].result(), options)
-        return {name: future.result() for name, future in futures.items()}
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _background(code: str) -> subprocess.Popen[bytes]:
-    """``python -c code`` with this checkout of the package importable, silent (a compile takes one core)."""
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])]))
-    return subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-
-def _lure_ahead(cases: Sequence[tuple[str, Example]], T: float | None, h_max: float) -> subprocess.Popen[bytes] | None:
-    """A background process compiling the one-lane Lur'e kernel (:func:`_compile_lure_kernel`, on the first case that
-    runs on it) when some case runs on it and numba's on-disk cache lacks it, else None."""
-    from ..integrate import _lanes
-
-    lure = [name for name, ex in cases if report_engine(ex.design, ex.report_T if T is None else T, h_max) == "lure"]
-    kern = _lanes.kernel(1)
-    if not lure or kern.signatures or _lanes.cache_state(kern)[0]:
-        return None
-    return _background(f"from seqpred_verify.report import build; build._compile_lure_kernel({lure[0]!r})")
-
-
-def _compile_lure_kernel(name: str) -> None:
-    """Compile the one-lane Lur'e kernel into numba's cache: a short simulation of one trajectory of case ``name``
-    (the kernel is the same for every Lur'e design; the reports' batches of 13 run on it)."""
-    from ..control.simulate import simulate
-
-    ex = load_example(name)
-    x0 = ConstantHistory(ex.x_history(np.zeros(1))[:1, 0])
-    simulate(ex.design, x0, ex.z_history, T=min(ex.T, 2 * ex.design.window), engine="lure")
-
-
-def _compile_ahead(
-    cases: Sequence[tuple[str, Example]], T: float | None, h_max: float
-) -> dict[str, subprocess.Popen[bytes]]:
-    """A background process (``seqpred_verify.control.simulate.warmup``) compiling the traced kernels of the
-    ``(name, example)`` cases into numba's on-disk cache, by name; only for kernels the cache lacks."""
-    from ..control.fast import traced_kernel_cached
-
-    todo = [
-        name
-        for name, ex in cases
-        if report_engine(ex.design, ex.report_T if T is None else T, h_max) == "compiled"
-        and not traced_kernel_cached(ex.design)
-    ]
-    if not todo:
-        return {}
-    proc = _background(f"from seqpred_verify.control.simulate import warmup; warmup({todo!r})")  # one for all
-    return dict.fromkeys(todo, proc)
