@@ -19,12 +19,14 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures
+import contextlib
 import functools
+import gc
 import os
 import subprocess
 import sys
 import threading
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import TYPE_CHECKING, Any, TextIO, cast
 
 from .._validate import positive_int
@@ -105,11 +107,13 @@ def _spawn() -> concurrent.futures.ProcessPoolExecutor:
 
 def _prepare() -> None:
     """A worker's first task: import what the reports use (Matplotlib with :mod:`.build`, numba) while this process
-    does its own start."""
+    does its own start; then freeze those objects out of the garbage collector's passes (:func:`gc.freeze`: the
+    worker lives for one ``reproduce``)."""
     from ..control import fast
     from . import build  # noqa: F401
 
     fast.numba_available()
+    gc.freeze()
 
 
 def _reproduce(
@@ -148,9 +152,9 @@ def _reproduce(
         for i, pool in enumerate(workers)
     ]
     try:
-        for thread in threads:  # before this process imports the rest of the report machinery (lane 0's first task)
+        for thread in threads:  # before this process imports the rest of the report machinery
             thread.start()
-        with threadpool_limits(limits=1, user_api="blas"):  # as build_report: a report's matrices are small
+        with threadpool_limits(limits=1, user_api="blas"), _frozen():  # BLAS as build_report: small matrices
             plan.guard(lane, 0, _local)
         for thread in threads:
             thread.join()
@@ -159,6 +163,20 @@ def _reproduce(
     finally:
         plan.stop()
         kernels.stop()
+
+
+@contextlib.contextmanager
+def _frozen() -> Iterator[None]:
+    """The report machinery imported, and every object then alive left out of the garbage collector's full passes
+    until the end (:func:`gc.freeze`, undone by :func:`gc.unfreeze`): the imported modules are most of the objects
+    (a jobs=1 reproduce spent 0.67 s in 6 full collections, 0.23 s with them frozen)."""
+    from . import build  # noqa: F401
+
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def _local(func: Callable[..., Any], *args: Any) -> Any:
