@@ -16,6 +16,7 @@ else 0.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import sys
@@ -633,7 +634,22 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (:data:`EXIT_CODES`)."""
+    """Run the command line; returns the exit code (:data:`EXIT_CODES`).
+
+    Called as the program (``argv`` None: ``seqpred-verify``, ``python -m seqpred_verify.cli``), it leaves every
+    object out of the garbage collector's passes once the command is done (:func:`gc.freeze`): the process exits
+    next, and its last collection would traverse every imported module's objects (0.8 s after a ``reproduce``,
+    0.3 s frozen). Called with ``argv`` (tests, other programs), it does not.
+    """
+    as_program = argv is None
+    try:
+        return _run(argv)
+    finally:
+        if as_program:
+            gc.freeze()
+
+
+def _run(argv: Sequence[str] | None) -> int:
     parser = _parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     if len(argv) > 1 and argv[0] == "proofs":  # everything after `proofs` is proofs.run's, --help included
