@@ -8,6 +8,7 @@ rules give by hand.
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 
 import pytest
@@ -37,8 +38,10 @@ def test_two_workers_write_the_same_bytes_as_one_process(tmp_path: Path, monkeyp
     monkeypatch.chdir(tmp_path)
     (tmp_path / "second.py").write_text(SECOND)
     cases = ("linear-scalar", "second.py:case")
+    frozen = gc.get_freeze_count()
     one = reproduce(tmp_path / "one", cases, jobs=1, show_progress=False, **OPTIONS)
     two = reproduce(tmp_path / "two", cases, jobs=2, show_progress=False, **OPTIONS)
+    assert gc.get_freeze_count() == frozen  # the lanes froze this process's objects only while they ran
     assert list(one) == list(two) == list(cases)
     assert one["linear-scalar"].data["simulation"] != one["second.py:case"].data["simulation"]
     sequential, parallel = _files(tmp_path / "one"), _files(tmp_path / "two")
@@ -125,3 +128,12 @@ def test_a_failing_check_stops_every_lane_and_is_raised(tmp_path: Path, monkeypa
     with pytest.raises(ValueError, match="broken checks"):
         reproduce(tmp_path / "out", ["linear-scalar", "second.py:case"], jobs=2, show_progress=False, **OPTIONS)
     assert not (tmp_path / "out").exists()
+
+
+def test_the_command_line_called_with_argv_leaves_the_collector_alone(capsys: pytest.CaptureFixture[str]) -> None:
+    """main() freezes the collector only as the program (argv None), which exits next; main(argv) does not."""
+    from seqpred_verify.cli import main
+
+    frozen = gc.get_freeze_count()
+    assert main(["examples"]) == 0 and "pendulum-s1" in capsys.readouterr().out
+    assert gc.get_freeze_count() == frozen

@@ -534,8 +534,8 @@ def _add_reproduce(sub: Any) -> None:
         "--jobs",
         type=_COUNT,
         default=None,
-        help="worker processes building cases side by side (default: the CPUs this process may use; 1: one after "
-        "another in this process; the reports are the same bytes either way)",
+        help="lanes building cases side by side: this process and JOBS - 1 spawned workers (default: the CPUs this "
+        "process may use; 1: one after another in this process; the reports are the same bytes either way)",
     )
     _report_arguments(r)
 

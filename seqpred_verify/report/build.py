@@ -50,7 +50,6 @@ from ..errors import InputError
 from ..model.history import ConstantHistory, History, concat_histories, random_histories, stack_histories
 from ..model.system import RetardedSystem
 from ..verdict import Check, VerdictValue, jsonable
-from ..verify.checks import check_assumptions
 from ..verify.gas import GasEvidence, describe_member, gas_evidence
 from . import figures as fg
 from .document import Report, ReportFigure
@@ -312,6 +311,8 @@ def design_checks(design: StateFeedbackDesign | OutputFeedbackDesign, *, seed: i
             "must be a StateFeedbackDesign or OutputFeedbackDesign",
             "build it with state_feedback(...) or output_feedback(...)",
         )
+    from ..verify.checks import check_assumptions  # here: a report's runs do without it (and scipy.optimize: 0.27 s)
+
     return tuple(check_assumptions(design, seed=seed)) + linearisation_checks(design)
 
 

@@ -5,11 +5,12 @@ A case is three tasks: its checks (:func:`~seqpred_verify.report.build.design_ch
 none of which needs the checks) and its finish (:func:`~seqpred_verify.report.build.finish`: the stage figure,
 which draws the certified rates, and ``data.json``, then the report written). A lane is one process: lane 0 is
 this one, lanes 1.. are spawned workers, each a pool of one process, so that a case's runs and finish share a
-process (the runs stay there, :data:`_HELD`: tens of MB that need not cross a pipe). Lane 0 takes the checks first
-and then the last cases' runs; the other lanes take the first cases' runs, or checks while no runs can start: a
-case's finish waits for its checks, which lane 0 (or another lane) has then started, so no lane waits for a task
-that nobody runs. Every lane is kept busy to the end, and each process loads only the kernels of the cases it
-runs (the Lur'e kernel in the worker that builds the pendulum cases, the checks' solvers in this process).
+process (the runs stay there, ``_HELD``: tens of MB that need not cross a pipe). Lane 0 takes the checks first
+and then the last cases' runs; the other lanes take the first cases' runs, or checks while no case's kernel is
+ready (a cold compile). A case's finish waits for its checks; lane 0 takes every check before any runs, and a check
+waits for nothing, so every check a finish waits for gets computed. Every lane is kept busy to the end, and each
+process loads only the kernels of the cases it runs (the Lur'e kernel in the worker that builds the pendulum cases,
+the checks' solvers in this process).
 
 This module imports the report machinery only inside its functions: :func:`reproduce` spawns the workers first, so
 that their imports (numpy, scipy, Matplotlib, numba: about 3 s) overlap this process's own.
@@ -169,9 +170,13 @@ def _reproduce(
 def _frozen() -> Iterator[None]:
     """The report machinery imported, and every object then alive left out of the garbage collector's full passes
     until the end (:func:`gc.freeze`, undone by :func:`gc.unfreeze`): the imported modules are most of the objects
-    (a jobs=1 reproduce spent 0.67 s in 6 full collections, 0.23 s with them frozen)."""
+    (a jobs=1 reproduce spent 0.67 s in 6 full collections, 0.23 s with them frozen). A caller that froze objects
+    of its own keeps its choice: nothing is frozen or unfrozen then."""
     from . import build  # noqa: F401
 
+    if gc.get_freeze_count():
+        yield
+        return
     gc.freeze()
     try:
         yield
