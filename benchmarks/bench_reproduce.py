@@ -1,9 +1,10 @@
 """The main job: ``seqpred-verify reproduce`` (the README's first command's job) timed cold and warm.
 
 Cold: a fresh process with an empty numba cache (``NUMBA_CACHE_DIR`` pointed at a new folder), so the run
-compiles the closed-loop kernel it needs, as a new user's first run after the install does. Warm: a second fresh
-process with that cache (the kernel is loaded). Each run writes the four paper reports into a temporary folder;
-the two runs' ``data.json`` files are compared byte for byte (the reports do not depend on the cache). The
+compiles the closed-loop kernel it needs, as a new user's first run after the install does. Warm: two more fresh
+processes with that cache (the kernel is loaded), each timed (on a shared machine one run can take twice as long as
+the next). Each run writes the four paper reports into a temporary folder; the runs' ``data.json`` files are
+compared byte for byte (the reports do not depend on the cache). The
 machine's ``nproc`` and load average (``/proc/loadavg``) are recorded before and after: the machine may be
 shared, and a load above ``nproc`` stretches every time.
 
@@ -27,6 +28,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BEFORE = "206-220 s"
 """``reproduce`` before the reports used the compiled engine (issue #15: 220 s timed on a quiet 2-core machine with
 the README's install, 206 s in a later run; the reports' simulations all ran on the numpy engine)."""
+WARM_RUNS = 2
 
 
 def load() -> str:
@@ -70,24 +72,30 @@ def run(quick: bool) -> str:
         cache = os.path.join(tmp, "numba-cache")
         os.mkdir(cache)
         cold_s, cold_cpu, cold_err = reproduce_seconds(cache, os.path.join(tmp, "cold"), only)
-        mid = load()
-        warm_s, warm_cpu, warm_err = reproduce_seconds(cache, os.path.join(tmp, "warm"), only)
-        same = _data(os.path.join(tmp, "cold")) == _data(os.path.join(tmp, "warm"))
+        warm = []
+        for i in range(WARM_RUNS):
+            before = load()
+            warm.append((*reproduce_seconds(cache, os.path.join(tmp, f"warm{i}"), only), before))
+        data = _data(os.path.join(tmp, "cold"))
+        same = all(_data(os.path.join(tmp, f"warm{i}")) == data for i in range(WARM_RUNS))
     compiled = [line for line in cold_err.splitlines() if line.startswith("compiling")]
     compiled = [line.split(" ... ")[0].removeprefix("compiling the closed-loop kernel for ") for line in compiled]
     rows = [
         ("before (numpy engine, issue #15; quiet machine)", BEFORE, "", "", ""),
         ("cold (empty numba cache)", f"{cold_s:.1f} s", f"{cold_cpu:.1f} s", start,
          "; ".join(compiled) or "nothing (traced kernels: in the background)"),
-        ("warm (the cache of the cold run)", f"{warm_s:.1f} s", f"{warm_cpu:.1f} s", mid,
-         "nothing" if "compiling" not in warm_err else "compiled again"),
+    ]  # fmt: skip
+    rows += [
+        (f"warm {i + 1} (the cache of the cold run)", f"{seconds:.1f} s", f"{cpu:.1f} s", before,
+         "nothing" if "compiling" not in err else "compiled again")
+        for i, (seconds, cpu, err, before) in enumerate(warm)
     ]  # fmt: skip
     table = markdown_table(["run", "wall", "CPU (all processes)", "machine before the run", "compiled"], rows)
     what = "`seqpred-verify reproduce --only pendulum-s1`" if quick else "`seqpred-verify reproduce` (the four cases)"
     return (
         heading("The main job", "bench_reproduce.py", quick)
         + f"\n{what}, each run a fresh process (`python -m seqpred_verify.cli reproduce --out <tmp>`):\n\n{table}\n\n"
-        f"data.json of the cold and the warm run byte-identical: {'yes' if same else 'NO'}. "
+        f"data.json of the cold and the warm runs byte-identical: {'yes' if same else 'NO'}. "
         f"Load at the end: {load()}.\n"
     )
 
