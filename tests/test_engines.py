@@ -251,17 +251,35 @@ def test_traced_integer_powers_are_products_within_a_few_ulp_of_numpy():
 
 
 def test_traced_sine_falls_back_to_libm_beyond_the_polynomial_range():
-    """The traced kernels' sine is a polynomial with an exact argument reduction up to 2^20 pi / 2 (about 1.6e6);
-    a call that meets a larger argument runs again with libm's. With ``sin(x + 1e9)`` (reduction error of the
-    polynomial about 1e-7 there) the compiled and numpy engines agree to 1e-11 in one lane and in 16 lanes, and
-    ``sin(x + 0.5)`` (the polynomial's range) agrees to 1e-12."""
-    for offset, tol in ((1e9, 1e-11), (0.5, 1e-12)):
-        system = RetardedSystem(f=lambda x, xd, u, c=offset: -x + 0.3 * np.sin(x + c) + u, n=1, p=1, name=f"s{offset}")
-        design = state_feedback(system, Controller(lambda x: -x, name="-x"), d=0.2, L_f=1.3, m=2)
-        x0 = ConstantHistory(np.linspace(-1.0, 1.0, 17)[:, None])
-        for hist in (ConstantHistory([0.7]), x0):
-            a, b = (simulate(design, hist, T=3.0, h=0.01, engine=e) for e in ("compiled", "numpy"))
-            assert a.engine == "compiled" and np.abs(a.raw.y - b.raw.y).max() <= tol
+    """The 16-lane kernels' traced sine is a polynomial with an exact argument reduction up to 2^20 pi / 2 (about
+    1.6e6); the traced function returns how many arguments lie beyond 1e5 (or are not finite), and its ``_libm``
+    twin, which the kernel then runs, uses libm's sine. At ``x + 1e9`` (the polynomial's reduction is off by about
+    1e-7 there) the twin agrees with numpy to 1e-15 and the count is the number of columns; within the range the
+    polynomial agrees to 1e-15 and counts nothing."""
+    from seqpred_verify.integrate import _lanes
+    from seqpred_verify.integrate.trace import trace
+
+    traced = trace(lambda x, c: np.sin(x[:, :1] + c[:, :1]), "_s", [(1,), (1,)], 1)
+    made = _lanes.traced_functions(traced.source, _lanes.LANES, {"np": np}, "test")
+    x = np.random.default_rng(3).uniform(-2.0, 2.0, 40)
+    for offset, far in ((1e9, 40), (0.5, 0)):
+        S = np.stack([x, np.full(40, offset), np.zeros(40)])
+        assert made["_s"](S, np.uint64(0), np.uint64(40)) == far
+        if far:
+            assert np.abs(S[2] - np.sin(x + offset)).max() > 1e-9  # the polynomial alone is not good enough there
+            assert made["_s_libm"](S, np.uint64(0), np.uint64(40)) == 0
+        assert np.allclose(S[2], np.sin(x + offset), rtol=0.0, atol=1e-15)
+
+
+@pytest.mark.slow
+def test_traced_kernel_runs_libm_beyond_the_polynomial_range():
+    """End to end: ``sin(x + 1e9)`` in a user's f, 17 trajectories on the 16-lane traced kernel, against the numpy
+    engine to 1e-11 (the polynomial alone would be off by about 1e-7 in the sine)."""
+    system = RetardedSystem(f=lambda x, xd, u: -x + 0.3 * np.sin(x + 1e9) + u, n=1, p=1, name="far sine")
+    design = state_feedback(system, Controller(lambda x: -x, name="-x"), d=0.2, L_f=1.3, m=2)
+    x0 = ConstantHistory(np.linspace(-1.0, 1.0, 17)[:, None])
+    a, b = (simulate(design, x0, T=3.0, h=0.01, engine=e) for e in ("compiled", "numpy"))
+    assert a.engine == "compiled" and np.abs(a.raw.y - b.raw.y).max() <= 1e-11
 
 
 _LIMIT = 10.0

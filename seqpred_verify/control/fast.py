@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import SeqpredError
 from ..integrate.kernel_args import KernelPlan, LureModel, UserModel, work_rows
 from ..integrate.result import DDEResult, Status
 from ..integrate.ring import ReadPlan
@@ -183,8 +184,8 @@ _TRACED: dict[tuple[Any, ...], tuple[TracedModel, list[_Probe]]] = {}
 _TRACED_MAX = 64
 
 
-class _Unknown(Exception):
-    """A value whose state :func:`_fingerprint` cannot capture."""
+class _Unknown(SeqpredError):
+    """A value whose state :func:`_fingerprint` cannot capture (internal: it never leaves :func:`traced_model`)."""
 
 
 def _freeze(value: Any, depth: int) -> Any:

@@ -36,7 +36,7 @@ import numpy as np
 
 from .kernel_args import KernelPlan, LureModel, work_rows
 
-__all__ = ["LANES", "kernel", "run", "cache_state"]
+__all__ = ["LANES", "kernel", "run", "cache_state", "traced_functions"]
 
 #: Trajectories integrated side by side, one per SIMD lane, in batches.
 LANES = 16
@@ -518,6 +518,25 @@ def _rhs_user(
                     st[slot, base + i, w] = S[ro + i, c + w]
 
 
+def traced_functions(source: str, lanes: int, space: dict[str, Any], tag: str) -> dict[str, Any]:
+    """The traced functions of ``source`` (:mod:`.trace`) compiled for a kernel of ``lanes`` lanes: each under its
+    own name over the polynomial sine :func:`_sin1` (in lanes; libm's in one lane) and as ``<name>_libm`` over
+    libm's (which :func:`_rhs_user` runs when the first counts an argument outside the polynomial's range).
+    ``space``: the globals they see besides the sine (``np``, ``math``, ...); ``tag`` names the compiled code."""
+    libm = dict(space, _sin=numba.njit(inline="always")(_sin_libm1), _far=numba.njit(inline="always")(_no_far))
+    poly = libm
+    if lanes > 1:
+        poly = dict(space, _sin=numba.njit(inline="always")(_sin1), _far=numba.njit(inline="always")(_far))
+    out: dict[str, Any] = {}
+    for variant, suffix in ((poly, ""), (libm, "_libm")):
+        made: dict[str, Any] = {}
+        exec(compile(source, f"<seqpred_verify traced model {tag}{suffix}>", "exec"), variant, made)
+        for name, func in made.items():
+            clone = types.FunctionType(func.__code__, variant, f"{name}{suffix}_{tag}")
+            out[f"{name}{suffix}"] = numba.njit(error_model="numpy")(clone)
+    return out
+
+
 def _build(lanes: int, user: str, key: str) -> Any:
     """The kernel (:func:`_integrate`) for ``lanes`` lanes and a model: this module's functions compiled over
     that width's helpers and that model's right-hand side.
@@ -548,18 +567,11 @@ def _build(lanes: int, user: str, key: str) -> Any:
         space[alias or name] = numba.njit(**options, **extra)(clone)
         return space[alias or name]
 
-    jit("_sin1", inline="always" if user else "never")
+    jit("_sin1")
     for name, func in zip((*_LANEWISE, "_store", "_within"), _lanewise(lanes, space), strict=True):
         space[name] = numba.njit(func)
-    if user:  # the traced functions over the polynomial sine (lanes) or libm's (one lane), and over libm's
-        libm = dict(space, _sin=numba.njit(inline="always")(_sin_libm1), _far=numba.njit(inline="always")(_no_far))
-        poly = dict(space, _sin=space["_sin1"], _far=numba.njit(inline="always")(_far)) if lanes > 1 else libm
-        for variant, suffix_ in ((poly, ""), (libm, "_libm")):
-            made: dict[str, Any] = {}
-            exec(compile(user, f"<seqpred_verify traced model {key}{suffix_}>", "exec"), variant, made)
-            for name, func in made.items():
-                clone = types.FunctionType(func.__code__, variant, f"{name}{suffix_}_{suffix}")
-                space[f"{name}{suffix_}"] = numba.njit(**options)(clone)
+    if user:
+        space.update(traced_functions(user, lanes, space, f"{key}_{suffix}"))
     space["work_rows"] = numba.njit(inline="always")(work_rows)
     names = ("_phi", "_back", "_ahead", "_positions", "_advance", "_lure_row")
     for name in names:
